@@ -1,0 +1,35 @@
+"""Install legged_jump (the library) and envs (the legged_gym-style task package).
+
+torch is listed as a plain range: install the CPU wheel first (``pip install torch==2.13.0``)
+so that pip does not pull a multi-GB CUDA build to satisfy it.
+"""
+
+from setuptools import find_packages, setup
+
+EXTRAS = {
+    "video": ["imageio>=2.30", "imageio-ffmpeg>=0.4"],
+    "plots": ["matplotlib>=3.7"],
+    "export": ["onnx>=1.15", "onnxscript>=0.1"],
+    "test": ["pytest>=7", "ruff>=0.4"],
+}
+EXTRAS["all"] = sorted({req for reqs in EXTRAS.values() for req in reqs})
+
+setup(
+    name="legged_jump",
+    version="0.1.0",
+    description="Trajectory optimisation + RL for quadrupedal jumping with terrain-adaptive landing (Unitree A1, MuJoCo).",
+    python_requires=">=3.10",
+    packages=find_packages(include=["legged_jump", "legged_jump.*", "envs", "envs.*"]),
+    package_data={"": ["*.xml", "*.npz", "*.yaml"]},
+    install_requires=[
+        "torch>=2.3",
+        "rsl-rl-lib>=5.5,<6",
+        "mujoco>=3.3",
+        "casadi>=3.6",
+        "numpy>=1.24",
+        "pyyaml>=6.0",
+        "tensorboard>=2.14",
+        "tensordict>=0.5",
+    ],
+    extras_require=EXTRAS,
+)
