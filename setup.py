@@ -9,7 +9,7 @@ from setuptools import find_packages, setup
 EXTRAS = {
     "video": ["imageio>=2.30", "imageio-ffmpeg>=0.4"],
     "plots": ["matplotlib>=3.7"],
-    "export": ["onnx>=1.15", "onnxscript>=0.1"],
+    "export": ["onnx>=1.15", "onnxscript>=0.1", "onnxruntime>=1.17"],
     "test": ["pytest>=7", "ruff>=0.4"],
 }
 EXTRAS["all"] = sorted({req for reqs in EXTRAS.values() for req in reqs})

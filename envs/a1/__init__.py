@@ -1,0 +1,1 @@
+"""A1 task configs."""

@@ -1,0 +1,1 @@
+"""Base jump task: JumpEnv and its config classes."""

@@ -1,0 +1,158 @@
+"""Base configuration of the jump task and of its PPO training (legged_gym style).
+
+Every number a user may want to change lives here, in one place: the reward table (the paper's Table I),
+the reference jump, the terrain, PD gains, noise and randomisation. A new jump is a subclass that changes
+a few fields, for example::
+
+    class A1JumpLongCfg(A1JumpFlatCfg):
+        class reference(A1JumpFlatCfg.reference):
+            distance = 1.0
+"""
+
+from __future__ import annotations
+
+from legged_jump.utils.config import BaseConfig
+
+
+class JumpTaskCfg(BaseConfig):
+    """The environment side: robot, terrain, reference, observations, rewards."""
+
+    class env:
+        num_envs = 4096
+        episode_length_s = 3.0  # paper: 3 s episodes
+        send_timeouts = True  # report time-outs to PPO for value bootstrapping
+        seed_terrain = 0
+
+    class sim:
+        dt = 0.005  # physics step (s)
+        decimation = 4  # physics steps per policy step -> 50 Hz policy
+        nthread = 0  # rollout threads; 0 = one per available core
+        backend = "mujoco"  # the batched physics backend (legged_jump.sim)
+
+    class control:
+        kp = 20.0  # paper: Kp = 20 on every joint
+        kd = 0.95  # paper: Kd 0.8 / 1.0 / 0.95 (baseline / ablation / proposed)
+        action_scale = 0.25  # target = action_scale * action + default posture
+        clip_actions = 10.0
+
+    class init_state:
+        base_height = 0.27  # trunk origin above the ground at home (foot centres 0.25 below)
+        default_joint_angles = [0.0, 0.896, -1.791] * 4  # the paper's homing posture, MJCF order
+        joint_noise = 0.02  # uniform +- rad on the start posture
+
+    class terrain:
+        kind = "flat"  # "flat" | "discrete_obstacles"
+        max_height = 0.1  # Table III
+        num_obstacles = 1500
+        min_size = 0.4
+        max_size = 2.0
+        platform_size = 5.0
+        size = [20.0, 20.0]  # heightfield extent (m)
+        resolution = 0.05  # heightfield cell (m)
+        spawn_pad = 0.7  # flat pad under the four feet at each spawn (m)
+
+    class reference:
+        """The planned jump the policy tracks (solved by the TO, or loaded from ``file``)."""
+
+        distance = 0.8  # forward (m)
+        lateral = 0.0  # left (m)
+        height = 0.0  # landing height relative to take-off (m)
+        yaw = 0.0  # rad
+        landing = "default"  # "default" | "narrow" | "wide" landing feet polygon
+        file = ""  # a .npz JumpReference to use instead of planning
+
+    class trigger:
+        """The episode starts standing; the jump starts at a random step within this window."""
+
+        time_range = [0.3, 1.0]  # s after the episode start
+
+    class observations:
+        add_noise = True
+        noise_level = 1.0
+
+        class scales:
+            ang_vel = 0.25
+            joint_pos = 1.0
+            joint_vel = 0.05
+            lin_vel = 2.0
+
+        class noise:  # uniform +- (before scaling), legged_gym's levels
+            ang_vel = 0.2
+            gravity = 0.05
+            joint_pos = 0.01
+            joint_vel = 1.5
+
+    class rewards:
+        relaxation = True  # the paper's reward relaxation: joint sigma 0.2 -> 2 after the planned touch-down
+
+        class scales:  # Table I weights; a term with weight 0 is skipped
+            base_pos = 5.0
+            base_rot = 2.0
+            joint_pos = 2.0
+            action_rate = -0.01
+            action_smoothness = -0.02
+            joint_power = -2e-5
+            joint_torque = -1e-5
+            base_collision = -10.0
+
+        class sigmas:  # Table I parameters of exp(-||(x* - x)/sigma||^2)
+            base_pos = 0.02
+            base_rot = 0.01
+            joint_pos = 0.2  # stance and flight
+            joint_pos_landing = 2.0  # landing, only with relaxation on
+
+    class termination:
+        base_collision = True  # end the episode when the trunk touches anything
+
+    class domain_rand:
+        friction_range = [0.5, 1.25]  # terrain friction, drawn per episode from a bank of model variants
+        num_friction_variants = 8
+        trigger_jitter = True  # random trigger time inside trigger.time_range
+
+
+class JumpTrainCfg(BaseConfig):
+    """rsl-rl 5.x OnPolicyRunner configuration (the paper's Table II)."""
+
+    seed = 1
+    device = "cpu"
+
+    class runner:
+        num_steps_per_env = 24
+        max_iterations = 15000
+        save_interval = 50
+        experiment_name = "a1_jump"
+        run_name = ""
+        logger = "tensorboard"
+        check_for_nan = True
+        obs_groups = {"actor": ["policy"], "critic": ["policy", "privileged"]}
+
+    class actor:
+        class_name = "MLPModel"
+        hidden_dims = [512, 256, 128]
+        activation = "elu"
+        obs_normalization = False
+
+        class distribution_cfg:
+            class_name = "GaussianDistribution"
+            init_std = 1.0
+
+    class critic:
+        class_name = "MLPModel"
+        hidden_dims = [512, 256, 128]
+        activation = "elu"
+        obs_normalization = False
+
+    class algorithm:
+        class_name = "PPO"
+        value_loss_coef = 1.0
+        use_clipped_value_loss = True
+        clip_param = 0.2
+        entropy_coef = 0.01
+        num_learning_epochs = 5
+        num_mini_batches = 4
+        learning_rate = 1.0e-3
+        schedule = "adaptive"
+        gamma = 0.99
+        lam = 0.95
+        desired_kl = 0.01
+        max_grad_norm = 1.0

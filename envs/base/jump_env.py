@@ -1,0 +1,331 @@
+"""JumpEnv: the jump-tracking task as an rsl-rl ``VecEnv`` over the batched MuJoCo backend.
+
+One class, legged_gym style: reward terms are ``_reward_<name>`` methods, found by name and weighted by
+``cfg.rewards.scales`` (the paper's Table I). The policy sees proprioception, the previous action, the
+reference's desired joint angles at the current time and a jump-trigger bit. The episode starts standing;
+at a random trigger step the reference clock starts, and after the planned touch-down the joint-tracking
+sigma is relaxed (0.2 -> 2) so that the policy may land compliantly on terrain the plan never saw.
+
+rsl-rl collects rollouts under ``torch.inference_mode()``: all buffers are allocated once here and only
+updated in place afterwards.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+import torch
+from rsl_rl.env import VecEnv
+from tensordict import TensorDict
+
+from envs.base.jump_config import JumpTaskCfg
+from legged_jump.planning import JumpReference
+from legged_jump.sim import MujocoBackend, SimBackend, Terrain, build_model, friction_bank
+from legged_jump.utils.config import validate_config
+from legged_jump.utils.math import quat_error, quat_rotate_inverse
+
+NUM_JOINTS = 12
+NUM_FEET = 4
+
+
+def make_terrain(cfg: JumpTaskCfg) -> Terrain:
+    """Build the terrain the config asks for (flat, or the paper's discrete obstacles)."""
+    t = cfg.terrain
+    if t.kind == "flat":
+        return Terrain.flat()
+    if t.kind == "discrete_obstacles":
+        return Terrain.discrete_obstacles(
+            seed=cfg.env.seed_terrain,
+            max_height=t.max_height,
+            num_obstacles=t.num_obstacles,
+            min_size=t.min_size,
+            max_size=t.max_size,
+            platform_size=t.platform_size,
+            size=tuple(t.size),
+            resolution=t.resolution,
+            spawn_pad=t.spawn_pad,
+        )
+    raise ValueError(f"unknown terrain.kind '{t.kind}': use 'flat' or 'discrete_obstacles'")
+
+
+class JumpEnv(VecEnv):
+    """A batch of A1s each tracking the same planned jump."""
+
+    def __init__(
+        self,
+        cfg: JumpTaskCfg,
+        reference: JumpReference,
+        device: str = "cpu",
+        seed: int = 0,
+        backend: SimBackend | None = None,
+        terrain: Terrain | None = None,
+    ) -> None:
+        validate_config(cfg, JumpTaskCfg(), open_sections=("rewards.scales",))
+        self.cfg = cfg
+        self.device = torch.device(device)
+        self.num_envs = int(cfg.env.num_envs)
+        self.num_actions = NUM_JOINTS
+        self.step_dt = cfg.sim.dt * cfg.sim.decimation
+        self.max_episode_length = int(math.ceil(cfg.env.episode_length_s / self.step_dt))
+        self._rng = np.random.default_rng(seed)
+        self._torch_gen = torch.Generator(device="cpu").manual_seed(seed)
+
+        self.terrain = terrain if terrain is not None else make_terrain(cfg)
+        self.frictions = np.linspace(*cfg.domain_rand.friction_range, cfg.domain_rand.num_friction_variants)
+        self.sim = backend if backend is not None else self._make_backend(seed)
+        self.state = self.sim.state
+        self._init_reference(reference)
+        self._init_buffers()
+        self._prepare_reward_functions()
+        self.reset()
+
+    # ------------------------------------------------------------------ setup
+    def _make_backend(self, seed: int) -> SimBackend:
+        if self.cfg.sim.backend != "mujoco":
+            raise ValueError(f"unknown sim.backend '{self.cfg.sim.backend}': the available backend is 'mujoco'")
+        model = build_model(terrain=self.terrain, kp=self.cfg.control.kp, kd=self.cfg.control.kd, timestep=self.cfg.sim.dt)
+        models = friction_bank(model, [float(f) for f in self.frictions])
+        nthread = self.cfg.sim.nthread or None
+        return MujocoBackend(
+            models, num_worlds=self.num_envs, decimation=self.cfg.sim.decimation, nthread=nthread,
+            device=str(self.device), seed=seed,
+        )
+
+    def _init_reference(self, reference: JumpReference) -> None:
+        """Resample the plan to the policy step and keep it as lookup tables indexed by reference step."""
+        self.reference = reference
+        ref = reference.resample(self.step_dt)
+        as_t = lambda a: torch.as_tensor(np.asarray(a), dtype=torch.float, device=self.device)  # noqa: E731
+        self.ref_base_pos = as_t(ref.base_pos)
+        self.ref_base_quat = as_t(ref.base_quat)
+        self.ref_joint_pos = as_t(ref.joint_pos)
+        self.ref_contact = as_t(ref.contact)
+        self.ref_len = self.ref_base_pos.shape[0]
+        self.touchdown_step = int(round(reference.t_touchdown / self.step_dt))
+        self.takeoff_step = int(round(reference.t_takeoff / self.step_dt))
+
+    def _init_buffers(self) -> None:
+        n, dev = self.num_envs, self.device
+        f = lambda *shape: torch.zeros(*shape, dtype=torch.float, device=dev)  # noqa: E731
+        self.default_joint_pos = torch.tensor(self.cfg.init_state.default_joint_angles, dtype=torch.float, device=dev)
+        if self.default_joint_pos.shape != (NUM_JOINTS,):
+            raise ValueError(f"init_state.default_joint_angles must have {NUM_JOINTS} entries")
+        self.actions = f(n, NUM_JOINTS)
+        self.last_actions = f(n, NUM_JOINTS)
+        self.last_last_actions = f(n, NUM_JOINTS)
+        self.rew_buf = f(n)
+        self.reset_buf = torch.zeros(n, dtype=torch.bool, device=dev)
+        self.time_out_buf = torch.zeros(n, dtype=torch.bool, device=dev)
+        self.episode_length_buf = torch.zeros(n, dtype=torch.long, device=dev)
+        self.trigger_step = torch.zeros(n, dtype=torch.long, device=dev)
+        self.ref_step = torch.zeros(n, dtype=torch.long, device=dev)
+        self.env_origins = f(n, 3)
+        self.friction = f(n)
+        self.gravity_b = f(n, 3)
+        self.gravity_w = torch.tensor([0.0, 0.0, -1.0], device=dev).expand(n, 3)
+        self.extras: dict[str, Any] = {"episode": {}, "log": {}}
+        spawn = torch.as_tensor(self.terrain.spawn_points(n, self._rng), dtype=torch.float, device=dev)
+        self.env_origins[:] = spawn
+        self.obs_noise = self._noise_vector()
+        self._obs = TensorDict(
+            {"policy": f(n, self.num_obs), "privileged": f(n, self.num_privileged_obs)}, batch_size=[n], device=dev
+        )
+
+    def _prepare_reward_functions(self) -> None:
+        """Find ``_reward_<name>`` for every non-zero weight; weights are per second (scaled by the step dt)."""
+        self.reward_scales: dict[str, float] = {}
+        for name, weight in vars(self.cfg.rewards.scales).items():
+            if name.startswith("_") or weight == 0:
+                continue
+            if not hasattr(self, f"_reward_{name}"):
+                terms = sorted(k[len("_reward_"):] for k in dir(self) if k.startswith("_reward_"))
+                raise ValueError(f"rewards.scales.{name} has no method _reward_{name}; known terms: {terms}")
+            self.reward_scales[name] = float(weight) * self.step_dt
+        self.reward_functions = [getattr(self, f"_reward_{name}") for name in self.reward_scales]
+        self.episode_sums = {
+            name: torch.zeros(self.num_envs, dtype=torch.float, device=self.device) for name in self.reward_scales
+        }
+
+    # --------------------------------------------------------- observations
+    num_obs = 3 + 3 + NUM_JOINTS * 4 + 1
+    num_privileged_obs = 3 + 1 + 3 + 1 + 1 + NUM_FEET
+
+    def _noise_vector(self) -> torch.Tensor:
+        n = self.cfg.observations.noise
+        s = self.cfg.observations.scales
+        vec = torch.zeros(self.num_obs, device=self.device)
+        if not self.cfg.observations.add_noise:
+            return vec
+        lvl = self.cfg.observations.noise_level
+        vec[0:3] = n.ang_vel * s.ang_vel * lvl
+        vec[3:6] = n.gravity * lvl
+        vec[6:18] = n.joint_pos * s.joint_pos * lvl
+        vec[18:30] = n.joint_vel * s.joint_vel * lvl
+        return vec
+
+    def _compute_observations(self) -> None:
+        st, s = self.state, self.cfg.observations.scales
+        self.gravity_b[:] = quat_rotate_inverse(st.base_quat, self.gravity_w)
+        ref_q = self.ref_joint_pos[self.ref_step]
+        triggered = (self.episode_length_buf >= self.trigger_step).float().unsqueeze(-1)
+        policy = self._obs["policy"]
+        torch.cat(
+            [
+                st.base_ang_vel * s.ang_vel,
+                self.gravity_b,
+                (st.joint_pos - self.default_joint_pos) * s.joint_pos,
+                st.joint_vel * s.joint_vel,
+                self.actions,
+                (ref_q - self.default_joint_pos) * s.joint_pos,
+                triggered,
+            ],
+            dim=-1,
+            out=policy,
+        )
+        if self.cfg.observations.add_noise:
+            noise = torch.rand(policy.shape, generator=self._torch_gen).to(self.device) * 2 - 1
+            policy.add_(noise * self.obs_noise)
+        base_lin_vel_b = quat_rotate_inverse(st.base_quat, st.base_lin_vel)
+        pos_err = self.ref_base_pos[self.ref_step] + self.env_origins - st.base_pos
+        phase = (self.ref_step.float() / max(self.ref_len - 1, 1)).unsqueeze(-1)
+        torch.cat(
+            [
+                base_lin_vel_b * s.lin_vel,
+                (st.base_pos[:, 2:3] - self.env_origins[:, 2:3]),
+                pos_err,
+                phase,
+                self.friction.unsqueeze(-1),
+                st.foot_contact.float(),
+            ],
+            dim=-1,
+            out=self._obs["privileged"],
+        )
+
+    def get_observations(self) -> TensorDict:
+        return self._obs
+
+    # ------------------------------------------------------------------ step
+    def step(self, actions: torch.Tensor) -> tuple[TensorDict, torch.Tensor, torch.Tensor, dict]:
+        clip = self.cfg.control.clip_actions
+        self.actions[:] = torch.clamp(actions.to(self.device), -clip, clip)
+        targets = self.default_joint_pos + self.cfg.control.action_scale * self.actions
+        self.sim.step(targets)
+        self.episode_length_buf += 1
+        self._update_ref_step()
+        self._check_termination()
+        self._compute_reward()
+        env_ids = self.reset_buf.nonzero(as_tuple=False).flatten()
+        self.extras["time_outs"] = self.time_out_buf.clone()
+        if len(env_ids) > 0:
+            self._reset_idx(env_ids)
+        self._compute_observations()
+        self.last_last_actions[:] = self.last_actions
+        self.last_actions[:] = self.actions
+        return self._obs, self.rew_buf, self.reset_buf, self.extras
+
+    def _update_ref_step(self) -> None:
+        """Reference clock: 0 until the trigger, then one reference sample per policy step (clamped at the end)."""
+        self.ref_step[:] = torch.clamp(self.episode_length_buf - self.trigger_step, 0, self.ref_len - 1)
+
+    def _check_termination(self) -> None:
+        st = self.state
+        finite = torch.isfinite(st.qpos).all(dim=-1) & torch.isfinite(st.qvel).all(dim=-1)
+        self.nan_buf = ~finite
+        collided = st.trunk_contact.bool() if self.cfg.termination.base_collision else torch.zeros_like(self.reset_buf)
+        self.time_out_buf[:] = self.episode_length_buf >= self.max_episode_length
+        self.reset_buf[:] = collided | self.time_out_buf | self.nan_buf
+        if not self.cfg.env.send_timeouts:
+            self.time_out_buf.zero_()
+
+    def _compute_reward(self) -> None:
+        self.rew_buf.zero_()
+        for name, fn in zip(self.reward_scales, self.reward_functions, strict=True):
+            term = fn() * self.reward_scales[name]
+            term = torch.nan_to_num(term, nan=0.0, posinf=0.0, neginf=0.0)
+            self.rew_buf += term
+            self.episode_sums[name] += term
+
+    # ----------------------------------------------------------------- reset
+    def reset(self) -> tuple[TensorDict, dict]:
+        """Reset every world (rsl-rl never calls this; play and evaluation do)."""
+        self._reset_idx(torch.arange(self.num_envs, device=self.device), log=False)
+        self._compute_observations()
+        return self._obs, self.extras
+
+    def _reset_idx(self, env_ids: torch.Tensor, log: bool = True) -> None:
+        if log:
+            self._log_episodes(env_ids)
+        k = len(env_ids)
+        qpos = torch.zeros(k, 19, device=self.device)
+        qpos[:, :3] = self.env_origins[env_ids]
+        qpos[:, 2] += self.cfg.init_state.base_height
+        qpos[:, 3] = 1.0
+        noise = self.cfg.init_state.joint_noise
+        jitter = (torch.rand(k, NUM_JOINTS, generator=self._torch_gen).to(self.device) * 2 - 1) * noise
+        qpos[:, 7:] = self.default_joint_pos + jitter
+        qvel = torch.zeros(k, 18, device=self.device)
+        bank = torch.randint(0, len(self.frictions), (k,), generator=self._torch_gen).to(self.device)
+        self.sim.set_model_index(env_ids, bank)
+        self.friction[env_ids] = torch.as_tensor(self.frictions, dtype=torch.float, device=self.device)[bank]
+        self.sim.reset(env_ids, qpos, qvel)
+        lo, hi = (int(round(t / self.step_dt)) for t in self.cfg.trigger.time_range)
+        if self.cfg.domain_rand.trigger_jitter and hi > lo:
+            trig = torch.randint(lo, hi + 1, (k,), generator=self._torch_gen).to(self.device)
+        else:
+            trig = torch.full((k,), lo, dtype=torch.long, device=self.device)
+        self.trigger_step[env_ids] = trig
+        self.episode_length_buf[env_ids] = 0
+        self.ref_step[env_ids] = 0
+        self.actions[env_ids] = 0.0
+        self.last_actions[env_ids] = 0.0
+        self.last_last_actions[env_ids] = 0.0
+
+    def _log_episodes(self, env_ids: torch.Tensor) -> None:
+        ep: dict[str, torch.Tensor] = {}
+        for name, total in self.episode_sums.items():
+            ep[f"rew_{name}"] = torch.mean(total[env_ids]) / self.cfg.env.episode_length_s
+            total[env_ids] = 0.0
+        dist = self.state.base_pos[env_ids, 0] - self.env_origins[env_ids, 0]
+        ep["jump_distance"] = torch.mean(dist)
+        ep["base_collision_rate"] = torch.mean(self.state.trunk_contact[env_ids].float())
+        ep["nan_resets"] = torch.sum(self.nan_buf[env_ids].float()) if hasattr(self, "nan_buf") else torch.zeros(())
+        self.extras["episode"] = ep
+
+    # --------------------------------------------------------------- rewards
+    def _joint_sigma(self) -> torch.Tensor:
+        """sigma of the joint tracking term: relaxed from the planned touch-down step on, if enabled."""
+        sig = self.cfg.rewards.sigmas
+        landing = (self.ref_step >= self.touchdown_step) & (self.episode_length_buf >= self.trigger_step)
+        if not self.cfg.rewards.relaxation:
+            landing = torch.zeros_like(landing)
+        return torch.where(landing, sig.joint_pos_landing, sig.joint_pos)
+
+    def _reward_base_pos(self) -> torch.Tensor:
+        err = self.ref_base_pos[self.ref_step] + self.env_origins - self.state.base_pos
+        return torch.exp(-torch.sum(torch.square(err / self.cfg.rewards.sigmas.base_pos), dim=-1))
+
+    def _reward_base_rot(self) -> torch.Tensor:
+        err = quat_error(self.ref_base_quat[self.ref_step], self.state.base_quat)
+        return torch.exp(-torch.sum(torch.square(err / self.cfg.rewards.sigmas.base_rot), dim=-1))
+
+    def _reward_joint_pos(self) -> torch.Tensor:
+        err = self.ref_joint_pos[self.ref_step] - self.state.joint_pos
+        sigma = self._joint_sigma().unsqueeze(-1)
+        return torch.exp(-torch.sum(torch.square(err / sigma), dim=-1))
+
+    def _reward_action_rate(self) -> torch.Tensor:
+        return torch.sum(torch.square(self.actions - self.last_actions), dim=-1)
+
+    def _reward_action_smoothness(self) -> torch.Tensor:
+        return torch.sum(torch.square(self.actions - 2 * self.last_actions + self.last_last_actions), dim=-1)
+
+    def _reward_joint_power(self) -> torch.Tensor:
+        return torch.sum(torch.abs(self.state.joint_torque * self.state.joint_vel), dim=-1)
+
+    def _reward_joint_torque(self) -> torch.Tensor:
+        return torch.sum(torch.square(self.state.joint_torque), dim=-1)
+
+    def _reward_base_collision(self) -> torch.Tensor:
+        return self.state.trunk_contact.float()

@@ -1,0 +1,83 @@
+"""Export a trained actor as TorchScript and as a dynamic-batch, single-file ONNX model.
+
+rsl-rl's own ONNX export has a fixed batch of 1 and may write a side ``.data`` file; evaluation runs
+hundreds of robots at once, so here the batch axis is dynamic and the weights live inside the file.
+Both files are written to a temporary name first and moved into place, so a failed export leaves nothing.
+"""
+
+from __future__ import annotations
+
+import os
+import tempfile
+from pathlib import Path
+
+import torch
+
+
+def _atomic_target(path: Path) -> Path:
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.name + ".", suffix=".tmp")
+    os.close(fd)
+    return Path(tmp)
+
+
+def export_policy(actor: torch.nn.Module, obs_dim: int, out_dir: str | Path) -> dict[str, Path]:
+    """Write ``policy.pt`` (TorchScript) and ``policy.onnx`` for rsl-rl's ``MLPModel`` actor.
+
+    Args:
+        actor: the rsl-rl MLPModel (``runner.alg.get_policy()``); exported deterministically (the mean action).
+        obs_dim: size of the actor observation vector.
+        out_dir: the run's ``exported/`` folder.
+    """
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    jit_module = actor.as_jit().to("cpu").eval()
+    onnx_module = actor.as_onnx(verbose=False).to("cpu").eval()
+
+    jit_path = out_dir / "policy.pt"
+    tmp = _atomic_target(jit_path)
+    torch.jit.script(jit_module).save(str(tmp))
+    os.replace(tmp, jit_path)
+
+    onnx_path = out_dir / "policy.onnx"
+    tmp = _atomic_target(onnx_path)
+    dummy = torch.zeros(2, obs_dim)
+    try:
+        torch.onnx.export(
+            onnx_module, (dummy,), str(tmp), input_names=["obs"], output_names=["actions"],
+            dynamic_axes={"obs": {0: "batch"}, "actions": {0: "batch"}}, opset_version=18, dynamo=False,
+        )
+        os.replace(tmp, onnx_path)
+    finally:
+        if tmp.exists():
+            tmp.unlink()
+    return {"torchscript": jit_path, "onnx": onnx_path}
+
+
+def load_exported_policy(path: str | Path):
+    """Load an exported policy as a callable ``obs (N, D) float32 -> actions (N, 12)`` on torch tensors."""
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"exported policy {path} does not exist (run play.py to export one)")
+    if path.suffix == ".pt":
+        module = torch.jit.load(str(path), map_location="cpu")
+        module.eval()
+
+        def run_jit(obs: torch.Tensor) -> torch.Tensor:
+            with torch.no_grad():
+                return module(obs.float().cpu())
+
+        run_jit.obs_dim = None  # type: ignore[attr-defined]
+        return run_jit
+    if path.suffix == ".onnx":
+        import onnxruntime as ort
+
+        sess = ort.InferenceSession(str(path), providers=["CPUExecutionProvider"])
+        obs_dim = sess.get_inputs()[0].shape[1]
+
+        def run_onnx(obs: torch.Tensor) -> torch.Tensor:
+            out = sess.run(None, {"obs": obs.detach().float().cpu().numpy()})[0]
+            return torch.from_numpy(out)
+
+        run_onnx.obs_dim = obs_dim  # type: ignore[attr-defined]
+        return run_onnx
+    raise ValueError(f"unknown policy file type '{path.suffix}': expected .pt (TorchScript) or .onnx")

@@ -1,0 +1,155 @@
+"""Load a trained run, roll the policy out, measure the jump, record video.
+
+Shared by ``play.py`` and the evaluation suite, so that "a run" means the same thing everywhere:
+the run folder's own ``env_cfg.yaml`` and ``reference.npz`` (what it was trained with), plus a checkpoint.
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+import yaml
+
+from legged_jump import LOGS_DIR
+from legged_jump.utils.config import update_from_dict
+from legged_jump.utils.helpers import get_load_path
+
+Policy = Callable[[torch.Tensor], torch.Tensor]
+
+
+@dataclass
+class LoadedRun:
+    """Everything needed to replay a run."""
+
+    task: str
+    run_dir: Path
+    checkpoint: Path
+    env_cfg: Any
+    reference: Any
+
+
+def load_run(task: str, load_run: str | None = None, checkpoint: int | None = None,
+             experiment: str | None = None) -> LoadedRun:
+    """Find a run (latest by default) of ``task`` and rebuild its env config and reference."""
+    from legged_jump.planning import JumpReference
+    from legged_jump.utils.task_registry import task_registry
+
+    env_cfg, train_cfg = task_registry.get_cfgs(task)
+    root = LOGS_DIR / (experiment or train_cfg.runner.experiment_name)
+    ckpt = get_load_path(root, load_run, checkpoint)
+    run_dir = ckpt.parent
+    cfg_file = run_dir / "env_cfg.yaml"
+    if cfg_file.is_file():
+        with open(cfg_file) as f:
+            update_from_dict(env_cfg, yaml.safe_load(f))
+    ref_file = run_dir / "reference.npz"
+    reference = JumpReference.load(ref_file) if ref_file.is_file() else task_registry.get(task).reference_loader(env_cfg)
+    return LoadedRun(task, run_dir, ckpt, env_cfg, reference)
+
+
+def policy_from_checkpoint(env: Any, train_cfg: Any, checkpoint: Path) -> tuple[Policy, Any]:
+    """Rebuild the runner without logging, load the checkpoint, return (deterministic policy, runner)."""
+    from legged_jump.rl.runner import make_runner, train_cfg_to_dict
+
+    runner = make_runner(env, train_cfg_to_dict(train_cfg), log_dir=None, device="cpu")
+    runner.load(str(checkpoint), map_location="cpu")
+    actor = runner.get_inference_policy(device="cpu")
+
+    def policy(obs: Any) -> torch.Tensor:
+        with torch.inference_mode():
+            return actor(obs)
+
+    return policy, runner
+
+
+@dataclass
+class JumpMetrics:
+    """The jump's numbers, per robot."""
+
+    distance: np.ndarray  # final forward displacement of the trunk (m)
+    lateral: np.ndarray
+    landing_error: np.ndarray  # final trunk xy distance to the planned landing (m)
+    peak_torque: np.ndarray  # max |tau| over the episode (N m)
+    survived: np.ndarray  # no base collision, finite state
+    frames: list = field(default_factory=list)
+
+    def summary(self) -> dict[str, float]:
+        return {
+            "distance_mean": float(self.distance.mean()),
+            "distance_min": float(self.distance.min()),
+            "lateral_mean": float(self.lateral.mean()),
+            "landing_error_mean": float(self.landing_error.mean()),
+            "peak_torque_max": float(self.peak_torque.max()),
+            "survival_rate": float(self.survived.mean()),
+            "num_trials": int(self.survived.size),
+        }
+
+
+def rollout_jump(env: Any, policy: Callable[[Any], torch.Tensor], num_steps: int | None = None,
+                 on_step: Callable[[Any], None] | None = None) -> JumpMetrics:
+    """One episode on every robot of ``env`` from a fresh reset; robots that end early are frozen in the record.
+
+    ``policy`` takes the env's observation TensorDict (wrap an exported policy as ``lambda o: f(o["policy"])``).
+    """
+    n = env.num_envs
+    steps = num_steps or env.max_episode_length - 1
+    obs, _ = env.reset()
+    alive = torch.ones(n, dtype=torch.bool)
+    peak = torch.zeros(n)
+    final_pos = env.state.base_pos.clone()
+    origins = env.env_origins.clone()
+    for _ in range(steps):
+        with torch.inference_mode():
+            actions = policy(obs)
+        obs, _, dones, extras = env.step(actions)
+        torque = env.state.joint_torque.abs().max(dim=-1).values
+        peak = torch.where(alive, torch.maximum(peak, torque), peak)
+        ended = dones.bool() & ~extras["time_outs"].bool()
+        # a robot reset this step: its pre-reset position is lost, keep the last one seen
+        final_pos = torch.where((alive & ~dones.bool()).unsqueeze(-1), env.state.base_pos, final_pos)
+        alive &= ~ended
+        if on_step is not None:
+            on_step(env)
+    planned = origins + env.ref_base_pos[-1]
+    disp = final_pos - origins
+    err = torch.linalg.norm((final_pos - planned)[:, :2], dim=-1)
+    return JumpMetrics(disp[:, 0].numpy(), disp[:, 1].numpy(), err.numpy(), peak.numpy(), alive.numpy())
+
+
+class VideoRecorder:
+    """Off-screen frames of world 0 through MuJoCo's renderer (EGL when headless), tracking the trunk."""
+
+    def __init__(self, model: Any, width: int = 480, height: int = 320) -> None:
+        import mujoco
+
+        os.environ.setdefault("MUJOCO_GL", "egl")
+        self._mj = mujoco
+        self.model = model
+        self.data = mujoco.MjData(model)
+        self.renderer = mujoco.Renderer(model, height=height, width=width)
+        self.camera = mujoco.MjvCamera()
+        self.camera.distance, self.camera.elevation, self.camera.azimuth = 1.6, -15.0, 120.0
+        self.frames: list[np.ndarray] = []
+
+    def __call__(self, env: Any) -> None:
+        self.data.qpos[:] = env.state.qpos[0].numpy()
+        self._mj.mj_forward(self.model, self.data)
+        self.camera.lookat[:] = self.data.qpos[:3]
+        self.renderer.update_scene(self.data, self.camera)
+        self.frames.append(self.renderer.render().copy())
+
+    def save(self, path: str | Path, fps: int) -> Path:
+        import imageio.v2 as imageio
+
+        path = Path(path)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        tmp = path.with_suffix(".tmp.mp4")
+        imageio.mimwrite(str(tmp), self.frames, fps=fps, macro_block_size=1)
+        os.replace(tmp, path)
+        return path

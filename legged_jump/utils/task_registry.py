@@ -1,0 +1,140 @@
+"""A tiny task registry: a name pairs an env class, its task config, its train config and a reference loader.
+
+    env, env_cfg = task_registry.make_env("a1_jump_rough", args)
+    runner, train_cfg, log_dir = task_registry.make_runner(env, "a1_jump_rough", args)
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import shutil
+from collections.abc import Callable
+from dataclasses import dataclass
+from datetime import datetime
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+from legged_jump import LOGS_DIR
+from legged_jump.utils.config import class_to_dict, validate_config
+from legged_jump.utils.helpers import get_load_path, set_seed
+
+
+def load_reference(cfg: Any):
+    """Default reference loader: the file named in ``cfg.reference.file``, else the (cached) TO solution."""
+    from legged_jump.planning import JumpReference, JumpTarget, plan_jump
+
+    r = cfg.reference
+    if r.file:
+        return JumpReference.load(r.file)
+    target = JumpTarget(distance=r.distance, lateral=r.lateral, height=r.height, yaw=r.yaw, landing=r.landing)
+    return plan_jump(target)
+
+
+@dataclass
+class TaskEntry:
+    env_class: type
+    task_cfg: type
+    train_cfg: type
+    reference_loader: Callable[[Any], Any]
+
+
+class TaskRegistry:
+    """Name -> (env class, configs, reference loader)."""
+
+    def __init__(self) -> None:
+        self.tasks: dict[str, TaskEntry] = {}
+
+    def register(
+        self, name: str, env_class: type, task_cfg: type, train_cfg: type,
+        reference_loader: Callable[[Any], Any] = load_reference,
+    ) -> None:
+        self.tasks[name] = TaskEntry(env_class, task_cfg, train_cfg, reference_loader)
+
+    def get(self, name: str) -> TaskEntry:
+        if name not in self.tasks:
+            known = ", ".join(sorted(self.tasks)) or "(none registered: import envs)"
+            raise KeyError(f"unknown task '{name}'. Known tasks: {known}")
+        return self.tasks[name]
+
+    def get_cfgs(self, name: str) -> tuple[Any, Any]:
+        entry = self.get(name)
+        env_cfg, train_cfg = entry.task_cfg(), entry.train_cfg()
+        return env_cfg, train_cfg
+
+    def make_env(self, name: str, args: argparse.Namespace | None = None, env_cfg: Any = None, reference: Any = None):
+        """Create the environment of a registered task; command-line overrides come from ``args``."""
+        entry = self.get(name)
+        if env_cfg is None:
+            env_cfg = entry.task_cfg()
+        if args is not None and getattr(args, "num_envs", None):
+            env_cfg.env.num_envs = int(args.num_envs)
+        validate_config(env_cfg, entry.task_cfg(), open_sections=("rewards.scales",))
+        seed = int(getattr(args, "seed", None) or 0) if args is not None else 0
+        set_seed(seed)
+        if reference is None:
+            reference = entry.reference_loader(env_cfg)
+        device = getattr(args, "device", None) or "cpu"
+        env = entry.env_class(env_cfg, reference, device=device, seed=seed)
+        return env, env_cfg
+
+    def make_runner(self, env: Any, name: str, args: argparse.Namespace | None = None, train_cfg: Any = None,
+                    log_root: str | Path | None = None):
+        """Create rsl-rl's OnPolicyRunner with a fresh log folder; resume from a checkpoint if asked."""
+        from legged_jump.rl.runner import make_runner, train_cfg_to_dict
+
+        entry = self.get(name)
+        if train_cfg is None:
+            train_cfg = entry.train_cfg()
+        _apply_train_args(train_cfg, args)
+        validate_config(train_cfg, entry.train_cfg())
+        root = Path(log_root) if log_root is not None else LOGS_DIR / train_cfg.runner.experiment_name
+        stamp = datetime.now().strftime("%b%d_%H-%M-%S")
+        run = f"{stamp}_{train_cfg.runner.run_name}" if train_cfg.runner.run_name else stamp
+        log_dir = root / run
+        resume_path = None
+        if args is not None and getattr(args, "resume", False):
+            resume_path = get_load_path(root, getattr(args, "load_run", None), getattr(args, "checkpoint", None))
+        cfg_dict = train_cfg_to_dict(train_cfg)
+        runner = make_runner(env, cfg_dict, log_dir=str(log_dir), device=train_cfg.device)
+        _write_run_files(log_dir, env, train_cfg)
+        if resume_path is not None:
+            print(f"Resuming from {resume_path}")
+            runner.load(str(resume_path))
+        return runner, train_cfg, log_dir
+
+
+def _apply_train_args(train_cfg: Any, args: argparse.Namespace | None) -> None:
+    if args is None:
+        return
+    r = train_cfg.runner
+    if getattr(args, "max_iterations", None):
+        r.max_iterations = int(args.max_iterations)
+    if getattr(args, "experiment_name", None):
+        r.experiment_name = args.experiment_name
+    if getattr(args, "run_name", None):
+        r.run_name = args.run_name
+    if getattr(args, "seed", None) is not None:
+        train_cfg.seed = int(args.seed)
+    if getattr(args, "device", None):
+        train_cfg.device = args.device
+
+
+def _write_run_files(log_dir: Path, env: Any, train_cfg: Any) -> None:
+    """The resolved configs as YAML and the reference the run tracks, next to the checkpoints."""
+    os.makedirs(log_dir, exist_ok=True)
+    with open(log_dir / "env_cfg.yaml", "w") as f:
+        yaml.safe_dump(class_to_dict(env.cfg), f, sort_keys=False)
+    with open(log_dir / "train_cfg.yaml", "w") as f:
+        yaml.safe_dump(class_to_dict(train_cfg), f, sort_keys=False)
+    ref = env.reference
+    src = getattr(ref, "source_path", None)
+    if src and Path(src).exists():
+        shutil.copyfile(src, log_dir / "reference.npz")
+    else:
+        ref.save(log_dir / "reference.npz")
+
+
+task_registry = TaskRegistry()

@@ -1,0 +1,64 @@
+"""Replay a trained jump policy: print its numbers, record a video, export TorchScript + ONNX.
+
+    python play.py --task=a1_jump_flat                     # latest run, latest checkpoint
+    python play.py --task=a1_jump_rough --load_run Dec14_18-00-00 --checkpoint 500 --num_envs 100
+"""
+
+from __future__ import annotations
+
+import json
+import os
+
+import envs  # noqa: F401  (registers the tasks)
+from legged_jump.rl.export import export_policy
+from legged_jump.rl.playback import VideoRecorder, load_run, policy_from_checkpoint, rollout_jump
+from legged_jump.utils.helpers import get_args
+from legged_jump.utils.task_registry import task_registry
+
+
+def play(args) -> dict:
+    run = load_run(args.task, args.load_run, args.checkpoint, args.experiment_name)
+    cfg = run.env_cfg
+    cfg.env.num_envs = args.num_envs or 16
+    cfg.observations.add_noise = False
+    env, _ = task_registry.make_env(args.task, args, env_cfg=cfg, reference=run.reference)
+    _, train_cfg = task_registry.get_cfgs(args.task)
+    policy, runner = policy_from_checkpoint(env, train_cfg, run.checkpoint)
+    paths = export_policy(runner.alg.get_policy(), env.num_obs, run.run_dir / "exported")
+    print(f"Loaded {run.checkpoint}\nExported {paths['torchscript']} and {paths['onnx']}")
+
+    recorder = None
+    if not args.no_video:
+        os.environ.setdefault("MUJOCO_GL", "egl")
+        recorder = VideoRecorder(env.sim.model)
+    if not args.headless and os.environ.get("DISPLAY") and args.viewer:
+        _view(env, policy)
+    metrics = rollout_jump(env, policy, on_step=recorder)
+    summary = metrics.summary()
+    print(json.dumps(summary, indent=2))
+    if recorder is not None:
+        video = recorder.save(run.run_dir / "videos" / f"{run.checkpoint.stem}.mp4", fps=int(round(1 / env.step_dt)))
+        print(f"Video: {video}")
+    return summary
+
+
+def _view(env, policy) -> None:
+    """Interactive MuJoCo viewer on world 0 (needs a display)."""
+    import mujoco
+    import mujoco.viewer
+
+    data = mujoco.MjData(env.sim.model)
+    obs, _ = env.reset()
+    with mujoco.viewer.launch_passive(env.sim.model, data) as viewer:
+        for _ in range(env.max_episode_length - 1):
+            obs, *_ = env.step(policy(obs))
+            data.qpos[:] = env.state.qpos[0].numpy()
+            mujoco.mj_forward(env.sim.model, data)
+            viewer.sync()
+
+
+if __name__ == "__main__":
+    play(get_args("Replay a trained legged_jump policy", extra=[
+        {"name": "--no_video", "action": "store_true", "help": "skip the MP4"},
+        {"name": "--viewer", "action": "store_true", "help": "open the MuJoCo viewer (needs a display)"},
+    ]))
