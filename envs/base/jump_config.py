@@ -105,6 +105,7 @@ class JumpTaskCfg(BaseConfig):
         base_collision = True  # end the episode when the trunk touches anything
 
     class domain_rand:
+        randomize_friction = True  # False: the env never changes a world's model variant (evaluation sets its own)
         friction_range = [0.5, 1.25]  # terrain friction, drawn per episode from a bank of model variants
         num_friction_variants = 8
         trigger_jitter = True  # random trigger time inside trigger.time_range

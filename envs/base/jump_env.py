@@ -13,7 +13,7 @@ updated in place afterwards.
 from __future__ import annotations
 
 import math
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import torch
@@ -21,10 +21,12 @@ from rsl_rl.env import VecEnv
 from tensordict import TensorDict
 
 from envs.base.jump_config import JumpTaskCfg
-from legged_jump.planning import JumpReference
 from legged_jump.sim import MujocoBackend, SimBackend, Terrain, build_model, friction_bank
 from legged_jump.utils.config import validate_config
 from legged_jump.utils.math import quat_error, quat_rotate_inverse
+
+if TYPE_CHECKING:
+    from legged_jump.planning import JumpReference
 
 NUM_JOINTS = 12
 NUM_FEET = 4
@@ -266,9 +268,10 @@ class JumpEnv(VecEnv):
         jitter = (torch.rand(k, NUM_JOINTS, generator=self._torch_gen).to(self.device) * 2 - 1) * noise
         qpos[:, 7:] = self.default_joint_pos + jitter
         qvel = torch.zeros(k, 18, device=self.device)
-        bank = torch.randint(0, len(self.frictions), (k,), generator=self._torch_gen).to(self.device)
-        self.sim.set_model_index(env_ids, bank)
-        self.friction[env_ids] = torch.as_tensor(self.frictions, dtype=torch.float, device=self.device)[bank]
+        if self.cfg.domain_rand.randomize_friction:
+            bank = torch.randint(0, len(self.frictions), (k,), generator=self._torch_gen).to(self.device)
+            self.sim.set_model_index(env_ids, bank)
+            self.friction[env_ids] = torch.as_tensor(self.frictions, dtype=torch.float, device=self.device)[bank]
         self.sim.reset(env_ids, qpos, qvel)
         lo, hi = (int(round(t / self.step_dt)) for t in self.cfg.trigger.time_range)
         if self.cfg.domain_rand.trigger_jitter and hi > lo:
