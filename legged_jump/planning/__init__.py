@@ -1,0 +1,32 @@
+"""Kino-dynamic jump planning for the A1: the TO (CasADi + IPOPT), the JumpReference record and its cache."""
+
+from .cache import DEFAULT_PLANS, plan_jump, regenerate_defaults
+from .config import (
+    LANDING_POLYGONS,
+    CostWeights,
+    InfeasibleJumpError,
+    IpoptCfg,
+    JumpTarget,
+    PlannerCfg,
+    ReferenceFileError,
+)
+from .planner import JumpPlanner
+from .reference import JumpReference
+from .robot import RobotModel, default_robot
+
+__all__ = [
+    "LANDING_POLYGONS",
+    "CostWeights",
+    "DEFAULT_PLANS",
+    "InfeasibleJumpError",
+    "IpoptCfg",
+    "JumpPlanner",
+    "JumpReference",
+    "JumpTarget",
+    "PlannerCfg",
+    "ReferenceFileError",
+    "RobotModel",
+    "default_robot",
+    "plan_jump",
+    "regenerate_defaults",
+]

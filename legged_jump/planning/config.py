@@ -1,0 +1,205 @@
+"""Jump targets, planner configuration and the errors the planner raises."""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import math
+from dataclasses import asdict, dataclass, field
+
+import numpy as np
+
+#: Bumped whenever the formulation changes in a way that changes plans (part of the cache hash).
+PLANNER_VERSION = 1
+
+LANDINGS = ("default", "narrow", "wide")
+
+
+class InfeasibleJumpError(RuntimeError):
+    """The planner found no plan: IPOPT did not converge, or the problem was ill-posed before solving.
+
+    ``status`` is IPOPT's return status (e.g. ``Infeasible_Problem_Detected``) or a short code for a problem caught
+    before solving (``inconsistent_bounds``, ``unreachable_landing``).
+    """
+
+    def __init__(self, message: str, status: str, stats: dict | None = None) -> None:
+        super().__init__(f"{message} [solver status: {status}]")
+        self.status = status
+        self.stats = stats or {}
+
+
+class ReferenceFileError(ValueError):
+    """A reference file is missing, corrupt, or does not match what the caller expects."""
+
+
+@dataclass(frozen=True)
+class JumpTarget:
+    """Where the jump should end, relative to the start pose.
+
+    ``distance``/``lateral``/``height`` are the displacement of the trunk origin from the start to touch-down in the
+    world frame (x forward, y left, z up: ``height`` is the landing ground height, e.g. 0.1 for a platform).
+    ``yaw`` must be 0: the centroidal model keeps zero angular momentum, so the body cannot turn in flight.
+    ``landing`` picks the landing feet polygon (the paper's narrow/wide landings).
+    """
+
+    distance: float = 0.8
+    lateral: float = 0.0
+    height: float = 0.0
+    yaw: float = 0.0
+    landing: str = "default"
+
+    def __post_init__(self) -> None:
+        if self.landing not in LANDINGS:
+            raise ValueError(f"landing must be one of {LANDINGS}, got {self.landing!r}")
+        for name in ("distance", "lateral", "height", "yaw"):
+            if not math.isfinite(getattr(self, name)):
+                raise ValueError(f"JumpTarget.{name} must be finite")
+        if self.yaw != 0.0:
+            raise ValueError(
+                "JumpTarget.yaw != 0 is not supported: the planner keeps the homing orientation with zero angular "
+                "momentum (paper's assumption), so a turning jump needs a different model"
+            )
+
+    @property
+    def displacement(self) -> np.ndarray:
+        return np.array([self.distance, self.lateral, self.height])
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+    def name(self) -> str:
+        """Short file-friendly name, e.g. ``forward_0.8`` or ``narrow_0.8``."""
+        kind = self.landing if self.landing != "default" else "forward"
+        parts = [f"{kind}_{self.distance:g}"]
+        if self.lateral:
+            parts.append(f"y{self.lateral:g}")
+        if self.height:
+            parts.append(f"z{self.height:g}")
+        return "_".join(parts)
+
+
+@dataclass(frozen=True)
+class LandingPolygon:
+    """Foot offsets (m, trunk frame) of the landing posture relative to the homing feet."""
+
+    narrower: float = 0.0  # total width reduction (each side moves in by half)
+    rear_forward: float = 0.0
+    front_forward: float = 0.0
+
+    def offsets(self) -> np.ndarray:
+        """(4,3) offsets, legs FR, FL, RR, RL (y>0 is left)."""
+        half = self.narrower / 2.0
+        return np.array(
+            [
+                [self.front_forward, +half, 0.0],  # FR (right foot, y<0, moves toward +y when narrowing)
+                [self.front_forward, -half, 0.0],  # FL
+                [self.rear_forward, +half, 0.0],  # RR
+                [self.rear_forward, -half, 0.0],  # RL
+            ]
+        )
+
+
+#: The paper's landings: narrow = 12 cm narrower with rear feet 6 cm forward; wide = 16 cm wider, front 6 cm forward.
+LANDING_POLYGONS: dict[str, LandingPolygon] = {
+    "default": LandingPolygon(),
+    "narrow": LandingPolygon(narrower=0.12, rear_forward=0.06),
+    "wide": LandingPolygon(narrower=-0.16, front_forward=0.06),
+}
+
+
+@dataclass(frozen=True)
+class CostWeights:
+    """Weights of J = J_stance + J_takeoff + J_flight + J_land + J_t + J_q + J_xi (all terms are normalised so that
+    a weight of 1 means 'one unit of the natural scale': forces in body weights, times relative to their reference)."""
+
+    force: float = 1e-2  # J_stance: mean |f/mg|^2 over stance knots
+    force_rate: float = 1.0  # J_stance: mean |d(f/mg)/ds|^2 / (N_s-1)^2 (smooth ground forces)
+    takeoff_vel: float = 1e-2  # J_takeoff: |v_takeoff|^2 (less energy)
+    flight: float = 1.0  # J_flight: mean squared arc height over the take-off->landing chord [m^2 * 1e2]
+    land_pos: float = 1e3  # J_land: |r_land - r_target|^2 (the hard constraint holds it within the slack anyway)
+    land_vel: float = 1e-2  # J_land: |v_touchdown|^2 (softer impact)
+    time: float = 1.0  # J_t: ((T_s - T_s_ref)/T_s_ref)^2 + ((T_f - T_f_ref)/T_f_ref)^2  (one local optimum)
+    joint: float = 1e-1  # J_q: mean |q - q_home|^2
+    joint_rate: float = 1e-1  # J_q: mean |dq/ds|^2 / (N_s-1)^2 (smooth joint motion)
+    slack: float = 1e3  # J_xi: linear in xi
+
+
+@dataclass(frozen=True)
+class IpoptCfg:
+    """IPOPT options that matter for speed and robustness (MUMPS is the only linear solver in CasADi's wheel)."""
+
+    max_iter: int = 300
+    tol: float = 1e-6
+    acceptable_tol: float = 1e-4
+    mumps_pivot_order: int = 0  # AMD: ~8x faster per iteration than the default here (DESIGN.md)
+    mu_strategy: str = "adaptive"
+    max_cpu_time: float = 60.0
+    print_level: int = 0
+
+
+@dataclass(frozen=True)
+class PlannerCfg:
+    """Everything that defines a plan besides the target and the robot (hashed for the plan cache)."""
+
+    n_stance: int = 100  # N_s knots, the first at the trigger, the last at take-off
+    n_flight: int = 100  # N_f knots after take-off, the last at touch-down
+    homing_height: float = 0.25  # trunk origin above the foot centres at home and at landing
+    mu: float = 0.6  # friction coefficient of the (exact, quadratic) friction cone
+    torque_scale: float = 1.0  # fraction of the MJCF actuator limit the plan may use
+    speed_limit: float | None = None  # rad/s; None = the robot's (21 rad/s for the A1)
+    t_stance_bounds: tuple[float, float] = (0.2, 1.0)
+    t_flight_bounds: tuple[float, float] = (0.1, 1.0)
+    t_stance_ref: float = 0.4  # regularisation target of the stance duration (picks one local optimum)
+    min_takeoff_vz: float = 0.1  # the CoM must leave the ground upwards [m/s]
+    landing_tolerance: float = 0.005  # bound of the slack xi on the landing CoM position [m]
+    hold_time: float = 1.0  # landing posture held in the record after touch-down [s]
+    hold_dt: float = 0.01  # sample spacing of the hold part of the record [s]
+    flight_swing_fraction: float = 0.8  # joints reach the landing posture after this fraction of the flight
+    weights: CostWeights = field(default_factory=CostWeights)
+    ipopt: IpoptCfg = field(default_factory=IpoptCfg)
+
+    def validate(self) -> None:
+        """Reject configurations that cannot define a problem, before building or solving anything."""
+        problems = []
+        for name in ("t_stance_bounds", "t_flight_bounds"):
+            lo, hi = getattr(self, name)
+            if not (0.0 < lo <= hi):
+                problems.append(f"{name}={getattr(self, name)} (need 0 < lower <= upper)")
+        if not (self.t_stance_bounds[0] <= self.t_stance_ref <= self.t_stance_bounds[1]):
+            problems.append(f"t_stance_ref={self.t_stance_ref} outside t_stance_bounds={self.t_stance_bounds}")
+        if self.n_stance < 3 or self.n_flight < 2:
+            problems.append(f"n_stance={self.n_stance}, n_flight={self.n_flight} (need >= 3 and >= 2)")
+        if self.mu <= 0.0:
+            problems.append(f"mu={self.mu} (need > 0)")
+        if self.torque_scale <= 0.0:
+            problems.append(f"torque_scale={self.torque_scale} (need > 0)")
+        if self.speed_limit is not None and self.speed_limit <= 0.0:
+            problems.append(f"speed_limit={self.speed_limit} (need > 0)")
+        if self.landing_tolerance < 0.0:
+            problems.append(f"landing_tolerance={self.landing_tolerance} (need >= 0)")
+        if self.homing_height <= 0.0:
+            problems.append(f"homing_height={self.homing_height} (need > 0)")
+        if problems:
+            raise InfeasibleJumpError(
+                "inconsistent planner bounds: " + "; ".join(problems), status="inconsistent_bounds"
+            )
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+    def structure_key(self) -> str:
+        """Hash of the fields that change the NLP's structure or functions (one built solver per key)."""
+        return _digest(
+            {k: v for k, v in self.to_dict().items() if k not in ("hold_time", "hold_dt", "flight_swing_fraction")}
+        )
+
+
+def _digest(obj) -> str:
+    return hashlib.sha256(json.dumps(obj, sort_keys=True, default=str).encode()).hexdigest()[:16]
+
+
+def plan_hash(target: JumpTarget, cfg: PlannerCfg, robot_fingerprint: dict) -> str:
+    """Cache key of a plan: target, full config, robot numbers and the formulation version."""
+    return _digest(
+        {"version": PLANNER_VERSION, "target": target.to_dict(), "cfg": cfg.to_dict(), "robot": robot_fingerprint}
+    )

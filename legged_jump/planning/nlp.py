@@ -1,0 +1,254 @@
+"""The kino-dynamic jump NLP (paper eq. 3, after Ding et al.), built once per configuration and reused.
+
+Decision vector, knot-major so that the KKT matrix is banded (AMD ordering then factorises it in ~linear time)::
+
+    w = [ r_0 v_0 q_0 u_0 | r_1 v_1 q_1 u_1 | ... | r_{N_s-1} ... u_{N_s-1} | T_s T_f xi ]
+
+``r, v`` CoM position/velocity (X over stance), ``q`` the 12 joint angles (Q), ``u = f / (m g)`` the four ground
+forces in body weights (U), ``T_s, T_f`` the stance and flight durations (t), ``xi`` the landing slack. The ballistic
+flight has a closed form, so X over the N_f flight knots is a function of the take-off state and ``T_f`` instead of
+decision variables: the NLP stays ~30 N_s variables while the record still holds N_f flight knots.
+
+Everything that varies between jumps (start CoM, contact points, landing CoM target, flight-time reference) is an
+NLP *parameter*, so one IPOPT instance serves every target of a configuration.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+
+import casadi as ca
+import numpy as np
+
+from .config import PlannerCfg
+from .robot import RobotModel
+
+NX = 30  # per-knot variables: r(3) v(3) q(12) u(12)
+GRAVITY = 9.81
+CONE_EPS = 1e-3  # smooths the friction cone at f = 0 (in body weights)
+
+
+@dataclass
+class NLPParams:
+    """Per-solve inputs (the NLP parameter vector, plus the start joint angles fixed through the bounds)."""
+
+    com_start: np.ndarray  # (3,)
+    q_start: np.ndarray  # (12,)
+    contacts: np.ndarray  # (4,3) foot centres during stance, world frame
+    com_land: np.ndarray  # (3,) CoM target at touch-down
+    t_flight_ref: float
+
+    def vector(self) -> np.ndarray:
+        return np.concatenate([self.com_start, self.contacts.ravel(), self.com_land, [self.t_flight_ref]])
+
+
+@dataclass
+class NLPSolution:
+    """Raw optimiser output at the stance knots (numpy arrays) and IPOPT's statistics."""
+
+    com_pos: np.ndarray  # (N_s,3)
+    com_vel: np.ndarray  # (N_s,3)
+    q: np.ndarray  # (N_s,12)
+    grf: np.ndarray  # (N_s,4,3) in newtons
+    t_stance: float
+    t_flight: float
+    slack: float
+    success: bool
+    status: str
+    iterations: int
+    solve_time: float
+    objective: float
+    w: np.ndarray  # full decision vector (warm start for the next solve)
+
+
+def _cross(a, b):
+    return ca.vertcat(a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0])
+
+
+class JumpNLP:
+    """Symbolic problem + IPOPT solver for one (robot, PlannerCfg)."""
+
+    def __init__(self, robot: RobotModel, cfg: PlannerCfg) -> None:
+        cfg.validate()
+        self.robot = robot
+        self.cfg = cfg
+        self.n = cfg.n_stance
+        self.speed_limit = float(cfg.speed_limit if cfg.speed_limit is not None else robot.speed_limit.min())
+        t0 = time.perf_counter()
+        self._build()
+        self.build_time = time.perf_counter() - t0
+
+    # ------------------------------------------------------------------ layout helpers
+    @property
+    def n_w(self) -> int:
+        return NX * self.n + 3
+
+    def pack(self, r, v, q, u, t_stance, t_flight, slack) -> np.ndarray:
+        """Decision vector from per-knot arrays (r, v: (N,3); q, u: (N,12))."""
+        knots = np.hstack([r, v, q, u])  # (N, 30)
+        return np.concatenate([knots.ravel(), [t_stance, t_flight, slack]])
+
+    def unpack(self, w: np.ndarray) -> dict:
+        knots = np.asarray(w[: NX * self.n]).reshape(self.n, NX)
+        return {
+            "r": knots[:, 0:3],
+            "v": knots[:, 3:6],
+            "q": knots[:, 6:18],
+            "u": knots[:, 18:30],
+            "t_stance": float(w[-3]),
+            "t_flight": float(w[-2]),
+            "slack": float(w[-1]),
+        }
+
+    # ------------------------------------------------------------------ problem
+    def _build(self) -> None:
+        robot, cfg, n = self.robot, self.cfg, self.n
+        wts = cfg.weights
+        w = ca.SX.sym("w", self.n_w)
+        p = ca.SX.sym("p", 3 + 12 + 3 + 1)
+        knots = ca.reshape(w[: NX * n], NX, n)
+        r, v, q, u = knots[0:3, :], knots[3:6, :], knots[6:18, :], knots[18:30, :]
+        t_s, t_f, xi = w[NX * n], w[NX * n + 1], w[NX * n + 2]
+        com_start, contacts, com_land, t_f_ref = p[0:3], ca.reshape(p[3:15], 3, 4), p[15:18], p[18]
+        del com_start  # fixed through the variable bounds instead (keeps the first knot out of the KKT system)
+
+        qs = ca.SX.sym("q", 12)
+        us = ca.SX.sym("u", 3, 4)
+        feet = robot.feet_expr(qs)
+        kin = ca.Function("kin", [qs], [ca.reshape(feet, 12, 1) - ca.repmat(robot.com_expr(qs), 4, 1)])
+        tau = ca.Function("tau", [qs, us], [robot.joint_torques_expr(qs, us)])
+
+        dt = t_s / (n - 1)
+        gvec = ca.DM([0.0, 0.0, -GRAVITY])
+        acc = [GRAVITY * ca.sum2(ca.reshape(u[:, k], 3, 4)) + gvec for k in range(n)]
+        weight = robot.mass * GRAVITY
+        tau_scale = weight / (robot.torque_limit * cfg.torque_scale)  # tau/limit per unit u
+
+        g, lbg, ubg = [], [], []
+
+        def add(expr, lo, hi):
+            g.append(expr)
+            size = expr.shape[0]
+            lbg.append(np.broadcast_to(lo, (size,)).astype(float))
+            ubg.append(np.broadcast_to(hi, (size,)).astype(float))
+
+        mu = cfg.mu
+        for k in range(n):
+            uk = ca.reshape(u[:, k], 3, 4)
+            if k < n - 1:
+                # discretised dynamics: exact for ground forces linear between knots
+                add(v[:, k + 1] - v[:, k] - dt / 2 * (acc[k] + acc[k + 1]), 0.0, 0.0)
+                add(r[:, k + 1] - r[:, k] - dt * v[:, k] - dt**2 / 6 * (2 * acc[k] + acc[k + 1]), 0.0, 0.0)
+                # joint speed (finite differences over the stance dt)
+                add((q[:, k + 1] - q[:, k]) / dt, -self.speed_limit, self.speed_limit)
+            if k > 0:
+                # kinematics: with the trunk in its homing orientation, the feet stay on the contacts
+                add(ca.repmat(r[:, k], 4, 1) + kin(q[:, k]) - ca.reshape(contacts, 12, 1), 0.0, 0.0)
+            if k < n - 1:
+                # zero net moment about the CoM (constant, zero centroidal angular momentum)
+                moment = sum(_cross(contacts[:, i] - r[:, k], uk[:, i]) for i in range(4))
+                add(moment, 0.0, 0.0)
+                # friction cone (exact, smoothed at f = 0) and joint torques tau = -J^T f
+                for i in range(4):
+                    add(ca.sqrt(uk[0, i] ** 2 + uk[1, i] ** 2 + CONE_EPS**2) - mu * uk[2, i], -np.inf, 0.0)
+                add(tau(q[:, k], uk) * tau_scale, -1.0, 1.0)
+        # start: static equilibrium at the trigger
+        add(ca.sum2(ca.reshape(u[:, 0], 3, 4)), np.array([0.0, 0.0, 1.0]), np.array([0.0, 0.0, 1.0]))
+        # ballistic flight in closed form and the landing single-knot constraints
+        r_to, v_to = r[:, n - 1], v[:, n - 1]
+        r_td = r_to + v_to * t_f + 0.5 * gvec * t_f**2
+        v_td = v_to + gvec * t_f
+        add(r_td - com_land - xi, -np.inf, 0.0)
+        add(r_td - com_land + xi, 0.0, np.inf)
+        add(v_td[2], -np.inf, 0.0)  # touch down while descending
+
+        # cost
+        inv = 1.0 / n
+        j_stance = wts.force * inv * ca.sumsqr(u) + wts.force_rate * inv * ca.sumsqr(u[:, 1:] - u[:, :-1])
+        j_takeoff = wts.takeoff_vel * ca.sumsqr(v_to)
+        s = np.arange(1, cfg.n_flight + 1) / cfg.n_flight
+        arc = 0.5 * GRAVITY * t_f**2 * (s * (1 - s))  # ballistic arc height above the take-off->landing chord
+        j_flight = wts.flight * 1e2 * ca.sumsqr(arc) / cfg.n_flight
+        j_land = wts.land_pos * ca.sumsqr(r_td - com_land) + wts.land_vel * ca.sumsqr(v_td)
+        j_t = wts.time * (((t_s - cfg.t_stance_ref) / cfg.t_stance_ref) ** 2 + ((t_f - t_f_ref) / t_f_ref) ** 2)
+        q_home = ca.repmat(ca.DM(robot.q_home), 1, n)
+        j_q = wts.joint * inv * ca.sumsqr(q - q_home) + wts.joint_rate * inv * ca.sumsqr(q[:, 1:] - q[:, :-1])
+        j_xi = wts.slack * xi
+        cost = j_stance + j_takeoff + j_flight + j_land + j_t + j_q + j_xi
+        self._cost_terms = ca.Function(
+            "cost_terms",
+            [w, p],
+            [ca.vertcat(j_stance, j_takeoff, j_flight, j_land, j_t, j_q, j_xi)],
+        )
+
+        self._lbg = np.concatenate(lbg)
+        self._ubg = np.concatenate(ubg)
+        ip = cfg.ipopt
+        opts = {
+            "print_time": False,
+            "ipopt.print_level": ip.print_level,
+            "ipopt.sb": "yes",
+            "ipopt.linear_solver": "mumps",
+            "ipopt.mumps_pivot_order": ip.mumps_pivot_order,
+            "ipopt.max_iter": ip.max_iter,
+            "ipopt.tol": ip.tol,
+            "ipopt.acceptable_tol": ip.acceptable_tol,
+            "ipopt.constr_viol_tol": 1e-7,
+            "ipopt.mu_strategy": ip.mu_strategy,
+            "ipopt.max_cpu_time": ip.max_cpu_time,
+        }
+        self.solver = ca.nlpsol("jump", "ipopt", {"x": w, "p": p, "f": cost, "g": ca.vertcat(*g)}, opts)
+        self.n_g = int(self._lbg.size)
+
+    def bounds(self, params: NLPParams) -> tuple[np.ndarray, np.ndarray]:
+        """Variable bounds; the first knot (homing at rest) and the take-off forces (zero) are fixed here."""
+        robot, cfg, n = self.robot, self.cfg, self.n
+        inf = np.inf
+        umax = 5.0  # body weights per foot: far above anything the torque limits allow
+        lo_knot = np.concatenate([[-inf, -inf, 0.0], [-10.0] * 3, robot.q_lower, [-umax, -umax, 0.0] * 4])
+        hi_knot = np.concatenate([[inf, inf, inf], [10.0] * 3, robot.q_upper, [umax, umax, umax] * 4])
+        lo = np.tile(lo_knot, (n, 1))
+        hi = np.tile(hi_knot, (n, 1))
+        for arr in (lo, hi):
+            arr[0, 0:3] = params.com_start
+            arr[0, 3:6] = 0.0
+            arr[0, 6:18] = params.q_start
+            arr[n - 1, 18:30] = 0.0  # the feet lift off together: no force at the take-off knot
+        lo[n - 1, 5] = cfg.min_takeoff_vz
+        lbx = np.concatenate([lo.ravel(), [cfg.t_stance_bounds[0], cfg.t_flight_bounds[0], 0.0]])
+        ubx = np.concatenate([hi.ravel(), [cfg.t_stance_bounds[1], cfg.t_flight_bounds[1], cfg.landing_tolerance]])
+        return lbx, ubx
+
+    def solve(self, params: NLPParams, w0: np.ndarray) -> NLPSolution:
+        """Run IPOPT from ``w0`` and unpack the result (no exception on failure: check ``success``)."""
+        lbx, ubx = self.bounds(params)
+        w0 = np.clip(w0, lbx, ubx)
+        t0 = time.perf_counter()
+        res = self.solver(x0=w0, p=params.vector(), lbx=lbx, ubx=ubx, lbg=self._lbg, ubg=self._ubg)
+        elapsed = time.perf_counter() - t0
+        stats = self.solver.stats()
+        w = np.asarray(res["x"]).ravel()
+        parts = self.unpack(w)
+        weight = self.robot.mass * GRAVITY
+        return NLPSolution(
+            com_pos=parts["r"],
+            com_vel=parts["v"],
+            q=parts["q"],
+            grf=parts["u"].reshape(self.n, 4, 3) * weight,
+            t_stance=parts["t_stance"],
+            t_flight=parts["t_flight"],
+            slack=parts["slack"],
+            success=bool(stats.get("success", False)),
+            status=str(stats.get("return_status", "unknown")),
+            iterations=int(stats.get("iter_count", -1)),
+            solve_time=elapsed,
+            objective=float(res["f"]),
+            w=w,
+        )
+
+    def cost_terms(self, w: np.ndarray, params: NLPParams) -> dict[str, float]:
+        """The seven cost terms at ``w`` (for the metadata and for tuning)."""
+        vals = np.asarray(self._cost_terms(w, params.vector())).ravel()
+        names = ("stance", "takeoff", "flight", "land", "t", "q", "xi")
+        return {k: float(x) for k, x in zip(names, vals, strict=True)}

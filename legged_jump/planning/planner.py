@@ -1,0 +1,262 @@
+"""JumpPlanner: target -> NLP parameters and initial guess -> IPOPT -> JumpReference.
+
+The NLP (``nlp.py``) is built once per configuration and shared by all planners in the process; a solve only sets
+parameters, bounds and the initial guess. The initial guess is analytic -- a minimum-speed ballistic flight and a cubic
+crouch-and-push CoM path whose joint angles come from batched IK -- so every solve starts near a sensible optimum.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from .config import LANDING_POLYGONS, InfeasibleJumpError, JumpTarget, PlannerCfg, plan_hash
+from .nlp import GRAVITY, JumpNLP, NLPParams, NLPSolution
+from .reference import JumpReference
+from .robot import LEGS, BatchKinematics, RobotModel, default_robot
+
+_NLP_CACHE: dict[tuple[int, str], JumpNLP] = {}
+_GVEC = np.array([0.0, 0.0, -GRAVITY])
+
+
+@dataclass
+class JumpGeometry:
+    """Start and landing poses implied by a target (world frame, trunk in homing orientation)."""
+
+    base_start: np.ndarray
+    q_start: np.ndarray
+    com_start: np.ndarray
+    contacts: np.ndarray  # (4,3) stance foot centres
+    base_land: np.ndarray
+    q_land: np.ndarray
+    com_land: np.ndarray
+    landing_contacts: np.ndarray  # (4,3)
+
+
+def get_nlp(robot: RobotModel, cfg: PlannerCfg) -> JumpNLP:
+    """The shared NLP for (robot, cfg structure), built on first use (~1 s) and reused afterwards."""
+    key = (id(robot), cfg.structure_key())
+    if key not in _NLP_CACHE:
+        _NLP_CACHE[key] = JumpNLP(robot, cfg)
+    return _NLP_CACHE[key]
+
+
+class JumpPlanner:
+    """Plans jumps for one robot and configuration. ``solve`` raises InfeasibleJumpError when IPOPT fails."""
+
+    def __init__(self, cfg: PlannerCfg | None = None, robot: RobotModel | None = None) -> None:
+        self.cfg = cfg or PlannerCfg()
+        self.cfg.validate()
+        self.robot = robot or default_robot()
+        self._batch = BatchKinematics(self.robot, self.cfg.n_stance)
+
+    @property
+    def nlp(self) -> JumpNLP:
+        return get_nlp(self.robot, self.cfg)
+
+    # ------------------------------------------------------------------ geometry and guess
+    def geometry(self, target: JumpTarget) -> JumpGeometry:
+        """Start pose (homing at x = y = 0) and landing posture (IK of the landing polygon at homing height)."""
+        robot, cfg = self.robot, self.cfg
+        base_z = cfg.homing_height + robot.foot_radius
+        feet_home = robot.feet(robot.q_home)
+        feet_home[:, 2] = -cfg.homing_height
+        base_start = np.array([0.0, 0.0, base_z])
+        q_start = robot.leg_ik(feet_home, robot.q_home)
+        feet_land = feet_home + LANDING_POLYGONS[target.landing].offsets()
+        try:
+            q_land = robot.leg_ik(feet_land, robot.q_home)
+        except ValueError as exc:
+            raise InfeasibleJumpError(
+                f"landing polygon {target.landing!r}: {exc}", status="unreachable_landing"
+            ) from exc
+        base_land = base_start + target.displacement
+        return JumpGeometry(
+            base_start=base_start,
+            q_start=q_start,
+            com_start=base_start + robot.com_rel(q_start),
+            contacts=base_start + robot.feet(q_start),
+            base_land=base_land,
+            q_land=q_land,
+            com_land=base_land + robot.com_rel(q_land),
+            landing_contacts=base_land + robot.feet(q_land),
+        )
+
+    def _flight_time_guess(self, r_to: np.ndarray, com_land: np.ndarray) -> float:
+        """Flight time of the slowest ballistic arc from ``r_to`` to ``com_land`` (within the configured bounds)."""
+        lo, hi = self.cfg.t_flight_bounds
+        ts = np.linspace(lo, hi, 400)
+        v = (com_land - r_to - 0.5 * _GVEC * ts[:, None] ** 2) / ts[:, None]
+        speed = np.sum(v**2, axis=1) + np.where(v[:, 2] - GRAVITY * ts >= 0.0, 1e3, 0.0)  # must descend at landing
+        return float(ts[np.argmin(speed)])
+
+    def initial_guess(self, geo: JumpGeometry) -> tuple[np.ndarray, float]:
+        """Analytic guess: cubic (Hermite) CoM path from rest to a ballistic take-off state; IK for the joints."""
+        cfg, n = self.cfg, self.cfg.n_stance
+        delta = geo.com_land - geo.com_start
+        horiz = delta[:2] / max(np.linalg.norm(delta[:2]), 1e-9) if np.linalg.norm(delta[:2]) > 1e-6 else np.zeros(2)
+        r_to = geo.com_start + np.array([0.06 * horiz[0], 0.06 * horiz[1], 0.07])
+        t_f = self._flight_time_guess(r_to, geo.com_land)
+        v_to = (geo.com_land - r_to - 0.5 * _GVEC * t_f**2) / t_f
+        t_s = cfg.t_stance_ref
+        s = np.linspace(0.0, 1.0, n)[:, None]
+        h01 = 3 * s**2 - 2 * s**3
+        h11 = s**3 - s**2
+        r = geo.com_start + h01 * (r_to - geo.com_start) + h11 * t_s * v_to
+        v = ((6 * s - 6 * s**2) * (r_to - geo.com_start) + (3 * s**2 - 2 * s) * t_s * v_to) / t_s
+        a = ((6 - 12 * s) * (r_to - geo.com_start) + (6 * s - 2) * t_s * v_to) / t_s**2
+        u = np.tile((a - _GVEC) / (4 * GRAVITY), (1, 4))
+        u[:, 2::3] = np.maximum(u[:, 2::3], 0.0)
+        u[0] = np.tile([0.0, 0.0, 0.25], 4)
+        u[-1] = 0.0
+        q = self._batch.stance_ik(r, geo.contacts, geo.q_start)
+        w0 = self.nlp.pack(r, v, q, u, t_s, t_f, 0.0)
+        return w0, t_f
+
+    # ------------------------------------------------------------------ solve
+    def solve(self, target: JumpTarget, w0: np.ndarray | None = None) -> JumpReference:
+        """Plan ``target``; ``w0`` optionally warm-starts IPOPT from a previous solution's decision vector."""
+        t_start = time.perf_counter()
+        geo = self.geometry(target)
+        guess, t_f_ref = self.initial_guess(geo)
+        params = NLPParams(
+            com_start=geo.com_start,
+            q_start=geo.q_start,
+            contacts=geo.contacts,
+            com_land=geo.com_land,
+            t_flight_ref=t_f_ref,
+        )
+        sol = self.nlp.solve(params, guess if w0 is None else w0)
+        if not sol.success:
+            raise InfeasibleJumpError(
+                f"no jump plan for {target} after {sol.iterations} IPOPT iterations ({sol.solve_time:.2f} s)",
+                status=sol.status,
+                stats={"iterations": sol.iterations, "solve_time": sol.solve_time},
+            )
+        ref = self._assemble(target, geo, sol, params)
+        ref.meta["solver"]["total_time"] = time.perf_counter() - t_start
+        return ref
+
+    # ------------------------------------------------------------------ record
+    def _flight_joints(self, q_to: np.ndarray, q_land: np.ndarray, tau: np.ndarray, t_f: float) -> np.ndarray:
+        """Minimum-jerk path from the take-off angles to the landing posture, reached after
+        ``flight_swing_fraction`` of the flight and held until touch-down.
+
+        It starts at rest rather than continuing the take-off joint speeds: continuing the push extends the legs
+        further and drives the feet ~5 mm into the ground just after take-off (measured), which a simulator turns
+        into a scuff.
+        """
+        t_sw = self.cfg.flight_swing_fraction * t_f
+        s = np.clip(tau / t_sw, 0.0, 1.0)[:, None]
+        return q_to + (q_land - q_to) * (10 * s**3 - 15 * s**4 + 6 * s**5)
+
+    def _static_forces(self, com: np.ndarray, contacts: np.ndarray) -> np.ndarray:
+        """Vertical foot forces (4,3) that hold the robot still with zero moment (minimum-norm distribution)."""
+        a = np.vstack([np.ones(4), contacts[:, 1] - com[1], -(contacts[:, 0] - com[0])])
+        b = np.array([self.robot.mass * GRAVITY, 0.0, 0.0])
+        fz = np.linalg.lstsq(a, b, rcond=None)[0]
+        out = np.zeros((4, 3))
+        out[:, 2] = fz
+        return out
+
+    def _assemble(self, target: JumpTarget, geo: JumpGeometry, sol: NLPSolution, params: NLPParams) -> JumpReference:
+        robot, cfg = self.robot, self.cfg
+        n_s, n_f = cfg.n_stance, cfg.n_flight
+        t_s, t_f = sol.t_stance, sol.t_flight
+        dt_s = t_s / (n_s - 1)
+        t_stance = np.arange(n_s) * dt_s
+        t_stance[-1] = t_s
+        # flight: closed-form ballistic CoM at N_f knots after take-off (the last one at touch-down)
+        tau = np.arange(1, n_f + 1) / n_f * t_f
+        r_to, v_to = sol.com_pos[-1], sol.com_vel[-1]
+        com_f = r_to + v_to * tau[:, None] + 0.5 * _GVEC * tau[:, None] ** 2
+        vel_f = v_to + _GVEC * tau[:, None]
+        q_f = self._flight_joints(sol.q[-1], geo.q_land, tau, t_f)
+        # hold: landing posture at rest
+        n_h = max(int(np.ceil(cfg.hold_time / cfg.hold_dt)), 1)
+        t_hold = t_s + t_f + np.arange(1, n_h + 1) * (cfg.hold_time / n_h)
+        com_td = com_f[-1]
+        q_h = np.tile(geo.q_land, (n_h, 1))
+        com_h = np.tile(com_td, (n_h, 1))
+
+        t = np.concatenate([t_stance, t_s + tau, t_hold])
+        com = np.vstack([sol.com_pos, com_f, com_h])
+        vel = np.vstack([sol.com_vel, vel_f, np.zeros((n_h, 3))])
+        q = np.vstack([sol.q, q_f, q_h])
+        feet_rel, com_rel, _ = _batch_eval(robot, q)
+        base = com - com_rel
+        feet = base[:, None, :] + feet_rel
+        grf_hold = self._static_forces(com_td, feet[n_s + n_f - 1])
+        grf = np.concatenate([sol.grf, np.zeros((n_f, 4, 3)), np.tile(grf_hold, (n_h, 1, 1))])
+        grf[n_s + n_f - 1] = 0.0  # the touch-down instant itself: impact forces are not planned
+        contact = np.zeros((t.size, 4), dtype=bool)
+        contact[:n_s] = True
+        contact[n_s + n_f - 1 :] = True
+        quat = np.tile([1.0, 0.0, 0.0, 0.0], (t.size, 1))
+        tau_stance = np.array([robot.torques(qk, fk) for qk, fk in zip(sol.q, sol.grf, strict=True)])
+
+        knots = {
+            "stance_t": t_stance,
+            "stance_com_pos": sol.com_pos,
+            "stance_com_vel": sol.com_vel,
+            "stance_q": sol.q,
+            "stance_grf": sol.grf,
+            "stance_tau": tau_stance,
+            "stance_contacts": geo.contacts,
+            "flight_t": t_s + tau,
+            "flight_com_pos": com_f,
+            "flight_com_vel": vel_f,
+            "landing_contacts": geo.landing_contacts,
+            "landing_q": geo.q_land,
+            "landing_com_target": geo.com_land,
+            "durations": np.array([t_s, t_f]),
+            "slack": np.array(sol.slack),
+        }
+        meta = {
+            "planner": "kino-dynamic centroidal jump TO (legged_jump.planning)",
+            "cfg_hash": plan_hash(target, cfg, robot.fingerprint()),
+            "cfg": cfg.to_dict(),
+            "robot": robot.fingerprint() | {"legs": list(LEGS), "joint_names": list(robot.joint_names)},
+            "solver": {
+                "status": sol.status,
+                "success": sol.success,
+                "iterations": sol.iterations,
+                "solve_time": sol.solve_time,
+                "objective": sol.objective,
+                "cost_terms": self.nlp.cost_terms(sol.w, params),
+                "nlp_build_time": self.nlp.build_time,
+            },
+            "summary": {
+                "t_stance": t_s,
+                "t_flight": t_f,
+                "takeoff_vel": v_to.tolist(),
+                "touchdown_vel": vel_f[-1].tolist(),
+                "landing_error": float(np.linalg.norm(com_td - geo.com_land)),
+                "peak_torque": float(np.max(np.abs(tau_stance))),
+                "peak_joint_speed": float(np.max(np.abs(np.diff(sol.q, axis=0))) / dt_s),
+                "peak_grf_z": float(np.max(sol.grf[..., 2])),
+                "apex_com_z": float(max(com_f[:, 2].max(), sol.com_pos[:, 2].max())),
+            },
+        }
+        return JumpReference(
+            t=t,
+            com_pos=com,
+            com_vel=vel,
+            base_pos=base,
+            base_quat=quat,
+            joint_pos=q,
+            foot_pos=feet,
+            grf=grf,
+            contact=contact,
+            t_takeoff=float(t_s),
+            t_touchdown=float(t_s + t_f),
+            target=target.to_dict(),
+            meta=meta,
+            knots=knots,
+        )
+
+
+def _batch_eval(robot: RobotModel, q: np.ndarray):
+    return BatchKinematics(robot, q.shape[0])(q)

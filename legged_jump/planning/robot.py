@@ -1,0 +1,448 @@
+"""The robot as the planner sees it, read from the compiled MJCF (never typed twice).
+
+Everything robot-specific the trajectory optimiser needs -- total mass, whole-body inertia, the whole-body CoM as a
+function of the joint angles, foot positions and Jacobians, joint ranges and torque limits -- is derived here from
+``mujoco.MjModel``. The kinematic tree is walked generically (body offsets, body quaternions, hinge axes), so a change
+to the MJCF is picked up without editing this file.
+
+Kinematic functions are written with CasADi operations so that the same code gives symbolic (SX) expressions for the
+NLP and numeric values (``DM``) for checks and the initial guess. All positions are expressed in the *trunk frame*
+(origin at the trunk body, axes aligned with the trunk): the planner keeps the trunk in its homing orientation, so the
+trunk frame is parallel to the world frame and trunk-frame vectors are world vectors shifted by the trunk position.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+from dataclasses import dataclass, field
+from functools import cached_property
+from pathlib import Path
+
+import casadi as ca
+import mujoco
+import numpy as np
+
+LEGS: tuple[str, ...] = ("FR", "FL", "RR", "RL")
+JOINTS_PER_LEG: tuple[str, ...] = ("hip", "thigh", "calf")
+
+#: A1 motor speed limit [rad/s]. It is not part of the MJCF (MuJoCo has no joint speed limit), so it lives here as a
+#: planner constant; a model may override it with ``<custom><numeric name="joint_speed_limit" data="..."/></custom>``.
+JOINT_SPEED_LIMIT_DEFAULT = 21.0
+
+#: Name of the keyframe that defines the homing posture.
+HOME_KEY = "home"
+
+
+def _quat_to_mat(quat: np.ndarray) -> np.ndarray:
+    """Rotation matrix of a wxyz unit quaternion (numpy, for the fixed body offsets of the MJCF)."""
+    mat = np.zeros(9)
+    mujoco.mju_quat2Mat(mat, np.asarray(quat, dtype=float))
+    return mat.reshape(3, 3)
+
+
+def _axis_rotation(axis: np.ndarray, angle):
+    """Rotation by ``angle`` about a fixed unit ``axis`` (Rodrigues); ``angle`` may be a CasADi symbol."""
+    k = ca.DM([[0.0, -axis[2], axis[1]], [axis[2], 0.0, -axis[0]], [-axis[1], axis[0], 0.0]])
+    return ca.DM.eye(3) + ca.sin(angle) * k + (1.0 - ca.cos(angle)) * (k @ k)
+
+
+@dataclass(frozen=True)
+class _Body:
+    """One body of the trunk-rooted tree, flattened for fast forward kinematics."""
+
+    body_id: int
+    parent: int  # index into the flattened list, -1 = trunk
+    pos: np.ndarray  # offset in the parent frame
+    rot: np.ndarray  # fixed rotation relative to the parent (body_quat)
+    axis: np.ndarray | None  # hinge axis in the body frame, None for a welded body
+    qidx: int  # index of the hinge in the 12-joint vector, -1 for a welded body
+    mass: float
+    ipos: np.ndarray  # CoM in the body frame
+
+
+@dataclass
+class RobotModel:
+    """Planner view of a floating-base quadruped compiled from an MJCF file.
+
+    Attributes are plain numpy values taken from the compiled model; the ``*_fn`` properties are CasADi functions
+    built once per instance (they are cheap to call numerically and can be embedded into the NLP).
+    """
+
+    xml_path: Path
+    model: mujoco.MjModel = field(repr=False)
+    mass: float
+    inertia_home: np.ndarray  # (3,3) whole-body inertia about the CoM at home [kg m^2]
+    com_home: np.ndarray  # (3,) CoM relative to the trunk origin at home (trunk frame)
+    q_home: np.ndarray  # (12,)
+    base_height_home: float  # trunk origin above the ground in the home keyframe
+    foot_radius: float
+    q_lower: np.ndarray  # (12,)
+    q_upper: np.ndarray  # (12,)
+    torque_limit: np.ndarray  # (12,) symmetric actuator force range
+    speed_limit: np.ndarray  # (12,)
+    joint_names: tuple[str, ...]
+    qpos_adr: np.ndarray  # (12,) qpos addresses of the leg joints
+    dof_adr: np.ndarray  # (12,) dof addresses of the leg joints
+    foot_site_ids: tuple[int, ...]
+    _bodies: tuple[_Body, ...] = field(repr=False)
+    _foot_sites: tuple[tuple[int, np.ndarray], ...] = field(repr=False)  # (flattened body index, site pos)
+    trunk_body_id: int = 1
+
+    # ------------------------------------------------------------------ construction
+    @classmethod
+    def from_mjcf(cls, xml_path: str | Path | None = None) -> RobotModel:
+        """Compile the MJCF and extract everything the planner needs."""
+        if xml_path is None:
+            from legged_jump import A1_XML
+
+            xml_path = A1_XML
+        xml_path = Path(xml_path)
+        model = mujoco.MjModel.from_xml_path(str(xml_path))
+        return cls._from_model(model, xml_path)
+
+    @classmethod
+    def _from_model(cls, model: mujoco.MjModel, xml_path: Path) -> RobotModel:
+        trunk = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, "trunk")
+        if trunk < 0:
+            raise ValueError(f"{xml_path}: no body named 'trunk'")
+        joint_names = tuple(f"{leg}_{j}_joint" for leg in LEGS for j in JOINTS_PER_LEG)
+        jids = [mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, n) for n in joint_names]
+        if min(jids) < 0:
+            missing = [n for n, j in zip(joint_names, jids, strict=True) if j < 0]
+            raise ValueError(f"{xml_path}: missing joints {missing}")
+        for j in jids:
+            if model.jnt_type[j] != mujoco.mjtJoint.mjJNT_HINGE:
+                raise ValueError(f"{xml_path}: joint {model.joint(j).name} is not a hinge")
+            if np.any(model.jnt_pos[j] != 0.0):
+                raise ValueError(f"{xml_path}: joint {model.joint(j).name} has a non-zero pos (unsupported)")
+        qidx_of_joint = {j: i for i, j in enumerate(jids)}
+
+        bodies = cls._flatten_tree(model, trunk, qidx_of_joint)
+        flat_index = {b.body_id: i for i, b in enumerate(bodies)}
+        foot_sites = []
+        site_ids = []
+        for leg in LEGS:
+            sid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SITE, f"{leg}_foot")
+            if sid < 0:
+                raise ValueError(f"{xml_path}: missing site {leg}_foot")
+            site_ids.append(sid)
+            foot_sites.append((flat_index[int(model.site_bodyid[sid])], model.site_pos[sid].copy()))
+
+        foot_radius = cls._foot_radius(model)
+        q_home, base_height = cls._home(model, jids)
+        torque_limit = cls._torque_limits(model, jids)
+        mass = float(model.body_subtreemass[trunk])
+        com_home, inertia = cls._home_inertia(model, trunk)
+        speed = JOINT_SPEED_LIMIT_DEFAULT
+        nid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_NUMERIC, "joint_speed_limit")
+        if nid >= 0:
+            speed = float(model.numeric_data[model.numeric_adr[nid]])
+        return cls(
+            xml_path=xml_path,
+            model=model,
+            mass=mass,
+            inertia_home=inertia,
+            com_home=com_home,
+            q_home=q_home,
+            base_height_home=base_height,
+            foot_radius=foot_radius,
+            q_lower=model.jnt_range[jids, 0].copy(),
+            q_upper=model.jnt_range[jids, 1].copy(),
+            torque_limit=torque_limit,
+            speed_limit=np.full(12, speed),
+            joint_names=joint_names,
+            qpos_adr=model.jnt_qposadr[jids].copy(),
+            dof_adr=model.jnt_dofadr[jids].copy(),
+            foot_site_ids=tuple(site_ids),
+            _bodies=tuple(bodies),
+            _foot_sites=tuple(foot_sites),
+            trunk_body_id=trunk,
+        )
+
+    @staticmethod
+    def _flatten_tree(model: mujoco.MjModel, trunk: int, qidx_of_joint: dict[int, int]) -> list[_Body]:
+        """Bodies below the trunk in topological order (MuJoCo already numbers parents before children)."""
+        bodies: list[_Body] = []
+        index: dict[int, int] = {trunk: -1}
+        for b in range(trunk + 1, model.nbody):
+            parent = int(model.body_parentid[b])
+            if parent not in index:
+                continue  # not part of the robot subtree
+            njnt = int(model.body_jntnum[b])
+            if njnt > 1:
+                raise ValueError(f"body {model.body(b).name}: more than one joint is unsupported")
+            axis, qidx = None, -1
+            if njnt == 1:
+                j = int(model.body_jntadr[b])
+                if j not in qidx_of_joint:
+                    raise ValueError(f"body {model.body(b).name}: joint {model.joint(j).name} is not a leg joint")
+                axis, qidx = model.jnt_axis[j].copy(), qidx_of_joint[j]
+            index[b] = len(bodies)
+            bodies.append(
+                _Body(
+                    body_id=b,
+                    parent=index[parent],
+                    pos=model.body_pos[b].copy(),
+                    rot=_quat_to_mat(model.body_quat[b]),
+                    axis=axis,
+                    qidx=qidx,
+                    mass=float(model.body_mass[b]),
+                    ipos=model.body_ipos[b].copy(),
+                )
+            )
+        return bodies
+
+    @staticmethod
+    def _foot_radius(model: mujoco.MjModel) -> float:
+        """Radius of the foot spheres (the contact point sits one radius below the foot centre)."""
+        radii = []
+        for leg in LEGS:
+            gid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, f"{leg}_foot")
+            if gid < 0 or model.geom_type[gid] != mujoco.mjtGeom.mjGEOM_SPHERE:
+                raise ValueError(f"missing sphere geom {leg}_foot")
+            radii.append(float(model.geom_size[gid, 0]))
+        if max(radii) - min(radii) > 1e-9:
+            raise ValueError(f"foot radii differ: {radii}")
+        return radii[0]
+
+    @staticmethod
+    def _home(model: mujoco.MjModel, jids: list[int]) -> tuple[np.ndarray, float]:
+        kid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_KEY, HOME_KEY)
+        if kid < 0:
+            raise ValueError(f"no keyframe named {HOME_KEY!r}")
+        qpos = model.key_qpos[kid]
+        return qpos[model.jnt_qposadr[jids]].copy(), float(qpos[2])
+
+    @staticmethod
+    def _torque_limits(model: mujoco.MjModel, jids: list[int]) -> np.ndarray:
+        """Symmetric torque bound per joint from the actuator force range (the tighter side if asymmetric)."""
+        limits = np.full(12, np.inf)
+        for a in range(model.nu):
+            if model.actuator_trntype[a] != mujoco.mjtTrn.mjTRN_JOINT:
+                continue
+            j = int(model.actuator_trnid[a, 0])
+            if j in jids and model.actuator_forcelimited[a]:
+                lo, hi = model.actuator_forcerange[a]
+                limits[jids.index(j)] = min(-lo, hi) * float(model.actuator_gear[a, 0])
+        if not np.all(np.isfinite(limits)):
+            raise ValueError("every leg joint needs a force-limited actuator")
+        return limits
+
+    @staticmethod
+    def _home_inertia(model: mujoco.MjModel, trunk: int) -> tuple[np.ndarray, np.ndarray]:
+        """CoM offset from the trunk origin and the whole-body inertia about the CoM, in the home keyframe."""
+        data = mujoco.MjData(model)
+        mujoco.mj_resetDataKeyframe(model, data, mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_KEY, HOME_KEY))
+        data.qpos[3:7] = (1.0, 0.0, 0.0, 0.0)
+        mujoco.mj_kinematics(model, data)
+        mujoco.mj_comPos(model, data)
+        com = data.subtree_com[trunk].copy()
+        inertia = np.zeros((3, 3))
+        for b in range(trunk, model.nbody):
+            r = data.ximat[b].reshape(3, 3)
+            d = data.xipos[b] - com
+            inertia += r @ np.diag(model.body_inertia[b]) @ r.T
+            inertia += model.body_mass[b] * (d @ d * np.eye(3) - np.outer(d, d))
+        return com - data.xpos[trunk], inertia
+
+    # ------------------------------------------------------------------ kinematics (CasADi, symbolic or numeric)
+    def _frames(self, q) -> list[tuple]:
+        """(position, rotation) of every flattened body in the trunk frame for joint vector ``q``."""
+        frames: list[tuple] = []
+        for b in self._bodies:
+            if b.parent < 0:
+                p_par, r_par = ca.DM.zeros(3), ca.DM.eye(3)
+            else:
+                p_par, r_par = frames[b.parent]
+            p = p_par + r_par @ ca.DM(b.pos)
+            r = r_par @ ca.DM(b.rot)
+            if b.axis is not None:
+                r = r @ _axis_rotation(b.axis, q[b.qidx])
+            frames.append((p, r))
+        return frames
+
+    def feet_expr(self, q):
+        """Foot-centre positions (3x4, columns FR, FL, RR, RL) in the trunk frame."""
+        frames = self._frames(q)
+        cols = [frames[i][0] + frames[i][1] @ ca.DM(pos) for i, pos in self._foot_sites]
+        return ca.horzcat(*cols)
+
+    def com_expr(self, q):
+        """Whole-body CoM relative to the trunk origin (trunk frame); the legs are ~60 % of the A1's mass."""
+        frames = self._frames(q)
+        trunk_mass = float(self.model.body_mass[self.trunk_body_id])
+        acc = trunk_mass * ca.DM(self.model.body_ipos[self.trunk_body_id])
+        for b, (p, r) in zip(self._bodies, frames, strict=True):
+            acc = acc + b.mass * (p + r @ ca.DM(b.ipos))
+        return acc / self.mass
+
+    @cached_property
+    def feet_fn(self) -> ca.Function:
+        """q (12) -> foot centres (3x4) in the trunk frame."""
+        q = ca.SX.sym("q", 12)
+        return ca.Function("feet", [q], [self.feet_expr(q)], ["q"], ["feet"])
+
+    @cached_property
+    def com_fn(self) -> ca.Function:
+        """q (12) -> CoM relative to the trunk origin (3)."""
+        q = ca.SX.sym("q", 12)
+        return ca.Function("com_rel", [q], [self.com_expr(q)], ["q"], ["com"])
+
+    @cached_property
+    def leg_jacobian_fn(self) -> ca.Function:
+        """q_leg (3), leg index -> d foot / d q_leg (3x3); one function per leg stacked as outputs."""
+        q = ca.SX.sym("q", 12)
+        feet = self.feet_expr(q)
+        jacs = [ca.jacobian(feet[:, i], q[3 * i : 3 * i + 3]) for i in range(4)]
+        return ca.Function("leg_jac", [q], jacs, ["q"], [f"J_{leg}" for leg in LEGS])
+
+    def joint_torques_expr(self, q, forces):
+        """Quasi-static joint torques that balance ground forces: tau_leg = -J_leg(q)^T f_leg.
+
+        ``forces`` is 3x4 (ground reaction on each foot, world = trunk axes). Leg inertia and gravity are neglected,
+        as in the centroidal model.
+        """
+        feet = self.feet_expr(q)
+        taus = [-(ca.jacobian(feet[:, i], q[3 * i : 3 * i + 3]).T @ forces[:, i]) for i in range(4)]
+        return ca.vertcat(*taus)
+
+    @cached_property
+    def torque_fn(self) -> ca.Function:
+        """q (12), f (3x4) -> tau (12)."""
+        q = ca.SX.sym("q", 12)
+        f = ca.SX.sym("f", 3, 4)
+        return ca.Function("tau", [q, f], [self.joint_torques_expr(q, f)], ["q", "f"], ["tau"])
+
+    # ------------------------------------------------------------------ numeric helpers
+    def feet(self, q: np.ndarray) -> np.ndarray:
+        """Numeric foot centres (4,3) in the trunk frame."""
+        return np.asarray(self.feet_fn(np.asarray(q, dtype=float))).T
+
+    def com_rel(self, q: np.ndarray) -> np.ndarray:
+        """Numeric CoM offset from the trunk origin (3,)."""
+        return np.asarray(self.com_fn(np.asarray(q, dtype=float))).ravel()
+
+    def torques(self, q: np.ndarray, forces: np.ndarray) -> np.ndarray:
+        """Numeric joint torques (12,) for ground forces ``forces`` (4,3)."""
+        return np.asarray(self.torque_fn(np.asarray(q, dtype=float), np.asarray(forces, dtype=float).T)).ravel()
+
+    def leg_ik(self, feet_target: np.ndarray, q0: np.ndarray | None = None, tol: float = 1e-10) -> np.ndarray:
+        """Numeric IK: joint angles (12,) putting the foot centres at ``feet_target`` (4,3, trunk frame).
+
+        Damped Newton on each leg's 3x3 Jacobian, clamped to the joint range; raises ``ValueError`` if a foot is out
+        of reach (residual above 1e-6 m), so that an impossible landing polygon is reported rather than planned.
+        """
+        q = (self.q_home if q0 is None else np.asarray(q0, dtype=float)).copy()
+        target = np.asarray(feet_target, dtype=float)
+        for _ in range(100):
+            err = target - self.feet(q)
+            if np.max(np.abs(err)) < tol:
+                break
+            jacs = self.leg_jacobian_fn(q)
+            for i in range(4):
+                jac = np.asarray(jacs[i])
+                dq = np.linalg.solve(jac.T @ jac + 1e-9 * np.eye(3), jac.T @ err[i])
+                q[3 * i : 3 * i + 3] += dq
+            q = np.clip(q, self.q_lower, self.q_upper)
+        residual = float(np.max(np.abs(target - self.feet(q))))
+        if residual > 1e-6:
+            raise ValueError(f"IK: feet {np.round(target, 4).tolist()} out of reach (residual {residual:.2e} m)")
+        return q
+
+    def stance_ik(self, com: np.ndarray, contacts: np.ndarray, q0: np.ndarray | None = None) -> np.ndarray:
+        """Joint angles (12,) that place the whole-body CoM at ``com`` with the feet on ``contacts`` (4,3, world).
+
+        The trunk keeps the homing orientation; its position follows from ``com - com_rel(q)``. Fixed-point iteration
+        converges in a few steps because the CoM moves only weakly with the joint angles.
+        """
+        q = (self.q_home if q0 is None else np.asarray(q0, dtype=float)).copy()
+        for _ in range(50):
+            base = np.asarray(com) - self.com_rel(q)
+            q_new = self.leg_ik(np.asarray(contacts) - base, q)
+            if np.max(np.abs(q_new - q)) < 1e-10:
+                return q_new
+            q = q_new
+        return q
+
+    def fingerprint(self) -> dict:
+        """The robot numbers the plan depends on (for the cache hash and the reference metadata)."""
+        return {
+            "xml": self.xml_path.name,
+            "mass": round(self.mass, 9),
+            "inertia_home": np.round(self.inertia_home, 9).tolist(),
+            "com_home": np.round(self.com_home, 9).tolist(),
+            "q_home": np.round(self.q_home, 9).tolist(),
+            "base_height_home": round(self.base_height_home, 9),
+            "foot_radius": round(self.foot_radius, 9),
+            "q_lower": np.round(self.q_lower, 9).tolist(),
+            "q_upper": np.round(self.q_upper, 9).tolist(),
+            "torque_limit": np.round(self.torque_limit, 9).tolist(),
+            "speed_limit": np.round(self.speed_limit, 9).tolist(),
+            "kinematics_sha": self._kinematics_digest(),
+        }
+
+    def _kinematics_digest(self) -> str:
+        """Short digest of the tree geometry and link masses (changes whenever FK or the CoM map would)."""
+        items = [
+            (
+                b.parent,
+                np.round(b.pos, 9).tolist(),
+                np.round(b.rot, 9).tolist(),
+                None if b.axis is None else b.axis.tolist(),
+                b.qidx,
+                round(b.mass, 9),
+                np.round(b.ipos, 9).tolist(),
+            )
+            for b in self._bodies
+        ]
+        items.append([np.round(p, 9).tolist() for _, p in self._foot_sites])
+        return hashlib.sha256(json.dumps(items).encode()).hexdigest()[:16]
+
+
+_DEFAULT_ROBOT: RobotModel | None = None
+
+
+def default_robot() -> RobotModel:
+    """The A1 compiled from ``legged_jump.A1_XML``, built once per process."""
+    global _DEFAULT_ROBOT
+    if _DEFAULT_ROBOT is None:
+        _DEFAULT_ROBOT = RobotModel.from_mjcf()
+    return _DEFAULT_ROBOT
+
+
+class BatchKinematics:
+    """Vectorised numeric kinematics over many configurations (the initial guess needs ~100 IKs in milliseconds).
+
+    Wraps ``Function.map`` of the robot's CasADi functions; arrays are (n, 12) joint vectors.
+    """
+
+    def __init__(self, robot: RobotModel, n: int) -> None:
+        self.robot = robot
+        self.n = n
+        q = ca.SX.sym("q", 12)
+        feet = robot.feet_expr(q)
+        jac = ca.vertcat(*[ca.reshape(ca.jacobian(feet[:, i], q[3 * i : 3 * i + 3]), 9, 1) for i in range(4)])
+        fn = ca.Function("kin", [q], [ca.reshape(feet, 12, 1), robot.com_expr(q), jac])
+        self._fn = fn.map(n)
+
+    def __call__(self, qs: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Feet (n,4,3), CoM offset (n,3), leg Jacobians (n,4,3,3) for joint vectors ``qs`` (n,12)."""
+        feet, com, jac = self._fn(np.asarray(qs, dtype=float).T)
+        feet = np.asarray(feet).T.reshape(self.n, 4, 3)
+        jac = np.asarray(jac).T.reshape(self.n, 4, 3, 3).transpose(0, 1, 3, 2)  # column-major 3x3 blocks
+        return feet, np.asarray(com).T, jac
+
+    def stance_ik(self, com: np.ndarray, contacts: np.ndarray, q0: np.ndarray, iters: int = 30) -> np.ndarray:
+        """Batched version of :meth:`RobotModel.stance_ik` (same fixed point, Newton steps for all knots at once)."""
+        q = np.array(np.broadcast_to(q0, (self.n, 12)), dtype=float)
+        lo, hi = self.robot.q_lower, self.robot.q_upper
+        for _ in range(iters):
+            feet, com_rel, jac = self(q)
+            base = com - com_rel
+            err = contacts[None] - base[:, None, :] - feet  # (n,4,3)
+            if np.max(np.abs(err)) < 1e-10:
+                break
+            dq = np.linalg.solve(jac + 1e-9 * np.eye(3), err[..., None])[..., 0]  # (n,4,3)
+            q = np.clip(q + dq.reshape(self.n, 12), lo, hi)
+        return q
