@@ -1,0 +1,487 @@
+"""Batched A1 physics behind a narrow interface: N independent worlds, one PD target per world per step.
+
+``SimBackend`` is what the jump task talks to; ``MujocoBackend`` implements it on ``mujoco.rollout.Rollout``,
+whose C++ thread pool steps every world ``decimation`` substeps per call with the GIL released. A GPU backend
+(MuJoCo Warp) can implement the same interface later; the task never sees MuJoCo data structures.
+
+Where each state field comes from (all vectorised, no per-world Python on ``step``):
+
+* qpos / qvel and everything derived from them (base pose, base velocities, joint angles / rates) come from the
+  rollout's *post-step* state. Free-joint qvel is (world linear velocity of the trunk origin, body-frame angular
+  velocity), exactly the two base velocities the task wants.
+* foot positions are the forward kinematics of that post-step qpos, computed in torch from the model's own body
+  offsets. (A ``framepos`` sensor would lag one physics step: MuJoCo evaluates sensors before integrating.)
+* contacts, contact forces and actuator torques come from sensordata of each substep, i.e. what acted *during*
+  that substep, which is the meaningful definition for forces.
+"""
+
+from __future__ import annotations
+
+import os
+from abc import ABC, abstractmethod
+from collections.abc import Sequence
+from dataclasses import dataclass, fields
+
+import mujoco
+import numpy as np
+import torch
+from mujoco import rollout as mj_rollout
+
+from legged_jump.sim.model import ACTUATOR_FORCE_SENSORS
+
+__all__ = ["LEGS", "MujocoBackend", "SimBackend", "SimState"]
+
+LEGS = ("FR", "FL", "RR", "RL")
+_STATE_SPEC = mujoco.mjtState.mjSTATE_FULLPHYSICS.value
+_CTRL_SPEC = mujoco.mjtState.mjSTATE_CTRL.value
+_CTRL_XFRC_SPEC = _CTRL_SPEC | mujoco.mjtState.mjSTATE_XFRC_APPLIED.value
+_MEMORY_FRACTION = 0.8  # refuse batches whose buffers would take more than this share of the available memory
+
+
+@dataclass
+class SimState:
+    """Per-world state as tensors (leading dim N). Updated in place by the backend: never rebind the fields."""
+
+    base_pos: torch.Tensor  # (N, 3) trunk origin, world
+    base_quat: torch.Tensor  # (N, 4) wxyz
+    base_lin_vel: torch.Tensor  # (N, 3) world frame
+    base_ang_vel: torch.Tensor  # (N, 3) body frame
+    joint_pos: torch.Tensor  # (N, 12)
+    joint_vel: torch.Tensor  # (N, 12)
+    joint_torque: torch.Tensor  # (N, 12) actuator force of the last substep
+    foot_pos: torch.Tensor  # (N, 4, 3) foot-sphere centres, world
+    foot_contact: torch.Tensor  # (N, 4) bool
+    foot_force: torch.Tensor  # (N, 4, 3) contact force on each foot from the environment, world frame
+    trunk_contact: torch.Tensor  # (N,) bool
+    leg_contact: torch.Tensor  # (N, 8) bool: thighs FR FL RR RL, then calves FR FL RR RL
+    qpos: torch.Tensor  # (N, nq)
+    qvel: torch.Tensor  # (N, nv)
+    substep_joint_torque: torch.Tensor  # (N, decimation, 12)
+    substep_joint_vel: torch.Tensor  # (N, decimation, 12)
+
+    @classmethod
+    def zeros(cls, num_worlds: int, nq: int, nv: int, nu: int, decimation: int, dtype: torch.dtype,
+              device: torch.device | str) -> SimState:
+        """Allocate outside inference mode so that the tensors stay writable in and out of it."""
+        n = num_worlds
+        shapes = {
+            "base_pos": (n, 3), "base_quat": (n, 4), "base_lin_vel": (n, 3), "base_ang_vel": (n, 3),
+            "joint_pos": (n, nu), "joint_vel": (n, nu), "joint_torque": (n, nu), "foot_pos": (n, 4, 3),
+            "foot_contact": (n, 4), "foot_force": (n, 4, 3), "trunk_contact": (n,), "leg_contact": (n, 8),
+            "qpos": (n, nq), "qvel": (n, nv), "substep_joint_torque": (n, decimation, nu),
+            "substep_joint_vel": (n, decimation, nu),
+        }
+        flags = {"foot_contact", "trunk_contact", "leg_contact"}
+        with torch.inference_mode(False):
+            return cls(**{k: torch.zeros(s, dtype=torch.bool if k in flags else dtype, device=device)
+                          for k, s in shapes.items()})
+
+    def numel_per_world(self) -> int:
+        return sum(getattr(self, f.name)[0].numel() for f in fields(self))
+
+
+class SimBackend(ABC):
+    """The batched-physics interface the jump task relies on (CPU rollout today, GPU later)."""
+
+    num_worlds: int
+    decimation: int
+    state: SimState
+
+    @property
+    @abstractmethod
+    def dt(self) -> float:
+        """Physics timestep in seconds."""
+
+    @property
+    def step_dt(self) -> float:
+        """Time advanced by one ``step`` call (the policy period)."""
+        return self.dt * self.decimation
+
+    @abstractmethod
+    def step(self, targets: torch.Tensor) -> None:
+        """Hold the PD targets (N, 12) for ``decimation`` physics steps, then refresh ``state`` in place."""
+
+    @abstractmethod
+    def reset(self, env_ids: torch.Tensor, qpos: torch.Tensor, qvel: torch.Tensor) -> None:
+        """Put worlds ``env_ids`` (k,) in the given state (k, nq) / (k, nv); other worlds are untouched."""
+
+    @abstractmethod
+    def set_model_index(self, env_ids: torch.Tensor, idx: torch.Tensor) -> None:
+        """Choose which model variant (e.g. friction-bank entry) each of ``env_ids`` uses from now on."""
+
+    @abstractmethod
+    def set_external_wrench(self, body_name: str, wrench: torch.Tensor) -> None:
+        """Apply a persistent wrench (N, 6) = (force, torque), world frame, at the body's centre of mass."""
+
+
+class MujocoBackend(SimBackend):
+    """``SimBackend`` on ``mujoco.rollout`` with a persistent thread pool (one thread per available core).
+
+    Physics is deterministic: each world starts every call from its own stored state with a zeroed solver warm
+    start, so results do not depend on the thread count or on how worlds are chunked across threads. (Zeroing the
+    warm start changes trajectories by ~1e-13 relative to one long ``mj_step`` run, see the tests.) ``seed`` seeds
+    ``self.generator`` / ``self.rng`` for callers that want backend-owned randomness; the physics itself draws none.
+    """
+
+    def __init__(self, models: mujoco.MjModel | Sequence[mujoco.MjModel], num_worlds: int, decimation: int = 4,
+                 nthread: int | None = None, device: str | torch.device = "cpu", seed: int = 0,
+                 dtype: torch.dtype = torch.float32) -> None:
+        self.models = [models] if isinstance(models, mujoco.MjModel) else list(models)
+        _check_models(self.models)
+        if not isinstance(num_worlds, (int, np.integer)) or num_worlds < 1:
+            raise ValueError(f"num_worlds must be a positive integer, got {num_worlds}")
+        if not isinstance(decimation, (int, np.integer)) or decimation < 1:
+            raise ValueError(f"decimation must be a positive integer, got {decimation}")
+        m = self.models[0]
+        self.num_worlds, self.decimation = int(num_worlds), int(decimation)
+        self.device, self.dtype = torch.device(device), dtype
+        self._nstate = mujoco.mj_stateSize(m, _STATE_SPEC)
+        self._ncontrol_xfrc = mujoco.mj_stateSize(m, _CTRL_XFRC_SPEC)
+        _check_memory(self.num_worlds, self._bytes_per_world(m))
+
+        self.nthread = _default_nthread() if nthread is None else int(nthread)
+        if self.nthread < 1:
+            raise ValueError(f"nthread must be at least 1, got {nthread}")
+        self._pool = mj_rollout.Rollout(nthread=self.nthread if self.nthread > 1 else 0)
+        self._datas = [mujoco.MjData(m) for _ in range(self.nthread)]
+        self._scratch = mujoco.MjData(m)  # for resets (mj_forward on the reset worlds only)
+        self.generator = torch.Generator().manual_seed(seed)
+        self.rng = np.random.default_rng(seed)
+
+        self.model_index = np.zeros(self.num_worlds, dtype=np.int64)
+        self._world_models = [m] * self.num_worlds
+        self._layout = _SensorLayout(m)
+        self._kin = _FootKinematics(m)
+        self._alloc_buffers(m)
+        self.state = SimState.zeros(self.num_worlds, m.nq, m.nv, m.nu, self.decimation, dtype, self.device)
+        self._reset_all_to_home(m)
+
+    # ------------------------------------------------------------------ properties
+    @property
+    def model(self) -> mujoco.MjModel:
+        """The first model (for name look-ups and rendering)."""
+        return self.models[0]
+
+    @property
+    def dt(self) -> float:
+        return float(self.models[0].opt.timestep)
+
+    # ------------------------------------------------------------------ hot path
+    def step(self, targets: torch.Tensor) -> None:
+        nu = self.model.nu
+        target_np = _as_numpy(targets, (self.num_worlds, nu), "targets")
+        if not np.isfinite(target_np).all():
+            raise ValueError("targets contain NaN or inf")
+        if self._xfrc_active:
+            spec, control = _CTRL_XFRC_SPEC, self._control
+            control[:, :, :nu] = target_np[:, None, :]
+        else:
+            spec, control = _CTRL_SPEC, self._control_ctrl
+            control[:] = target_np[:, None, :]
+        self._pool.rollout(self._world_models, self._datas, self._state0, control, control_spec=spec,
+                           skip_checks=True, nstep=self.decimation, state=self._state_out,
+                           sensordata=self._sens_out)
+        self._state0[:] = self._state_out[:, -1]
+        self._publish(None, self._state_out_t, self._sens_out_t)
+
+    # ------------------------------------------------------------------ resets and settings
+    def reset(self, env_ids: torch.Tensor, qpos: torch.Tensor, qvel: torch.Tensor) -> None:
+        m = self.model
+        ids = self._check_ids(env_ids)
+        qpos_np = _as_numpy(qpos, (len(ids), m.nq), "qpos")
+        qvel_np = _as_numpy(qvel, (len(ids), m.nv), "qvel")
+        if not (np.isfinite(qpos_np).all() and np.isfinite(qvel_np).all()):
+            raise ValueError("reset state contains NaN or inf")
+        sens = np.empty((len(ids), m.nsensordata))
+        d = self._scratch
+        for row, world in enumerate(ids):  # reset worlds only; not the per-step hot path
+            self._forward_world(self._world_models[world], d, qpos_np[row], qvel_np[row])
+            mujoco.mj_getState(self._world_models[world], d, self._state0[world], _STATE_SPEC)
+            sens[row] = d.sensordata
+        sub_state = np.repeat(self._state0[ids][:, None, :], self.decimation, axis=1)
+        sub_sens = np.repeat(sens[:, None, :], self.decimation, axis=1)
+        sub_sens[..., self._layout.torque] = 0.0  # no torque has acted since the reset
+        self._publish(torch.as_tensor(ids), torch.from_numpy(sub_state), torch.from_numpy(sub_sens))
+
+    def set_model_index(self, env_ids: torch.Tensor, idx: torch.Tensor) -> None:
+        ids = self._check_ids(env_ids)
+        idx_np = np.asarray(_as_numpy(idx, (len(ids),), "idx", dtype=np.int64))
+        if idx_np.size and (idx_np.min() < 0 or idx_np.max() >= len(self.models)):
+            raise ValueError(f"model index must lie in [0, {len(self.models)}), got range "
+                             f"[{idx_np.min()}, {idx_np.max()}]")
+        self.model_index[ids] = idx_np
+        self._world_models = [self.models[i] for i in self.model_index]
+
+    def set_external_wrench(self, body_name: str, wrench: torch.Tensor) -> None:
+        m = self.model
+        body = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, body_name)
+        if body < 0:
+            raise ValueError(f"unknown body {body_name!r}")
+        w = _as_numpy(wrench, (self.num_worlds, 6), "wrench")
+        self._xfrc[:, body] = w
+        # The wrench sits after ctrl in each control vector and is constant across substeps: write it once here.
+        self._control[:, :, m.nu:] = self._xfrc.reshape(self.num_worlds, 1, -1)
+        active = bool(np.any(self._xfrc))
+        if self._xfrc_active and not active:
+            for d in self._datas:  # the rollout leaves unspecified inputs as they are in its per-thread data
+                d.xfrc_applied[:] = 0.0
+        self._xfrc_active = active
+
+    def close(self) -> None:
+        """Stop the thread pool (also done at garbage collection)."""
+        if getattr(self, "_pool", None) is not None:
+            self._pool.close()
+            self._pool = None
+
+    def __del__(self) -> None:
+        self.close()
+
+    # ------------------------------------------------------------------ internals
+    def _bytes_per_world(self, m: mujoco.MjModel) -> int:
+        float_count = (self._nstate * (2 * self.decimation + 1) + m.nsensordata * 2 * self.decimation
+                       + (self._ncontrol_xfrc + m.nu) * self.decimation + 6 * m.nbody)
+        state_count = 3 * (m.nq + m.nv) + 12 * m.nu + 4 * self.decimation * m.nu + 60
+        return 8 * float_count + 8 * state_count + 64
+
+    def _alloc_buffers(self, m: mujoco.MjModel) -> None:
+        n, dec = self.num_worlds, self.decimation
+        self._state0 = np.zeros((n, self._nstate))
+        self._state_out = np.zeros((n, dec, self._nstate))
+        self._sens_out = np.zeros((n, dec, m.nsensordata))
+        self._control_ctrl = np.zeros((n, dec, m.nu))
+        self._control = np.zeros((n, dec, self._ncontrol_xfrc))
+        self._xfrc = np.zeros((n, m.nbody, 6))
+        self._xfrc_active = False
+        self._state_out_t = torch.from_numpy(self._state_out)  # zero-copy views, refreshed by every rollout
+        self._sens_out_t = torch.from_numpy(self._sens_out)
+
+    def _reset_all_to_home(self, m: mujoco.MjModel) -> None:
+        """Start every world in the ``home`` keyframe (qpos0 if the model has none); one forward, then tiled."""
+        key = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_KEY, "home")
+        qpos = m.key_qpos[key].copy() if key >= 0 else m.qpos0.copy()
+        d = self._scratch
+        self._forward_world(m, d, qpos, np.zeros(m.nv))
+        mujoco.mj_getState(m, d, self._state0[0], _STATE_SPEC)
+        self._state0[:] = self._state0[0]
+        self._state_out[:] = self._state0[:, None, :]
+        self._sens_out[:] = d.sensordata
+        self._sens_out[..., self._layout.torque] = 0.0
+        self._publish(None, self._state_out_t, self._sens_out_t)
+
+    @staticmethod
+    def _forward_world(m: mujoco.MjModel, d: mujoco.MjData, qpos: np.ndarray, qvel: np.ndarray) -> None:
+        """Load one world's state into ``d`` and run mj_forward, with the same inputs a rollout step would see."""
+        mujoco.mj_resetData(m, d)
+        d.qpos[:] = qpos
+        d.qvel[:] = qvel
+        d.ctrl[:] = qpos[-m.nu:]  # hold the current pose: contact forces at reset are those of a zero PD error
+        mujoco.mj_forward(m, d)
+
+    def _check_ids(self, env_ids: torch.Tensor) -> np.ndarray:
+        ids = np.asarray(torch.as_tensor(env_ids).detach().cpu().numpy(), dtype=np.int64).reshape(-1)
+        if torch.as_tensor(env_ids).dim() != 1:
+            raise ValueError(f"env_ids must have shape (k,), got {tuple(torch.as_tensor(env_ids).shape)}")
+        if ids.size and (ids.min() < 0 or ids.max() >= self.num_worlds):
+            raise ValueError(f"env_ids must lie in [0, {self.num_worlds}), got range [{ids.min()}, {ids.max()}]")
+        if np.unique(ids).size != ids.size:
+            raise ValueError("env_ids contains duplicates")
+        return ids
+
+    def _publish(self, ids: torch.Tensor | None, sub_state: torch.Tensor, sub_sens: torch.Tensor) -> None:
+        """Write state tensors for worlds ``ids`` (all when None) from substep states (k, dec, nstate) and
+        sensordata (k, dec, nsens), both float64 CPU tensors."""
+        lay, s, nu = self._layout, self.state, self.model.nu
+        last, sens = sub_state[:, -1], sub_sens[:, -1]
+        qpos, qvel = last[:, lay.qpos], last[:, lay.qvel]
+        found = sens[:, lay.foot_found] > 0
+        values = {
+            "qpos": qpos, "qvel": qvel, "base_pos": qpos[:, 0:3], "base_quat": qpos[:, 3:7],
+            "base_lin_vel": qvel[:, 0:3], "base_ang_vel": qvel[:, 3:6],
+            "joint_pos": qpos[:, 7:], "joint_vel": qvel[:, 6:], "joint_torque": sens[:, lay.torque],
+            "foot_pos": self._kin(qpos), "foot_contact": found,
+            # contact sensors report the force geom1 (the foot) exerts on the ground: negate for the force on it
+            "foot_force": -sens[:, lay.foot_force], "trunk_contact": sens[:, lay.trunk] > 0,
+            "leg_contact": sens[:, lay.legs] > 0,
+            "substep_joint_torque": sub_sens[:, :, lay.torque],
+            "substep_joint_vel": sub_state[:, :, lay.qvel][:, :, -nu:],
+        }
+        # In-place writes into normal tensors are allowed under torch.inference_mode, so this works in both modes.
+        for name, value in values.items():
+            target = getattr(s, name)
+            if ids is None:
+                target.copy_(value)
+            else:
+                target[ids.to(target.device)] = value.to(device=target.device, dtype=target.dtype)
+
+
+class _SensorLayout:
+    """Column indices of the sensors the backend reads, looked up by name once (sensordata is one flat row)."""
+
+    def __init__(self, m: mujoco.MjModel) -> None:
+        nstate_time = mujoco.mj_stateSize(m, mujoco.mjtState.mjSTATE_TIME.value)
+        self.qpos = slice(nstate_time, nstate_time + m.nq)
+        self.qvel = slice(nstate_time + m.nq, nstate_time + m.nq + m.nv)
+        foot = [self._columns(m, f"{leg}_foot_contact", 4) for leg in LEGS]
+        self.foot_found = torch.tensor([c[0] for c in foot])
+        self.foot_force = torch.tensor([c[1:4] for c in foot])
+        self.trunk = self._columns(m, "trunk_contact", 1)[0]
+        self.legs = torch.tensor([self._columns(m, f"{leg}_{part}_contact", 1)[0]
+                                  for part in ("thigh", "calf") for leg in LEGS])
+        self.torque = torch.tensor([self._columns(m, ACTUATOR_FORCE_SENSORS.format(m.actuator(i).name), 1)[0]
+                                    for i in range(m.nu)])
+
+    @staticmethod
+    def _columns(m: mujoco.MjModel, name: str, dim: int) -> list[int]:
+        sid = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SENSOR, name)
+        if sid < 0:
+            raise ValueError(f"model lacks sensor {name!r} (build models with legged_jump.sim.build_model)")
+        if m.sensor_dim[sid] != dim:
+            raise ValueError(f"sensor {name!r} has dimension {m.sensor_dim[sid]}, expected {dim}")
+        adr = int(m.sensor_adr[sid])
+        return list(range(adr, adr + dim))
+
+
+class _FootKinematics:
+    """Batched forward kinematics trunk -> foot site for the four legs, from the compiled model's offsets.
+
+    Why not a sensor: sensors are evaluated before MuJoCo integrates, so a framepos sensor would lag the returned
+    qpos by one physics step; this keeps foot positions consistent with base pose and joint angles.
+    """
+
+    def __init__(self, m: mujoco.MjModel) -> None:
+        trunk = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, "trunk")
+        chains = [self._chain(m, f"{leg}_foot", trunk) for leg in LEGS]
+        depth = len(chains[0][0])
+        if any(len(c[0]) != depth for c in chains):
+            raise ValueError("all legs must have the same number of bodies between trunk and foot")
+        # (4 legs, depth, ...) tables
+        self.body_pos = torch.tensor(np.array([[m.body_pos[b] for b in c[0]] for c in chains]))
+        self.body_rot = torch.tensor(np.array([[_quat_to_mat(m.body_quat[b]) for b in c[0]] for c in chains]))
+        self.axis = torch.tensor(np.array([[m.jnt_axis[j] if j >= 0 else np.zeros(3) for j in c[1]] for c in chains]))
+        self.jnt_pos = torch.tensor(np.array([[m.jnt_pos[j] if j >= 0 else np.zeros(3) for j in c[1]]
+                                              for c in chains]))
+        self.qadr = torch.tensor([[int(m.jnt_qposadr[j]) if j >= 0 else -1 for j in c[1]] for c in chains])
+        self.site_pos = torch.tensor(np.array([c[2] for c in chains]))
+
+    @staticmethod
+    def _chain(m: mujoco.MjModel, site: str, trunk: int) -> tuple[list[int], list[int], np.ndarray]:
+        sid = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SITE, site)
+        if sid < 0:
+            raise ValueError(f"model lacks site {site!r}")
+        bodies, joints = [], []
+        b = int(m.site_bodyid[sid])
+        while b != trunk:
+            if b == 0:
+                raise ValueError(f"site {site!r} is not below the trunk")
+            if m.body_jntnum[b] > 1 or (m.body_jntnum[b] == 1
+                                        and m.jnt_type[m.body_jntadr[b]] != mujoco.mjtJoint.mjJNT_HINGE):
+                raise ValueError(f"body {m.body(b).name!r}: only one hinge joint per leg body is supported")
+            bodies.append(b)
+            joints.append(int(m.body_jntadr[b]) if m.body_jntnum[b] == 1 else -1)
+            b = int(m.body_parentid[b])
+        return bodies[::-1], joints[::-1], m.site_pos[sid].copy()
+
+    def __call__(self, qpos: torch.Tensor) -> torch.Tensor:
+        """World foot positions (N, 4, 3) for free-base qpos (N, nq), float64."""
+        n = qpos.shape[0]
+        rot = _quat_to_mat_t(qpos[:, 3:7]).unsqueeze(1).expand(n, 4, 3, 3)
+        pos = qpos[:, None, 0:3].expand(n, 4, 3)
+        for k in range(self.body_pos.shape[1]):
+            pos = pos + (rot @ self.body_pos[:, k, :, None]).squeeze(-1)
+            rot = rot @ self.body_rot[:, k]
+            adr = self.qadr[:, k]
+            if (adr >= 0).any():
+                angle = qpos[:, adr.clamp(min=0)] * (adr >= 0)
+                joint_rot = _axis_angle_t(self.axis[:, k], angle)  # (N, 4, 3, 3)
+                anchor = self.jnt_pos[:, k, :, None]
+                pos = pos + (rot @ (anchor - joint_rot @ anchor)).squeeze(-1)
+                rot = rot @ joint_rot
+        return pos + (rot @ self.site_pos[:, :, None]).squeeze(-1)
+
+
+def _quat_to_mat(q: np.ndarray) -> np.ndarray:
+    mat = np.zeros(9)
+    mujoco.mju_quat2Mat(mat, np.asarray(q, dtype=float))
+    return mat.reshape(3, 3)
+
+
+def _quat_to_mat_t(q: torch.Tensor) -> torch.Tensor:
+    """Rotation matrices (..., 3, 3) from wxyz quaternions (normalised here, as MuJoCo does)."""
+    q = q / q.norm(dim=-1, keepdim=True)
+    w, x, y, z = q.unbind(-1)
+    return torch.stack([
+        1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y),
+        2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x),
+        2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y),
+    ], dim=-1).reshape(*q.shape[:-1], 3, 3)
+
+
+def _axis_angle_t(axis: torch.Tensor, angle: torch.Tensor) -> torch.Tensor:
+    """Rodrigues rotation (N, L, 3, 3) for unit axes (L, 3) and angles (N, L)."""
+    x, y, z = axis.unbind(-1)
+    c, s = torch.cos(angle), torch.sin(angle)
+    t = 1 - c
+    return torch.stack([
+        t * x * x + c, t * x * y - s * z, t * x * z + s * y,
+        t * x * y + s * z, t * y * y + c, t * y * z - s * x,
+        t * x * z - s * y, t * y * z + s * x, t * z * z + c,
+    ], dim=-1).reshape(*angle.shape, 3, 3)
+
+
+def _as_numpy(x: torch.Tensor | np.ndarray, shape: tuple[int, ...], name: str,
+              dtype: type = np.float64) -> np.ndarray:
+    """Contiguous numpy copy/view of ``x`` with the expected ``shape``; a wrong shape raises ValueError."""
+    if isinstance(x, torch.Tensor):
+        x = x.detach().to("cpu")
+        arr = x.numpy()
+    else:
+        arr = np.asarray(x)
+    if arr.shape != shape:
+        raise ValueError(f"{name} must have shape {shape}, got {arr.shape}")
+    return np.ascontiguousarray(arr, dtype=dtype)
+
+
+def _check_models(models: list[mujoco.MjModel]) -> None:
+    if not models:
+        raise ValueError("need at least one MjModel")
+    m0 = models[0]
+    for m in models[1:]:
+        same = (m.nq, m.nv, m.nu, m.nbody, m.nsensordata, m.opt.timestep) == (
+            m0.nq, m0.nv, m0.nu, m0.nbody, m0.nsensordata, m0.opt.timestep)
+        if not same:
+            raise ValueError("all models must share sizes (nq, nv, nu, nbody, nsensordata) and timestep")
+    if m0.nq < 7 or m0.jnt_type[0] != mujoco.mjtJoint.mjJNT_FREE:
+        raise ValueError("the first joint must be the floating base (free joint)")
+
+
+def _default_nthread() -> int:
+    """One rollout thread per core this process may run on."""
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except AttributeError:  # not on Linux
+        return max(1, os.cpu_count() or 1)
+
+
+def _available_memory() -> int | None:
+    """Bytes of memory available to allocate (MemAvailable on Linux), or None when unknown."""
+    try:
+        with open("/proc/meminfo") as f:
+            for line in f:
+                if line.startswith("MemAvailable:"):
+                    return int(line.split()[1]) * 1024
+    except OSError:
+        pass
+    try:
+        return os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_AVPHYS_PAGES")
+    except (ValueError, OSError, AttributeError):
+        return None
+
+
+def _check_memory(num_worlds: int, bytes_per_world: int) -> None:
+    """Refuse, before allocating anything, a batch whose buffers would not fit in memory."""
+    need = num_worlds * bytes_per_world
+    available = _available_memory()
+    if available is not None and need > _MEMORY_FRACTION * available:
+        raise MemoryError(f"{num_worlds} worlds need about {need / 2**30:.2f} GiB of buffers "
+                          f"({bytes_per_world} B per world) but only {available / 2**30:.2f} GiB is available "
+                          f"(limit {_MEMORY_FRACTION:.0%}); use fewer worlds")

@@ -1,0 +1,232 @@
+"""Ground for the A1 worlds: flat floor, the paper's discrete-obstacle heightfield, and box scenarios.
+
+A :class:`Terrain` is pure data (a height grid plus spawn pads); :mod:`legged_jump.sim.model` turns it into MuJoCo
+geoms. Keeping the height grid in numpy lets the task query ground heights (``height_at``) without touching MuJoCo,
+and the query reproduces MuJoCo's own heightfield triangulation so that "foot height above ground" means the same
+thing to the reward as to the contact solver.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+
+__all__ = ["Box", "Terrain", "boxes_height_at"]
+
+# The four home foot centres relative to the trunk origin (x, y), used to size spawn pads.
+_HOME_FOOT_XY = np.array([[0.1805, -0.131], [0.1805, 0.131], [-0.1805, -0.131], [-0.1805, 0.131]])
+
+
+@dataclass(frozen=True)
+class Box:
+    """An axis-aligned box obstacle in the world: ``pos`` is its centre, ``size`` its half sizes (MuJoCo style)."""
+
+    pos: tuple[float, float, float]
+    size: tuple[float, float, float]
+
+    def __post_init__(self) -> None:
+        if len(self.pos) != 3 or len(self.size) != 3:
+            raise ValueError(f"Box needs pos and size of length 3, got pos={self.pos}, size={self.size}")
+        if min(self.size) <= 0:
+            raise ValueError(f"Box half sizes must be positive, got {self.size}")
+
+    @classmethod
+    def on_ground(cls, x: float, y: float, half_x: float, half_y: float, height: float, ground: float = 0.0) -> Box:
+        """A block of the given ``height`` standing on the ground at ``ground`` (planks under chosen feet)."""
+        return cls(pos=(x, y, ground + height / 2.0), size=(half_x, half_y, height / 2.0))
+
+    @property
+    def top(self) -> float:
+        """Height of the box's upper face."""
+        return self.pos[2] + self.size[2]
+
+    def covers(self, xy: np.ndarray) -> np.ndarray:
+        """Boolean mask (...) of points whose xy lies inside the box footprint."""
+        xy = np.asarray(xy, dtype=float)
+        return (np.abs(xy[..., 0] - self.pos[0]) <= self.size[0]) & (np.abs(xy[..., 1] - self.pos[1]) <= self.size[1])
+
+
+def boxes_height_at(xy: np.ndarray, boxes: Sequence[Box], ground: np.ndarray) -> np.ndarray:
+    """Ground height including box tops: the max of ``ground`` (...) and the top of every box covering the point."""
+    height = np.array(ground, dtype=float, copy=True)
+    for box in boxes:  # a handful of planks, never one per world
+        height = np.where(box.covers(xy), np.maximum(height, box.top), height)
+    return height
+
+
+@dataclass
+class Terrain:
+    """Ground shared by every world of a model: flat (a plane) or a heightfield with flat spawn pads.
+
+    Heightfield layout follows MuJoCo: ``heights[r, c]`` is the vertex at ``x = -L/2 + c * dx``,
+    ``y = -W/2 + r * dy``; the grid is centred on the world origin.
+    """
+
+    kind: str  # "flat" or "heightfield"
+    size: tuple[float, float] = (0.0, 0.0)  # full extent (L along x, W along y) of the heightfield, metres
+    heights: np.ndarray | None = None  # (nrow, ncol) vertex heights, metres
+    spawn_xy: np.ndarray = field(default_factory=lambda: np.zeros((1, 2)))  # (P, 2) centres of the spawn pads
+    pad_half_size: tuple[float, float] = (0.0, 0.0)
+    platform_size: float = 0.0
+    seed: int | None = None
+
+    # ------------------------------------------------------------------ constructors
+    @classmethod
+    def flat(cls) -> Terrain:
+        """Infinite flat floor at z = 0. Every world is its own physics scene, so all spawn at the origin."""
+        return cls(kind="flat")
+
+    @classmethod
+    def discrete_obstacles(
+        cls,
+        seed: int = 0,
+        max_height: float = 0.1,
+        num_obstacles: int = 1500,
+        min_size: float = 0.4,
+        max_size: float = 2.0,
+        platform_size: float = 5.0,
+        size: tuple[float, float] = (40.0, 40.0),
+        resolution: float = 0.05,
+        pad_size: tuple[float, float] = (0.6, 0.45),
+        pad_spacing: float = 2.0,
+        border: float = 2.0,
+    ) -> Terrain:
+        """The paper's rough terrain (Table III): random rectangular blocks on flat ground, seeded.
+
+        Blocks have sides uniform in [min_size, max_size] and heights uniform in [0, max_height]; later blocks
+        overwrite earlier ones, as in legged_gym's ``discrete_obstacles_terrain`` (but only upward, so heights
+        stay in [0, max_height]).
+
+        Flat areas, and why there are two kinds: the paper lists a 5 m platform. A 5 m flat square around the
+        spawn would make every 0.8 m jump land on flat ground, so the terrain teaches nothing about landing.
+        Hence ``platform_size`` only flattens a central square at z = 0 (set it to 0 to drop it), while robots
+        spawn on small *pads* (``pad_size``, full x/y size, large enough for the four home feet plus a margin)
+        laid on a grid of spacing ``pad_spacing`` at least ``border`` from the edge. A pad is levelled at the
+        height the terrain had at its centre, so spawn heights follow the terrain, and the landing zone between
+        pads stays rough.
+        """
+        _check_positive(max_height=max_height, min_size=min_size, max_size=max_size, resolution=resolution,
+                        pad_spacing=pad_spacing)
+        if min_size > max_size:
+            raise ValueError(f"min_size {min_size} must not exceed max_size {max_size}")
+        if pad_size[0] < 2 * 0.1805 + 0.04 or pad_size[1] < 2 * 0.131 + 0.04:
+            raise ValueError(f"pad_size {pad_size} is too small for the A1's feet (needs > (0.401, 0.302))")
+        rng = np.random.default_rng(seed)
+        ncol = int(round(size[0] / resolution)) + 1
+        nrow = int(round(size[1] / resolution)) + 1
+        xs = np.linspace(-size[0] / 2, size[0] / 2, ncol)
+        ys = np.linspace(-size[1] / 2, size[1] / 2, nrow)
+        heights = _random_blocks(rng, xs, ys, num_obstacles, min_size, max_size, max_height)
+        _flatten(heights, xs, ys, (0.0, 0.0), (platform_size / 2, platform_size / 2), 0.0)
+        pads = _pad_grid(size, pad_spacing, border)
+        half_pad = (pad_size[0] / 2, pad_size[1] / 2)
+        for cx, cy in pads:  # at most a few hundred pads, once at construction
+            level = heights[np.argmin(np.abs(ys - cy)), np.argmin(np.abs(xs - cx))]
+            _flatten(heights, xs, ys, (cx, cy), half_pad, level)
+        # MuJoCo stores heights as float32 fractions of the elevation scale: keep exactly what it will see.
+        heights = (heights / max_height).astype(np.float32).astype(np.float64) * max_height
+        return cls(kind="heightfield", size=(float(size[0]), float(size[1])), heights=heights, spawn_xy=pads,
+                   pad_half_size=half_pad, platform_size=float(platform_size), seed=seed)
+
+    # ------------------------------------------------------------------ queries
+    @property
+    def is_flat(self) -> bool:
+        return self.kind == "flat"
+
+    @property
+    def max_height(self) -> float:
+        """Elevation scale of the heightfield (MuJoCo's hfield size[2]); 0 for flat ground."""
+        return 0.0 if self.heights is None else float(max(self.heights.max(), 1e-6))
+
+    def height_at(self, xy: np.ndarray) -> np.ndarray:
+        """Ground height (...) under points ``xy`` (..., 2), on MuJoCo's triangulated heightfield surface.
+
+        Points outside the heightfield get the height of the nearest edge (the floor there is missing; a task
+        should keep robots inside, see ``border``).
+        """
+        xy = np.asarray(xy, dtype=float)
+        if xy.shape[-1] != 2:
+            raise ValueError(f"height_at expects points of shape (..., 2), got {xy.shape}")
+        if self.heights is None:
+            return np.zeros(xy.shape[:-1])
+        nrow, ncol = self.heights.shape
+        u = np.clip((xy[..., 0] + self.size[0] / 2) / self.size[0] * (ncol - 1), 0, ncol - 1)
+        v = np.clip((xy[..., 1] + self.size[1] / 2) / self.size[1] * (nrow - 1), 0, nrow - 1)
+        c = np.minimum(np.floor(u).astype(int), ncol - 2)
+        r = np.minimum(np.floor(v).astype(int), nrow - 2)
+        fu, fv = u - c, v - r
+        h = self.heights
+        h00, h01, h10, h11 = h[r, c], h[r, c + 1], h[r + 1, c], h[r + 1, c + 1]
+        # MuJoCo splits each cell along the diagonal from (r, c) to (r+1, c+1) (checked against mj_rayHfield
+        # and against foot-sphere contacts on sloped cells).
+        below_diag = h00 + fu * (h01 - h00) + fv * (h11 - h01)
+        above_diag = h00 + fv * (h10 - h00) + fu * (h11 - h10)
+        return np.where(fu >= fv, below_diag, above_diag)
+
+    def spawn_points(self, n: int, rng: np.random.Generator) -> np.ndarray:
+        """``n`` spawn points (n, 3): xy of randomly chosen pad centres and the ground z there.
+
+        Flat ground returns the origin for every world (worlds never share a scene, so they cannot collide).
+        """
+        if n < 0:
+            raise ValueError(f"n must be non-negative, got {n}")
+        idx = rng.integers(0, len(self.spawn_xy), size=n)
+        xy = self.spawn_xy[idx]
+        return np.concatenate([xy, self.height_at(xy)[:, None]], axis=1)
+
+    def pad_is_flat(self, xy: np.ndarray, tol: float = 1e-9) -> bool:
+        """True when the ground under the four home feet (± 3 cm) around ``xy`` is level (for tests and checks)."""
+        offsets = _HOME_FOOT_XY[:, None, :] + np.array([[0, 0], [0.03, 0.03], [-0.03, -0.03], [0.03, -0.03]])
+        z = self.height_at(np.asarray(xy, dtype=float)[None, None, :] + offsets)
+        return bool(np.ptp(z) <= tol)
+
+
+def _check_positive(**values: float) -> None:
+    for name, value in values.items():
+        if not value > 0:
+            raise ValueError(f"{name} must be positive, got {value}")
+
+
+def _random_blocks(rng: np.random.Generator, xs: np.ndarray, ys: np.ndarray, count: int, min_size: float,
+                   max_size: float, max_height: float) -> np.ndarray:
+    """Height grid with ``count`` random axis-aligned blocks; each raises its footprint to its own height."""
+    heights = np.zeros((len(ys), len(xs)))
+    lx, ly = xs[-1] - xs[0], ys[-1] - ys[0]
+    sx = rng.uniform(min_size, max_size, count)
+    sy = rng.uniform(min_size, max_size, count)
+    cx = rng.uniform(xs[0], xs[0] + lx, count)
+    cy = rng.uniform(ys[0], ys[0] + ly, count)
+    hz = rng.uniform(0.0, max_height, count)
+    for i in range(count):  # construction only; ~1500 slice writes
+        c0, c1 = np.searchsorted(xs, [cx[i] - sx[i] / 2, cx[i] + sx[i] / 2])
+        r0, r1 = np.searchsorted(ys, [cy[i] - sy[i] / 2, cy[i] + sy[i] / 2])
+        heights[r0:r1, c0:c1] = hz[i]
+    return heights
+
+
+def _flatten(heights: np.ndarray, xs: np.ndarray, ys: np.ndarray, centre: tuple[float, float],
+             half: tuple[float, float], level: float) -> None:
+    """Level the vertices within ``half`` (x, y) of ``centre`` to ``level``, in place.
+
+    One extra vertex ring is included so that every cell touching the area is flat, not just its vertices.
+    """
+    if half[0] <= 0 or half[1] <= 0:
+        return
+    dx, dy = xs[1] - xs[0], ys[1] - ys[0]
+    cols = np.abs(xs - centre[0]) <= half[0] + dx
+    rows = np.abs(ys - centre[1]) <= half[1] + dy
+    heights[np.ix_(rows, cols)] = level
+
+
+def _pad_grid(size: tuple[float, float], spacing: float, border: float) -> np.ndarray:
+    """Centres (P, 2) of spawn pads on a grid through the origin, at least ``border`` from every edge."""
+    def axis(extent: float) -> np.ndarray:
+        k = int(np.floor((extent / 2 - border) / spacing))
+        if k < 0:
+            raise ValueError(f"terrain extent {extent} leaves no room for spawn pads with border {border}")
+        return np.arange(-k, k + 1) * spacing
+
+    gx, gy = np.meshgrid(axis(size[0]), axis(size[1]), indexing="xy")
+    return np.stack([gx.ravel(), gy.ravel()], axis=1).astype(float)

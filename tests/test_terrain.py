@@ -1,0 +1,79 @@
+"""Terrain: the discrete-obstacle heightfield, its flat areas, spawn points, and height queries."""
+
+from __future__ import annotations
+
+import mujoco
+import numpy as np
+import pytest
+
+from legged_jump.sim import Box, Terrain, boxes_height_at, build_model
+
+
+@pytest.fixture(scope="module")
+def rough() -> Terrain:
+    return Terrain.discrete_obstacles(seed=0)
+
+
+def test_heights_in_range_and_really_rough(rough: Terrain) -> None:
+    h = rough.heights
+    assert h.min() >= 0.0 and h.max() <= 0.1 + 1e-12
+    assert np.mean(h > 0.005) > 0.5  # most of the ground is covered by blocks
+    assert np.ptp(h) > 0.09
+
+
+def test_seeded(rough: Terrain) -> None:
+    np.testing.assert_array_equal(rough.heights, Terrain.discrete_obstacles(seed=0).heights)
+    assert not np.array_equal(rough.heights, Terrain.discrete_obstacles(seed=1).heights)
+
+
+def test_central_platform_is_flat(rough: Terrain) -> None:
+    g = np.linspace(-2.5, 2.5, 101)
+    xy = np.stack(np.meshgrid(g, g), axis=-1)
+    np.testing.assert_array_equal(rough.height_at(xy), 0.0)
+
+
+def test_spawn_pads_are_flat_and_spawn_follows_terrain(rough: Terrain) -> None:
+    rng = np.random.default_rng(3)
+    pts = rough.spawn_points(256, rng)
+    assert pts.shape == (256, 3)
+    np.testing.assert_allclose(pts[:, 2], rough.height_at(pts[:, :2]))
+    assert all(rough.pad_is_flat(p[:2]) for p in pts)
+    assert np.ptp(pts[:, 2]) > 0.05  # pads sit at different heights
+    np.testing.assert_array_equal(pts, rough.spawn_points(256, np.random.default_rng(3)))
+    # the landing zone 0.8 m ahead of a pad is not levelled
+    ahead = rough.spawn_xy[np.abs(rough.spawn_xy).max(axis=1) > 4] + [0.8, 0.0]
+    assert not all(rough.pad_is_flat(p) for p in ahead)
+
+
+def test_height_at_matches_mujoco_heightfield(rough: Terrain) -> None:
+    m = build_model(terrain=rough)
+    d = mujoco.MjData(m)
+    mujoco.mj_forward(m, d)
+    gid = m.geom("terrain").id
+    xy = np.random.default_rng(0).uniform(-19.9, 19.9, (500, 2))
+    down = np.array([0.0, 0.0, -1.0])
+    hit = np.array([mujoco.mj_rayHfield(m, d, gid, np.array([x, y, 1.0]), down) for x, y in xy])
+    np.testing.assert_allclose(rough.height_at(xy), 1.0 - hit, atol=1e-6)
+
+
+def test_flat_terrain() -> None:
+    flat = Terrain.flat()
+    np.testing.assert_array_equal(flat.height_at(np.ones((5, 7, 2))), np.zeros((5, 7)))
+    np.testing.assert_array_equal(flat.spawn_points(4, np.random.default_rng(0)), np.zeros((4, 3)))
+
+
+def test_boxes_raise_the_ground() -> None:
+    boxes = [Box.on_ground(1.0, 0.0, 0.2, 0.1, 0.13), Box(pos=(1.1, 0.0, 0.05), size=(0.2, 0.2, 0.05))]
+    xy = np.array([[1.0, 0.0], [1.25, 0.15], [3.0, 0.0]])
+    np.testing.assert_allclose(boxes_height_at(xy, boxes, np.zeros(3)), [0.13, 0.10, 0.0])
+
+
+def test_bad_inputs() -> None:
+    with pytest.raises(ValueError, match="pad_size"):
+        Terrain.discrete_obstacles(pad_size=(0.2, 0.2))
+    with pytest.raises(ValueError, match="max_height"):
+        Terrain.discrete_obstacles(max_height=0.0)
+    with pytest.raises(ValueError, match=r"\(\.\.\., 2\)"):
+        Terrain.flat().height_at(np.zeros(3))
+    with pytest.raises(ValueError, match="half sizes"):
+        Box(pos=(0, 0, 0), size=(0.1, 0.0, 0.1))
