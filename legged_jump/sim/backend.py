@@ -20,7 +20,7 @@ from __future__ import annotations
 import os
 from abc import ABC, abstractmethod
 from collections.abc import Sequence
-from dataclasses import dataclass, fields
+from dataclasses import dataclass
 
 import mujoco
 import numpy as np
@@ -59,25 +59,41 @@ class SimState:
     substep_joint_torque: torch.Tensor  # (N, decimation, 12)
     substep_joint_vel: torch.Tensor  # (N, decimation, 12)
 
-    @classmethod
-    def zeros(cls, num_worlds: int, nq: int, nv: int, nu: int, decimation: int, dtype: torch.dtype,
-              device: torch.device | str) -> SimState:
-        """Allocate outside inference mode so that the tensors stay writable in and out of it."""
+    @staticmethod
+    def shapes(num_worlds: int, nq: int, nv: int, nu: int, decimation: int) -> dict[str, tuple[int, ...]]:
+        """Field shapes for ``num_worlds`` worlds."""
         n = num_worlds
-        shapes = {
+        return {
             "base_pos": (n, 3), "base_quat": (n, 4), "base_lin_vel": (n, 3), "base_ang_vel": (n, 3),
             "joint_pos": (n, nu), "joint_vel": (n, nu), "joint_torque": (n, nu), "foot_pos": (n, 4, 3),
             "foot_contact": (n, 4), "foot_force": (n, 4, 3), "trunk_contact": (n,), "leg_contact": (n, 8),
             "qpos": (n, nq), "qvel": (n, nv), "substep_joint_torque": (n, decimation, nu),
             "substep_joint_vel": (n, decimation, nu),
         }
-        flags = {"foot_contact", "trunk_contact", "leg_contact"}
-        with torch.inference_mode(False):
-            return cls(**{k: torch.zeros(s, dtype=torch.bool if k in flags else dtype, device=device)
-                          for k, s in shapes.items()})
 
-    def numel_per_world(self) -> int:
-        return sum(getattr(self, f.name)[0].numel() for f in fields(self))
+
+_FLAGS = ("foot_contact", "trunk_contact", "leg_contact")
+
+
+def _allocate_state(shapes: dict[str, tuple[int, ...]], dtype: torch.dtype,
+                    device: torch.device) -> tuple[SimState, dict[str, np.ndarray], bool]:
+    """State tensors plus host numpy arrays the backend writes into.
+
+    On the CPU the tensors *share memory* with the numpy arrays (``torch.from_numpy``), so publishing a step is pure
+    numpy: no torch intra-op thread pool wakes up next to the rollout threads. On another device the host arrays
+    are a staging area copied over after each write. Tensors are created outside inference mode so they stay
+    writable both inside and outside it.
+    """
+    np_dtype = torch.empty(0, dtype=dtype).numpy().dtype
+    host = {k: np.zeros(s, dtype=bool if k in _FLAGS else np_dtype) for k, s in shapes.items()}
+    shared = device.type == "cpu"
+    with torch.inference_mode(False):
+        if shared:
+            tensors = {k: torch.from_numpy(v) for k, v in host.items()}
+        else:
+            tensors = {k: torch.zeros(s, dtype=torch.bool if k in _FLAGS else dtype, device=device)
+                       for k, s in shapes.items()}
+    return SimState(**tensors), host, shared
 
 
 class SimBackend(ABC):
@@ -153,7 +169,8 @@ class MujocoBackend(SimBackend):
         self._layout = _SensorLayout(m)
         self._kin = _FootKinematics(m)
         self._alloc_buffers(m)
-        self.state = SimState.zeros(self.num_worlds, m.nq, m.nv, m.nu, self.decimation, dtype, self.device)
+        shapes = SimState.shapes(self.num_worlds, m.nq, m.nv, m.nu, self.decimation)
+        self.state, self._host, self._shared = _allocate_state(shapes, dtype, self.device)
         self._reset_all_to_home(m)
 
     # ------------------------------------------------------------------ properties
@@ -182,7 +199,7 @@ class MujocoBackend(SimBackend):
                            skip_checks=True, nstep=self.decimation, state=self._state_out,
                            sensordata=self._sens_out)
         self._state0[:] = self._state_out[:, -1]
-        self._publish(None, self._state_out_t, self._sens_out_t)
+        self._publish(None, self._state_out, self._sens_out)
 
     # ------------------------------------------------------------------ resets and settings
     def reset(self, env_ids: torch.Tensor, qpos: torch.Tensor, qvel: torch.Tensor) -> None:
@@ -201,7 +218,7 @@ class MujocoBackend(SimBackend):
         sub_state = np.repeat(self._state0[ids][:, None, :], self.decimation, axis=1)
         sub_sens = np.repeat(sens[:, None, :], self.decimation, axis=1)
         sub_sens[..., self._layout.torque] = 0.0  # no torque has acted since the reset
-        self._publish(torch.as_tensor(ids), torch.from_numpy(sub_state), torch.from_numpy(sub_sens))
+        self._publish(ids, sub_state, sub_sens)
 
     def set_model_index(self, env_ids: torch.Tensor, idx: torch.Tensor) -> None:
         ids = self._check_ids(env_ids)
@@ -252,8 +269,7 @@ class MujocoBackend(SimBackend):
         self._control = np.zeros((n, dec, self._ncontrol_xfrc))
         self._xfrc = np.zeros((n, m.nbody, 6))
         self._xfrc_active = False
-        self._state_out_t = torch.from_numpy(self._state_out)  # zero-copy views, refreshed by every rollout
-        self._sens_out_t = torch.from_numpy(self._sens_out)
+        self._packed = np.zeros((n, self._layout.width))  # per-world row of everything a task reads
 
     def _reset_all_to_home(self, m: mujoco.MjModel) -> None:
         """Start every world in the ``home`` keyframe (qpos0 if the model has none); one forward, then tiled."""
@@ -266,7 +282,7 @@ class MujocoBackend(SimBackend):
         self._state_out[:] = self._state0[:, None, :]
         self._sens_out[:] = d.sensordata
         self._sens_out[..., self._layout.torque] = 0.0
-        self._publish(None, self._state_out_t, self._sens_out_t)
+        self._publish(None, self._state_out, self._sens_out)
 
     @staticmethod
     def _forward_world(m: mujoco.MjModel, d: mujoco.MjData, qpos: np.ndarray, qvel: np.ndarray) -> None:
@@ -287,48 +303,83 @@ class MujocoBackend(SimBackend):
             raise ValueError("env_ids contains duplicates")
         return ids
 
-    def _publish(self, ids: torch.Tensor | None, sub_state: torch.Tensor, sub_sens: torch.Tensor) -> None:
-        """Write state tensors for worlds ``ids`` (all when None) from substep states (k, dec, nstate) and
-        sensordata (k, dec, nsens), both float64 CPU tensors."""
-        lay, s, nu = self._layout, self.state, self.model.nu
-        last, sens = sub_state[:, -1], sub_sens[:, -1]
-        qpos, qvel = last[:, lay.qpos], last[:, lay.qvel]
-        found = sens[:, lay.foot_found] > 0
-        values = {
+    def _publish(self, ids: np.ndarray | None, sub_state: np.ndarray, sub_sens: np.ndarray) -> None:
+        """Write the state of worlds ``ids`` (all when None) from their substep states (k, dec, nstate) and
+        sensordata (k, dec, nsens).
+
+        Everything a task reads is first gathered into one packed float64 row per world (one numpy gather), then
+        written into the state arrays by slices: a few dozen vectorised copies whatever the number of worlds.
+        """
+        lay, host = self._layout, self._host
+        packed = self._packed if ids is None else np.empty((len(ids), lay.width))
+        packed[:, :lay.n_state_cols] = sub_state[:, -1, lay.qpos.start:lay.qvel.stop]
+        np.take(sub_sens[:, -1], lay.sens_cols, axis=1, out=packed[:, lay.n_state_cols:])
+        qpos, qvel = packed[:, lay.p_qpos], packed[:, lay.p_qvel]
+        floats = {
             "qpos": qpos, "qvel": qvel, "base_pos": qpos[:, 0:3], "base_quat": qpos[:, 3:7],
-            "base_lin_vel": qvel[:, 0:3], "base_ang_vel": qvel[:, 3:6],
-            "joint_pos": qpos[:, 7:], "joint_vel": qvel[:, 6:], "joint_torque": sens[:, lay.torque],
-            "foot_pos": self._kin(qpos), "foot_contact": found,
+            "base_lin_vel": qvel[:, 0:3], "base_ang_vel": qvel[:, 3:6], "joint_pos": qpos[:, 7:],
+            "joint_vel": qvel[:, 6:], "joint_torque": packed[:, lay.p_torque], "foot_pos": self._kin(qpos),
             # contact sensors report the force geom1 (the foot) exerts on the ground: negate for the force on it
-            "foot_force": -sens[:, lay.foot_force], "trunk_contact": sens[:, lay.trunk] > 0,
-            "leg_contact": sens[:, lay.legs] > 0,
-            "substep_joint_torque": sub_sens[:, :, lay.torque],
-            "substep_joint_vel": sub_state[:, :, lay.qvel][:, :, -nu:],
+            "foot_force": -packed[:, lay.p_foot_force].reshape(-1, 4, 3),
+            "substep_joint_torque": sub_sens[:, :, lay.torque], "substep_joint_vel": sub_state[:, :, lay.joint_vel],
         }
-        # In-place writes into normal tensors are allowed under torch.inference_mode, so this works in both modes.
-        for name, value in values.items():
-            target = getattr(s, name)
-            if ids is None:
-                target.copy_(value)
+        flags = {"foot_contact": packed[:, lay.p_foot_found], "trunk_contact": packed[:, lay.p_trunk],
+                 "leg_contact": packed[:, lay.p_legs]}
+        if ids is None:
+            for name, value in floats.items():
+                np.copyto(host[name], value, casting="unsafe")
+            for name, value in flags.items():
+                np.greater(value, 0.0, out=host[name])
+        else:
+            for name, value in floats.items():
+                host[name][ids] = value
+            for name, value in flags.items():
+                host[name][ids] = value > 0.0
+        if not self._shared:
+            self._upload(ids)
+
+    def _upload(self, ids: np.ndarray | None) -> None:
+        """Copy the host arrays of worlds ``ids`` (all when None) to the state tensors on the device."""
+        index = None if ids is None else torch.from_numpy(ids).to(self.device)
+        for name, array in self._host.items():
+            target = getattr(self.state, name)
+            if index is None:
+                target.copy_(torch.from_numpy(array))
             else:
-                target[ids.to(target.device)] = value.to(device=target.device, dtype=target.dtype)
+                target.index_copy_(0, index, torch.from_numpy(array[ids]).to(self.device))
 
 
 class _SensorLayout:
-    """Column indices of the sensors the backend reads, looked up by name once (sensordata is one flat row)."""
+    """Where the backend finds each quantity: state columns, sensordata columns (looked up by sensor name once),
+    and the packed per-world row that ``_publish`` gathers them into."""
 
     def __init__(self, m: mujoco.MjModel) -> None:
         nstate_time = mujoco.mj_stateSize(m, mujoco.mjtState.mjSTATE_TIME.value)
         self.qpos = slice(nstate_time, nstate_time + m.nq)
         self.qvel = slice(nstate_time + m.nq, nstate_time + m.nq + m.nv)
+        self.joint_vel = slice(self.qvel.stop - m.nu, self.qvel.stop)
         foot = [self._columns(m, f"{leg}_foot_contact", 4) for leg in LEGS]
-        self.foot_found = torch.tensor([c[0] for c in foot])
-        self.foot_force = torch.tensor([c[1:4] for c in foot])
-        self.trunk = self._columns(m, "trunk_contact", 1)[0]
-        self.legs = torch.tensor([self._columns(m, f"{leg}_{part}_contact", 1)[0]
-                                  for part in ("thigh", "calf") for leg in LEGS])
-        self.torque = torch.tensor([self._columns(m, ACTUATOR_FORCE_SENSORS.format(m.actuator(i).name), 1)[0]
-                                    for i in range(m.nu)])
+        groups = {
+            "torque": [c for i in range(m.nu)
+                       for c in self._columns(m, ACTUATOR_FORCE_SENSORS.format(m.actuator(i).name), 1)],
+            "foot_found": [c[0] for c in foot],
+            "foot_force": [x for c in foot for x in c[1:4]],
+            "trunk": self._columns(m, "trunk_contact", 1),
+            "legs": [self._columns(m, f"{leg}_{part}_contact", 1)[0] for part in ("thigh", "calf") for leg in LEGS],
+        }
+        torque = groups["torque"]
+        if torque != list(range(torque[0], torque[0] + m.nu)):
+            raise ValueError("actuator-force sensors must be contiguous and in actuator order")
+        self.torque = slice(torque[0], torque[0] + m.nu)
+        self.n_state_cols = m.nq + m.nv
+        self.p_qpos, self.p_qvel = slice(0, m.nq), slice(m.nq, m.nq + m.nv)
+        start, cols = self.n_state_cols, []
+        for name, group in groups.items():
+            setattr(self, f"p_{name}", slice(start, start + len(group)) if name != "trunk" else start)
+            start += len(group)
+            cols += group
+        self.sens_cols = np.array(cols, dtype=np.int64)
+        self.width = start
 
     @staticmethod
     def _columns(m: mujoco.MjModel, name: str, dim: int) -> list[int]:
@@ -346,6 +397,8 @@ class _FootKinematics:
 
     Why not a sensor: sensors are evaluated before MuJoCo integrates, so a framepos sensor would lag the returned
     qpos by one physics step; this keeps foot positions consistent with base pose and joint angles.
+    Points are carried from the foot frame up to the world with Rodrigues' formula on vectors (elementwise ops on
+    (N, 4, 3) tensors), which is far cheaper in torch than batches of tiny 3x3 matrix products.
     """
 
     def __init__(self, m: mujoco.MjModel) -> None:
@@ -354,14 +407,18 @@ class _FootKinematics:
         depth = len(chains[0][0])
         if any(len(c[0]) != depth for c in chains):
             raise ValueError("all legs must have the same number of bodies between trunk and foot")
-        # (4 legs, depth, ...) tables
-        self.body_pos = torch.tensor(np.array([[m.body_pos[b] for b in c[0]] for c in chains]))
-        self.body_rot = torch.tensor(np.array([[_quat_to_mat(m.body_quat[b]) for b in c[0]] for c in chains]))
-        self.axis = torch.tensor(np.array([[m.jnt_axis[j] if j >= 0 else np.zeros(3) for j in c[1]] for c in chains]))
-        self.jnt_pos = torch.tensor(np.array([[m.jnt_pos[j] if j >= 0 else np.zeros(3) for j in c[1]]
-                                              for c in chains]))
-        self.qadr = torch.tensor([[int(m.jnt_qposadr[j]) if j >= 0 else -1 for j in c[1]] for c in chains])
-        self.site_pos = torch.tensor(np.array([c[2] for c in chains]))
+        joints = np.array([c[1] for c in chains])  # (4, depth)
+        if np.any((joints >= 0) != (joints[:1] >= 0)):
+            raise ValueError("all legs must have their joints at the same depth")
+        self.body_pos = np.array([[m.body_pos[b] for b in c[0]] for c in chains])  # (4, D, 3)
+        self.body_rot = np.array([[_quat_to_mat(m.body_quat[b]) for b in c[0]] for c in chains])  # (4, D, 3, 3)
+        self.rotated = [not np.array_equal(self.body_rot[:, k], np.broadcast_to(np.eye(3), (4, 3, 3)))
+                        for k in range(depth)]
+        self.axis = np.array([[m.jnt_axis[j] if j >= 0 else np.zeros(3) for j in c[1]] for c in chains])
+        self.anchor = np.array([[m.jnt_pos[j] if j >= 0 else np.zeros(3) for j in c[1]] for c in chains])
+        self.qadr = [np.array([int(m.jnt_qposadr[j]) for j in joints[:, k]]) if joints[0, k] >= 0 else None
+                     for k in range(depth)]
+        self.site_pos = np.array([c[2] for c in chains])  # (4, 3)
 
     @staticmethod
     def _chain(m: mujoco.MjModel, site: str, trunk: int) -> tuple[list[int], list[int], np.ndarray]:
@@ -381,51 +438,45 @@ class _FootKinematics:
             b = int(m.body_parentid[b])
         return bodies[::-1], joints[::-1], m.site_pos[sid].copy()
 
-    def __call__(self, qpos: torch.Tensor) -> torch.Tensor:
-        """World foot positions (N, 4, 3) for free-base qpos (N, nq), float64."""
-        n = qpos.shape[0]
-        rot = _quat_to_mat_t(qpos[:, 3:7]).unsqueeze(1).expand(n, 4, 3, 3)
-        pos = qpos[:, None, 0:3].expand(n, 4, 3)
-        for k in range(self.body_pos.shape[1]):
-            pos = pos + (rot @ self.body_pos[:, k, :, None]).squeeze(-1)
-            rot = rot @ self.body_rot[:, k]
-            adr = self.qadr[:, k]
-            if (adr >= 0).any():
-                angle = qpos[:, adr.clamp(min=0)] * (adr >= 0)
-                joint_rot = _axis_angle_t(self.axis[:, k], angle)  # (N, 4, 3, 3)
-                anchor = self.jnt_pos[:, k, :, None]
-                pos = pos + (rot @ (anchor - joint_rot @ anchor)).squeeze(-1)
-                rot = rot @ joint_rot
-        return pos + (rot @ self.site_pos[:, :, None]).squeeze(-1)
+    def __call__(self, qpos: np.ndarray) -> np.ndarray:
+        """World foot positions (k, 4, 3) for free-base qpos (k, nq), float64."""
+        v = np.broadcast_to(self.site_pos, (qpos.shape[0], 4, 3))
+        for k in reversed(range(self.body_pos.shape[1])):  # foot frame -> ... -> trunk frame
+            if self.qadr[k] is not None:
+                anchor = self.anchor[:, k]
+                v = _rotate_about_axis(v - anchor, self.axis[:, k], qpos[:, self.qadr[k]]) + anchor
+            if self.rotated[k]:
+                v = np.einsum("lij,nlj->nli", self.body_rot[:, k], v)
+            v = v + self.body_pos[:, k]
+        return qpos[:, None, 0:3] + _quat_rotate(qpos[:, None, 3:7], v)
+
+
+def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Cross product over the last axis (np.cross is several times slower on small trailing dims)."""
+    ax, ay, az = a[..., 0], a[..., 1], a[..., 2]
+    bx, by, bz = b[..., 0], b[..., 1], b[..., 2]
+    return np.stack((ay * bz - az * by, az * bx - ax * bz, ax * by - ay * bx), axis=-1)
+
+
+def _rotate_about_axis(v: np.ndarray, axis: np.ndarray, angle: np.ndarray) -> np.ndarray:
+    """Rodrigues: rotate vectors v (N, L, 3) about unit axes (L, 3) by angles (N, L)."""
+    c, s = np.cos(angle)[..., None], np.sin(angle)[..., None]
+    axis = np.broadcast_to(axis, v.shape)
+    return v * c + _cross(axis, v) * s + axis * ((axis * v).sum(-1, keepdims=True) * (1.0 - c))
+
+
+def _quat_rotate(q: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """Rotate vectors v (..., 3) by wxyz quaternions q (..., 4), normalised here as MuJoCo does."""
+    q = q / np.linalg.norm(q, axis=-1, keepdims=True)
+    w, u = q[..., :1], np.broadcast_to(q[..., 1:], v.shape)
+    t = 2.0 * _cross(u, v)
+    return v + w * t + _cross(u, t)
 
 
 def _quat_to_mat(q: np.ndarray) -> np.ndarray:
     mat = np.zeros(9)
     mujoco.mju_quat2Mat(mat, np.asarray(q, dtype=float))
     return mat.reshape(3, 3)
-
-
-def _quat_to_mat_t(q: torch.Tensor) -> torch.Tensor:
-    """Rotation matrices (..., 3, 3) from wxyz quaternions (normalised here, as MuJoCo does)."""
-    q = q / q.norm(dim=-1, keepdim=True)
-    w, x, y, z = q.unbind(-1)
-    return torch.stack([
-        1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y),
-        2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x),
-        2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y),
-    ], dim=-1).reshape(*q.shape[:-1], 3, 3)
-
-
-def _axis_angle_t(axis: torch.Tensor, angle: torch.Tensor) -> torch.Tensor:
-    """Rodrigues rotation (N, L, 3, 3) for unit axes (L, 3) and angles (N, L)."""
-    x, y, z = axis.unbind(-1)
-    c, s = torch.cos(angle), torch.sin(angle)
-    t = 1 - c
-    return torch.stack([
-        t * x * x + c, t * x * y - s * z, t * x * z + s * y,
-        t * x * y + s * z, t * y * y + c, t * y * z - s * x,
-        t * x * z - s * y, t * y * z + s * x, t * z * z + c,
-    ], dim=-1).reshape(*angle.shape, 3, 3)
 
 
 def _as_numpy(x: torch.Tensor | np.ndarray, shape: tuple[int, ...], name: str,
