@@ -84,6 +84,10 @@ class JumpTaskCfg(BaseConfig):
 
     class rewards:
         relaxation = True  # the paper's reward relaxation: joint sigma 0.2 -> 2 after the planned touch-down
+        # How sigma enters the tracking terms. "paper": exp(-||e / sigma||^2), the paper's eq. (6).
+        # "legged_gym": exp(-||e||^2 / sigma), legged_gym's tracking_sigma convention, which is the same kernel
+        # with sigma_eff = sqrt(sigma) (wider: 0.14 m for base position instead of 0.02 m).
+        tracking_form = "paper"
 
         class scales:  # Table I weights; a term with weight 0 is skipped
             base_pos = 5.0

@@ -22,7 +22,7 @@ from tensordict import TensorDict
 
 from envs.base.jump_config import JumpTaskCfg
 from legged_jump.sim import MujocoBackend, SimBackend, Terrain, build_model, friction_bank
-from legged_jump.utils.config import validate_config
+from legged_jump.utils.config import class_to_dict, validate_config
 from legged_jump.utils.math import quat_error, quat_rotate_inverse
 
 if TYPE_CHECKING:
@@ -65,6 +65,8 @@ class JumpEnv(VecEnv):
         terrain: Terrain | None = None,
     ) -> None:
         validate_config(cfg, JumpTaskCfg(), open_sections=("rewards.scales",))
+        if cfg.rewards.tracking_form not in ("paper", "legged_gym"):
+            raise ValueError(f"rewards.tracking_form must be 'paper' or 'legged_gym', got '{cfg.rewards.tracking_form}'")
         self.cfg = cfg
         self.device = torch.device(device)
         self.num_envs = int(cfg.env.num_envs)
@@ -138,8 +140,8 @@ class JumpEnv(VecEnv):
     def _prepare_reward_functions(self) -> None:
         """Find ``_reward_<name>`` for every non-zero weight; weights are per second (scaled by the step dt)."""
         self.reward_scales: dict[str, float] = {}
-        for name, weight in vars(self.cfg.rewards.scales).items():
-            if name.startswith("_") or weight == 0:
+        for name, weight in class_to_dict(self.cfg.rewards.scales).items():
+            if weight == 0:
                 continue
             if not hasattr(self, f"_reward_{name}"):
                 terms = sorted(k[len("_reward_"):] for k in dir(self) if k.startswith("_reward_"))
@@ -305,18 +307,24 @@ class JumpEnv(VecEnv):
             landing = torch.zeros_like(landing)
         return torch.where(landing, sig.joint_pos_landing, sig.joint_pos)
 
+    def _tracking(self, err: torch.Tensor, sigma: float | torch.Tensor) -> torch.Tensor:
+        """The tracking kernel exp(-||err / sigma||^2) (or legged_gym's exp(-||err||^2 / sigma)), per world."""
+        sq = torch.sum(torch.square(err), dim=-1)
+        if self.cfg.rewards.tracking_form == "legged_gym":
+            return torch.exp(-sq / sigma)
+        return torch.exp(-sq / (sigma * sigma))
+
     def _reward_base_pos(self) -> torch.Tensor:
         err = self.ref_base_pos[self.ref_step] + self.env_origins - self.state.base_pos
-        return torch.exp(-torch.sum(torch.square(err / self.cfg.rewards.sigmas.base_pos), dim=-1))
+        return self._tracking(err, self.cfg.rewards.sigmas.base_pos)
 
     def _reward_base_rot(self) -> torch.Tensor:
         err = quat_error(self.ref_base_quat[self.ref_step], self.state.base_quat)
-        return torch.exp(-torch.sum(torch.square(err / self.cfg.rewards.sigmas.base_rot), dim=-1))
+        return self._tracking(err, self.cfg.rewards.sigmas.base_rot)
 
     def _reward_joint_pos(self) -> torch.Tensor:
         err = self.ref_joint_pos[self.ref_step] - self.state.joint_pos
-        sigma = self._joint_sigma().unsqueeze(-1)
-        return torch.exp(-torch.sum(torch.square(err / sigma), dim=-1))
+        return self._tracking(err, self._joint_sigma())
 
     def _reward_action_rate(self) -> torch.Tensor:
         return torch.sum(torch.square(self.actions - self.last_actions), dim=-1)

@@ -16,7 +16,7 @@ import numpy as np
 import torch
 import yaml
 
-from legged_jump import LOGS_DIR
+from legged_jump import logs_dir
 from legged_jump.utils.config import update_from_dict
 from legged_jump.utils.helpers import get_load_path
 
@@ -41,7 +41,7 @@ def load_run(task: str, load_run: str | None = None, checkpoint: int | None = No
     from legged_jump.utils.task_registry import task_registry
 
     env_cfg, train_cfg = task_registry.get_cfgs(task)
-    root = LOGS_DIR / (experiment or train_cfg.runner.experiment_name)
+    root = logs_dir() / (experiment or train_cfg.runner.experiment_name)
     ckpt = get_load_path(root, load_run, checkpoint)
     run_dir = ckpt.parent
     cfg_file = run_dir / "env_cfg.yaml"

@@ -17,7 +17,7 @@ from typing import Any
 
 import yaml
 
-from legged_jump import LOGS_DIR
+from legged_jump import logs_dir
 from legged_jump.utils.config import class_to_dict, validate_config
 from legged_jump.utils.helpers import get_load_path, set_seed
 
@@ -90,7 +90,7 @@ class TaskRegistry:
             train_cfg = entry.train_cfg()
         _apply_train_args(train_cfg, args)
         validate_config(train_cfg, entry.train_cfg())
-        root = Path(log_root) if log_root is not None else LOGS_DIR / train_cfg.runner.experiment_name
+        root = Path(log_root) if log_root is not None else logs_dir() / train_cfg.runner.experiment_name
         stamp = datetime.now().strftime("%b%d_%H-%M-%S")
         run = f"{stamp}_{train_cfg.runner.run_name}" if train_cfg.runner.run_name else stamp
         log_dir = root / run

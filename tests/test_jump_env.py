@@ -1,0 +1,160 @@
+"""The jump task: reward terms against hand computations, relaxation switch, trigger clock, terminations,
+and the env under rsl-rl's real OnPolicyRunner."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+import torch
+
+import envs  # noqa: F401
+from envs.a1.a1_jump_config import A1JumpFlatCfg, A1JumpRoughCfg
+from legged_jump.rl.runner import make_runner, train_cfg_to_dict
+from legged_jump.utils.task_registry import task_registry
+
+N = 8
+
+
+def _env(cfg_cls=A1JumpFlatCfg, n=N, **changes):
+    cfg = cfg_cls()
+    cfg.env.num_envs = n
+    cfg.observations.add_noise = False
+    for dotted, value in changes.items():
+        obj = cfg
+        *path, last = dotted.split("__")
+        for p in path:
+            obj = getattr(obj, p)
+        setattr(obj, last, value)
+    env, _ = task_registry.make_env("a1_jump_flat", env_cfg=cfg)
+    return env
+
+
+@pytest.fixture(scope="module")
+def env():
+    return _env()
+
+
+def _set_known_state(env, rng):
+    """Put every world in a perturbed home pose with random velocities; return (qpos, qvel)."""
+    qpos = torch.zeros(env.num_envs, 19)
+    qpos[:, :3] = torch.tensor([0.01, -0.02, 0.3]) + env.env_origins
+    angle = 0.05
+    qpos[:, 3:7] = torch.tensor([math.cos(angle / 2), math.sin(angle / 2), 0.0, 0.0])
+    qpos[:, 7:] = env.default_joint_pos + torch.as_tensor(rng.uniform(-0.1, 0.1, (env.num_envs, 12)), dtype=torch.float)
+    qvel = torch.as_tensor(rng.uniform(-1, 1, (env.num_envs, 18)), dtype=torch.float)
+    env.sim.reset(torch.arange(env.num_envs), qpos, qvel)
+    return qpos, qvel
+
+
+def test_reward_terms_match_hand_computation(env):
+    rng = np.random.default_rng(0)
+    qpos, _ = _set_known_state(env, rng)
+    env.ref_step[:] = torch.arange(env.num_envs) * 5
+    env.episode_length_buf[:] = env.trigger_step + env.ref_step
+    a, a1, a2 = (torch.as_tensor(rng.normal(size=(env.num_envs, 12)), dtype=torch.float) for _ in range(3))
+    env.actions[:], env.last_actions[:], env.last_last_actions[:] = a, a1, a2
+    st, sig = env.state, env.cfg.rewards.sigmas
+    k = env.ref_step.numpy()
+    ref = env.reference.resample(env.step_dt)
+
+    pos_err = ref.base_pos[k] + env.env_origins.numpy() - st.base_pos.numpy()
+    np.testing.assert_allclose(env._reward_base_pos().numpy(), np.exp(-np.sum((pos_err / sig.base_pos) ** 2, -1)), rtol=1e-4, atol=1e-6)
+
+    # rotation error of the known 0.05 rad roll against the reference attitude
+    q = st.base_quat.numpy()
+    q_ref = ref.base_quat[k]
+    dot = np.abs(np.sum(q * q_ref, -1))
+    sin_half = np.sqrt(np.clip(1 - dot**2, 0, 1))
+    np.testing.assert_allclose(env._reward_base_rot().numpy(), np.exp(-((sin_half / sig.base_rot) ** 2)), rtol=1e-3, atol=1e-6)
+
+    j_err = ref.joint_pos[k] - st.joint_pos.numpy()
+    np.testing.assert_allclose(env._reward_joint_pos().numpy(), np.exp(-np.sum((j_err / sig.joint_pos) ** 2, -1)), rtol=1e-4, atol=1e-6)
+
+    np.testing.assert_allclose(env._reward_action_rate().numpy(), np.sum((a - a1).numpy() ** 2, -1), rtol=1e-5)
+    np.testing.assert_allclose(env._reward_action_smoothness().numpy(), np.sum((a - 2 * a1 + a2).numpy() ** 2, -1), rtol=1e-5)
+    tau, dq = st.joint_torque.numpy(), st.joint_vel.numpy()
+    np.testing.assert_allclose(env._reward_joint_power().numpy(), np.sum(np.abs(tau * dq), -1), rtol=1e-5)
+    np.testing.assert_allclose(env._reward_joint_torque().numpy(), np.sum(tau**2, -1), rtol=1e-5)
+    assert torch.equal(env._reward_base_collision(), st.trunk_contact.float())
+
+
+def test_relaxation_switches_exactly_at_touchdown():
+    for relax in (True, False):
+        env = _env(A1JumpRoughCfg, n=4, rewards__relaxation=relax, terrain__kind="flat")
+        td = env.touchdown_step
+        env.episode_length_buf[:] = env.trigger_step + torch.tensor([td - 1, td, td + 1, 0])
+        env._update_ref_step()
+        sigma = env._joint_sigma()
+        expected_landing = 2.0 if relax else 0.2
+        assert sigma.tolist() == pytest.approx([0.2, expected_landing, expected_landing, 0.2])
+
+
+def test_trigger_and_reference_clock():
+    env = _env(n=16)
+    lo, hi = (round(t / env.step_dt) for t in env.cfg.trigger.time_range)
+    assert ((env.trigger_step >= lo) & (env.trigger_step <= hi)).all()
+    assert len(set(env.trigger_step.tolist())) > 1  # jittered
+    zero = torch.zeros(16, 12)
+    for _ in range(hi + 3):
+        obs, *_ = env.step(zero)
+        before = env.episode_length_buf < env.trigger_step
+        assert torch.equal(obs["policy"][:, -1] > 0.5, ~before)
+        assert (env.ref_step[before] == 0).all()
+        after = ~before
+        assert torch.equal(env.ref_step[after], env.episode_length_buf[after] - env.trigger_step[after])
+        # the policy sees the reference joints of its current reference step
+        ref_q = (env.ref_joint_pos[env.ref_step] - env.default_joint_pos) * env.cfg.observations.scales.joint_pos
+        assert torch.allclose(obs["policy"][:, 42:54], ref_q)
+
+
+def test_timeout_and_collision_flags():
+    env = _env(n=4)
+    zero = torch.zeros(4, 12)
+    env.episode_length_buf[:] = env.max_episode_length - 1
+    _, _, dones, extras = env.step(zero)
+    assert dones.all() and extras["time_outs"].all()
+    assert (env.episode_length_buf == 0).all()  # reset happened
+    # drop the robots upside down: the trunk hits the ground, which terminates without a time-out
+    qpos = torch.zeros(4, 19)
+    qpos[:, :3] = env.env_origins + torch.tensor([0.0, 0.0, 0.12])
+    qpos[:, 3:7] = torch.tensor([0.0, 1.0, 0.0, 0.0])
+    qpos[:, 7:] = env.default_joint_pos
+    env.sim.reset(torch.arange(4), qpos, torch.zeros(4, 18))
+    saw_collision = False
+    for _ in range(10):
+        _, rew, dones, extras = env.step(zero)
+        if dones.any():
+            assert not extras["time_outs"][dones].any()
+            saw_collision = True
+            break
+    assert saw_collision
+    assert "rew_base_collision" in env.extras["episode"]
+
+
+def test_runs_under_rsl_rl_runner(tmp_path):
+    env = _env(n=16)
+    _, train_cfg = task_registry.get_cfgs("a1_jump_flat")
+    train_cfg.runner.num_steps_per_env = 8
+    runner = make_runner(env, train_cfg_to_dict(train_cfg), log_dir=str(tmp_path))
+    runner.learn(2)
+    assert runner.current_learning_iteration == 1
+    assert (tmp_path / "model_1.pt").is_file()
+    assert torch.isfinite(env.rew_buf).all()
+
+
+def test_unknown_reward_term_fails_at_startup():
+    cfg = A1JumpFlatCfg()
+    cfg.env.num_envs = 2
+    cfg.rewards.scales.base_hight = 1.0
+    with pytest.raises(ValueError, match="_reward_base_hight"):
+        task_registry.make_env("a1_jump_flat", env_cfg=cfg)
+
+
+def test_legged_gym_tracking_form_is_the_wider_kernel():
+    env = _env(n=2, rewards__tracking_form="legged_gym")
+    err = torch.tensor([[0.1, 0.0, 0.0], [0.0, 0.2, 0.0]])
+    np.testing.assert_allclose(env._tracking(err, 0.02).numpy(), np.exp(-np.array([0.01, 0.04]) / 0.02), rtol=1e-6)
+    env.cfg.rewards.tracking_form = "paper"
+    np.testing.assert_allclose(env._tracking(err, 0.1).numpy(), np.exp(-np.array([0.01, 0.04]) / 0.01), rtol=1e-6)

@@ -1,0 +1,85 @@
+"""train.py -> play.py round trip on a tiny run: checkpoints, resume, export that matches the actor."""
+
+from __future__ import annotations
+
+import argparse
+import os
+
+import numpy as np
+import pytest
+import torch
+
+import envs  # noqa: F401
+from legged_jump.rl.export import load_exported_policy
+from legged_jump.rl.playback import load_run, policy_from_checkpoint
+from legged_jump.utils.task_registry import task_registry
+
+TASK = "a1_jump_flat"
+
+
+def _args(**kw) -> argparse.Namespace:
+    base = dict(task=TASK, num_envs=8, max_iterations=2, seed=3, headless=True, resume=False, load_run=None,
+                checkpoint=None, experiment_name=None, run_name="test", device="cpu", no_video=True, viewer=False)
+    base.update(kw)
+    return argparse.Namespace(**base)
+
+
+@pytest.fixture(scope="module")
+def trained(tmp_path_factory):
+    logs = tmp_path_factory.mktemp("logs")
+    old = os.environ.get("LEGGED_JUMP_LOGS")
+    os.environ["LEGGED_JUMP_LOGS"] = str(logs)
+    import train
+
+    train.train(_args())
+    yield logs
+    if old is None:
+        os.environ.pop("LEGGED_JUMP_LOGS")
+    else:
+        os.environ["LEGGED_JUMP_LOGS"] = old
+
+
+def test_run_folder_has_configs_reference_and_checkpoints(trained):
+    runs = list((trained / TASK).iterdir())
+    assert len(runs) == 1
+    names = {p.name for p in runs[0].iterdir()}
+    assert {"env_cfg.yaml", "train_cfg.yaml", "reference.npz", "model_1.pt"} <= names
+    assert any(n.startswith("events.out.tfevents") for n in names)
+
+
+def test_resume_continues_from_saved_iteration(trained):
+    import train
+
+    train.train(_args(resume=True, max_iterations=4, run_name="resumed"))
+    resumed = [r for r in (trained / TASK).iterdir() if r.name.endswith("resumed")][0]
+    saved = sorted(int(p.stem.split("_")[1]) for p in resumed.glob("model_*.pt"))
+    assert saved[0] >= 1 and saved[-1] == 3  # picked up at iteration 1, stopped at the total of 4
+    ckpt = torch.load(resumed / "model_3.pt", weights_only=False)
+    assert ckpt["iter"] == 3
+
+
+def test_play_exports_policies_that_match_the_actor(trained):
+    import play
+
+    summary = play.play(_args(num_envs=4, load_run=None))
+    assert summary["num_trials"] == 4
+    run = load_run(TASK)
+    cfg = run.env_cfg
+    cfg.env.num_envs = 4
+    env, _ = task_registry.make_env(TASK, env_cfg=cfg, reference=run.reference)
+    _, train_cfg = task_registry.get_cfgs(TASK)
+    policy, _ = policy_from_checkpoint(env, train_cfg, run.checkpoint)
+    obs = env.get_observations()
+    obs["policy"][:] = torch.randn_like(obs["policy"])
+    expected = policy(obs)
+    for name in ("policy.pt", "policy.onnx"):
+        exported = load_exported_policy(run.run_dir / "exported" / name)
+        for batch in (1, 4):  # the ONNX batch axis is dynamic
+            got = exported(obs["policy"][:batch])
+            np.testing.assert_allclose(got.numpy(), expected[:batch].numpy(), atol=1e-5)
+
+
+def test_missing_run_says_where_it_looked(tmp_path, monkeypatch):
+    monkeypatch.setenv("LEGGED_JUMP_LOGS", str(tmp_path))
+    with pytest.raises(FileNotFoundError, match=str(tmp_path / TASK)):
+        load_run(TASK)
