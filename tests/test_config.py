@@ -80,3 +80,13 @@ def test_unknown_task_lists_known_ones():
         task_registry.get("a1_jump_moon")
     for name in ["a1_jump_flat", "a1_jump_rough_norelax", "a1_jump_rough", "a1_jump_narrow", "a1_jump_wide"]:
         assert name in str(err.value)
+
+
+def test_command_line_overrides_are_validated():
+    from legged_jump.utils.helpers import parse_overrides
+
+    cfg = JumpTaskCfg()
+    update_from_dict(cfg, parse_overrides(["rewards.tracking_form=legged_gym", "control.kd=0.5"]))
+    assert cfg.rewards.tracking_form == "legged_gym" and cfg.control.kd == 0.5
+    with pytest.raises(KeyError, match="rewards.tracking_fom"):
+        update_from_dict(cfg, parse_overrides(["rewards.tracking_fom=x"]))

@@ -26,6 +26,8 @@ def get_args(description: str = "legged_jump", extra: list[dict] | None = None) 
     p.add_argument("--experiment_name", type=str, default=None, help="log folder name under logs/")
     p.add_argument("--run_name", type=str, default=None, help="suffix of the run folder")
     p.add_argument("--device", type=str, default=None, help="torch device, e.g. cpu or cuda:0")
+    p.add_argument("--set", dest="overrides", action="append", default=[], metavar="SECTION.FIELD=VALUE",
+                   help="override a task config field, e.g. --set rewards.tracking_form=legged_gym (repeatable)")
     for spec in extra or []:
         spec = dict(spec)
         name = spec.pop("name")
@@ -77,3 +79,20 @@ def get_load_path(root: str | Path, load_run: str | None = None, checkpoint: int
         have = ", ".join(str(_iteration(f.name)) for f in ckpts)
         raise FileNotFoundError(f"checkpoint {path} does not exist; iterations saved there: {have}")
     return path
+
+
+def parse_overrides(items: list[str]) -> dict:
+    """``["rewards.scales.base_pos=3", ...]`` -> nested dict; values are parsed as YAML (numbers, lists, bools)."""
+    import yaml
+
+    out: dict = {}
+    for item in items:
+        if "=" not in item:
+            raise ValueError(f"--set expects SECTION.FIELD=VALUE, got '{item}'")
+        key, raw = item.split("=", 1)
+        node = out
+        *path, last = key.strip().split(".")
+        for part in path:
+            node = node.setdefault(part, {})
+        node[last] = yaml.safe_load(raw)
+    return out

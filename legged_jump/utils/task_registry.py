@@ -18,8 +18,8 @@ from typing import Any
 import yaml
 
 from legged_jump import logs_dir
-from legged_jump.utils.config import class_to_dict, validate_config
-from legged_jump.utils.helpers import get_load_path, set_seed
+from legged_jump.utils.config import class_to_dict, update_from_dict, validate_config
+from legged_jump.utils.helpers import get_load_path, parse_overrides, set_seed
 
 
 def load_reference(cfg: Any):
@@ -71,6 +71,8 @@ class TaskRegistry:
             env_cfg = entry.task_cfg()
         if args is not None and getattr(args, "num_envs", None):
             env_cfg.env.num_envs = int(args.num_envs)
+        if args is not None and getattr(args, "overrides", None):
+            update_from_dict(env_cfg, parse_overrides(args.overrides))
         validate_config(env_cfg, entry.task_cfg(), open_sections=("rewards.scales",))
         seed = int(getattr(args, "seed", None) or 0) if args is not None else 0
         set_seed(seed)
