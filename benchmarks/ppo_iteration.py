@@ -1,0 +1,68 @@
+"""PPO iteration time on this machine, split into rollout collection and learning, at several env counts.
+
+    python benchmarks/ppo_iteration.py                     # 1024 and 4096 envs, flat and rough
+    python benchmarks/ppo_iteration.py --envs 256 1024 --iterations 2
+
+Runs rsl-rl's real OnPolicyRunner on the real JumpEnv (no logging); the numbers are the runner's own
+collection / learning timers, averaged over the iterations after a warm-up one.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import platform
+import time
+
+import torch
+
+import envs  # noqa: F401
+from legged_jump.rl.runner import make_runner, train_cfg_to_dict
+from legged_jump.utils.task_registry import task_registry
+
+
+def measure(task: str, num_envs: int, iterations: int) -> dict[str, float]:
+    env_cfg, train_cfg = task_registry.get_cfgs(task)
+    env_cfg.env.num_envs = num_envs
+    env, _ = task_registry.make_env(task, env_cfg=env_cfg)
+    runner = make_runner(env, train_cfg_to_dict(train_cfg), log_dir=None)
+    steps = train_cfg.runner.num_steps_per_env
+    collect, learn = [], []
+    obs = env.get_observations()
+    runner.alg.train_mode()
+    for it in range(iterations + 1):
+        t0 = time.perf_counter()
+        with torch.inference_mode():
+            for _ in range(steps):
+                actions = runner.alg.act(obs)
+                obs, rew, dones, extras = env.step(actions)
+                runner.alg.process_env_step(obs, rew, dones, extras)
+            runner.alg.compute_returns(obs)
+        t1 = time.perf_counter()
+        runner.alg.update()
+        t2 = time.perf_counter()
+        if it > 0:  # the first iteration warms up allocators and threads
+            collect.append(t1 - t0)
+            learn.append(t2 - t1)
+    c, lr = sum(collect) / len(collect), sum(learn) / len(learn)
+    return {"collect_s": c, "learn_s": lr, "iter_s": c + lr, "env_steps_per_s": num_envs * steps / (c + lr)}
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description=__doc__)
+    p.add_argument("--envs", type=int, nargs="+", default=[1024, 4096])
+    p.add_argument("--tasks", nargs="+", default=["a1_jump_flat", "a1_jump_rough"])
+    p.add_argument("--iterations", type=int, default=2)
+    args = p.parse_args()
+    print(f"machine: {platform.processor() or platform.machine()}, {os.cpu_count()} cores, torch {torch.__version__}, "
+          f"{torch.get_num_threads()} torch threads")
+    print(f"{'task':<16}{'envs':>6}{'collect s':>11}{'learn s':>9}{'iter s':>8}{'env steps/s':>13}{'learn share':>12}")
+    for task in args.tasks:
+        for n in args.envs:
+            r = measure(task, n, args.iterations)
+            print(f"{task:<16}{n:>6}{r['collect_s']:>11.2f}{r['learn_s']:>9.2f}{r['iter_s']:>8.2f}"
+                  f"{r['env_steps_per_s']:>13.0f}{r['learn_s'] / r['iter_s']:>12.0%}")
+
+
+if __name__ == "__main__":
+    main()
