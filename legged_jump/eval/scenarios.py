@@ -1,0 +1,300 @@
+"""Landing scenarios: planks (box obstacles) under the planned landing spots of chosen feet.
+
+The paper (Sec. III-B-2) places wooden planks "on the landing spots of different feet" and jumps blind onto
+them. Here a scenario is a named set of plank groups; each group is one plank covering the planned touch-down
+positions of its feet (the reference's ``foot_pos`` at ``t_touchdown``), so ``front`` is one plank across both
+front feet and ``hind_right`` a small plank under the hind-right foot only. Users name other placements as
+``FR+FL`` (one plank under both feet) or ``FR/RL`` (two planks), and any height.
+
+A trial perturbs the cell a little (plank position, ground friction, trigger time), as the hardware trials
+differed from each other; :func:`sample_trials` draws those perturbations from one seeded generator so that a
+fixed seed gives the same trials.
+"""
+
+from __future__ import annotations
+
+import re
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from legged_jump.sim.terrain import Box
+
+__all__ = [
+    "FEET",
+    "HIND_FEET",
+    "MAX_PLANK_HEIGHT",
+    "PAPER_HEIGHTS",
+    "PAPER_SCENARIOS",
+    "SCENARIOS",
+    "Cell",
+    "PlankCfg",
+    "RandomisationCfg",
+    "Scenario",
+    "Trial",
+    "make_planks",
+    "parse_heights",
+    "parse_scenario",
+    "parse_scenarios",
+    "planned_touchdown_feet",
+    "sample_trials",
+    "start_platform",
+]
+
+FEET = ("FR", "FL", "RR", "RL")  # leg order of the whole project (MJCF order)
+HIND_FEET = frozenset({"RR", "RL"})
+MAX_PLANK_HEIGHT = 0.25  # m; the trunk origin stands 0.27 m high: a taller block is a wall, not a landing plank
+
+# The paper's five scenarios (Fig. 4 labels: front, hind, right, HR, FL) and its four difficulty levels.
+SCENARIOS: dict[str, tuple[tuple[str, ...], ...]] = {
+    "flat": (),
+    "front": (("FR", "FL"),),
+    "hind": (("RR", "RL"),),
+    "right": (("FR", "RR"),),
+    "left": (("FL", "RL"),),
+    "hind_right": (("RR",),),
+    "hind_left": (("RL",),),
+    "front_right": (("FR",),),
+    "front_left": (("FL",),),
+    "all": (("FR", "FL", "RR", "RL"),),  # one plank under all four feet (the narrow-landing plank)
+    "split": (("FL", "RL"), ("FR", "RR")),  # two planks with a gap in the middle (the wide landing)
+}
+PAPER_SCENARIOS = ("front", "hind", "right", "hind_right", "front_left")
+PAPER_HEIGHTS = (0.05, 0.10, 0.13, 0.16)
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """A named placement: ``groups`` of feet, one plank per group (empty for flat ground)."""
+
+    name: str
+    groups: tuple[tuple[str, ...], ...]
+
+    @property
+    def feet(self) -> tuple[str, ...]:
+        """The chosen feet, in leg order: these must finally rest on the planks for a success."""
+        chosen = {f for g in self.groups for f in g}
+        return tuple(f for f in FEET if f in chosen)
+
+    @property
+    def uses_hind_feet(self) -> bool:
+        return bool(HIND_FEET & set(self.feet))
+
+
+def parse_scenario(spec: str) -> Scenario:
+    """A scenario by name (see ``SCENARIOS``) or a custom placement such as ``FR+FL`` or ``FR/RL``.
+
+    Raises:
+        ValueError: an unknown name or foot, or a foot named twice; the message lists what is accepted.
+    """
+    name = spec.strip()
+    if name in SCENARIOS:
+        return Scenario(name, SCENARIOS[name])
+    if not re.fullmatch(r"[A-Za-z]{2}([+/][A-Za-z]{2})*", name):
+        raise ValueError(
+            f"unknown scenario '{spec}'. Known scenarios: {', '.join(SCENARIOS)}; or name feet of {FEET} "
+            "joined by '+' (one plank under them) and '/' (separate planks), e.g. 'FR+FL' or 'FR/RL'"
+        )
+    groups = tuple(tuple(f.upper() for f in g.split("+")) for g in name.split("/"))
+    named = [f for g in groups for f in g]
+    unknown = sorted(set(named) - set(FEET))
+    if unknown:
+        raise ValueError(f"unknown foot {unknown} in scenario '{spec}': feet are {', '.join(FEET)}")
+    if len(named) != len(set(named)):
+        raise ValueError(f"scenario '{spec}' names a foot twice")
+    return Scenario(name.upper(), groups)
+
+
+def parse_scenarios(specs: str | Sequence[str]) -> list[Scenario]:
+    """Comma-separated (or listed) scenario names; duplicates are kept once, in order."""
+    items = specs.split(",") if isinstance(specs, str) else list(specs)
+    out: list[Scenario] = []
+    for item in items:
+        if not item.strip():
+            continue
+        sc = parse_scenario(item)
+        if sc not in out:
+            out.append(sc)
+    if not out:
+        raise ValueError(f"no scenario given in {specs!r}; known scenarios: {', '.join(SCENARIOS)}")
+    return out
+
+
+def parse_heights(specs: str | Sequence[float | str]) -> list[float]:
+    """Plank heights in metres (comma-separated or listed), each in (0, MAX_PLANK_HEIGHT].
+
+    Centimetre values such as ``10`` are refused rather than guessed: a 10 m plank is surely a unit slip.
+    """
+    items = specs.split(",") if isinstance(specs, str) else list(specs)
+    out: list[float] = []
+    for item in items:
+        if isinstance(item, str) and not item.strip():
+            continue
+        try:
+            h = float(item)
+        except (TypeError, ValueError):
+            raise ValueError(f"unknown height '{item}': heights are numbers in metres, e.g. 0.05,0.10") from None
+        if not np.isfinite(h) or not (0.0 < h <= MAX_PLANK_HEIGHT):
+            hint = " (heights are in metres: 0.10 is 10 cm)" if h > 1.0 else ""
+            raise ValueError(f"height {item} is outside (0, {MAX_PLANK_HEIGHT}] m{hint}")
+        if h not in out:
+            out.append(round(h, 4))
+    if not out:
+        raise ValueError(f"no height given in {specs!r}")
+    return out
+
+
+@dataclass(frozen=True)
+class PlankCfg:
+    """Plank geometry: the footprint around each planned foot spot, and the start platform.
+
+    ``half_x``/``half_y`` extend the plank beyond the outermost planned foot centres of its group, so a foot
+    landing up to that far off the plan still lands on it. ``clearance`` is the least distance a plank must keep
+    from the planned spot of a foot that is *not* meant to land on it: a placement that breaks it is refused,
+    since its score would mean something else than its name says.
+
+    The paper let the robot jump from a 10 cm platform in every scenario with a hind foot on a plank;
+    ``start_platform_height`` does the same (0 disables it), and the platform is a box under the start stance.
+    """
+
+    half_x: float = 0.10
+    half_y: float = 0.07
+    clearance: float = 0.05
+    start_platform_height: float = 0.10
+    start_platform_margin: float = 0.08  # around the four start feet
+
+
+@dataclass(frozen=True)
+class RandomisationCfg:
+    """The small per-trial perturbations (uniform): plank shift, ground friction, jump trigger time."""
+
+    plank_jitter: float = 0.02  # m, each plank independently in x and y
+    friction_range: tuple[float, float] = (0.7, 1.0)
+    trigger_range: tuple[float, float] = (0.3, 0.5)  # s after the episode start
+
+
+def planned_touchdown_feet(reference) -> np.ndarray:
+    """Planned foot positions (4, 3) at the planned touch-down, in the reference frame (start trunk at x=y=0)."""
+    return np.asarray(reference.at(float(reference.t_touchdown))["foot_pos"], dtype=float).reshape(4, 3)
+
+
+def planned_start_feet(reference) -> np.ndarray:
+    """Planned foot positions (4, 3) at the jump trigger (the stance the robot starts from)."""
+    return np.asarray(reference.at(0.0)["foot_pos"], dtype=float).reshape(4, 3)
+
+
+def make_planks(
+    scenario: Scenario,
+    height: float,
+    landing_feet: np.ndarray,
+    cfg: PlankCfg = PlankCfg(),
+    origin: Sequence[float] = (0.0, 0.0, 0.0),
+    offsets: np.ndarray | None = None,
+    ground: float = 0.0,
+) -> list[Box]:
+    """One plank per foot group of ``scenario``, standing on ``ground`` with its top at ``ground + height``.
+
+    Args:
+        landing_feet: planned touch-down foot positions (4, 3), reference frame (see planned_touchdown_feet).
+        origin: the world position of the reference frame (the robot's env origin).
+        offsets: (num_groups, 2) xy shift of each plank (the trial's jitter); zero by default.
+
+    Raises:
+        ValueError: a plank would cover the planned spot of a foot that is not in its group.
+    """
+    spots = np.asarray(landing_feet, dtype=float)[:, :2] + np.asarray(origin, dtype=float)[:2]
+    offsets = np.zeros((len(scenario.groups), 2)) if offsets is None else np.asarray(offsets, dtype=float)
+    boxes = []
+    for k, group in enumerate(scenario.groups):
+        idx = [FEET.index(f) for f in group]
+        lo = spots[idx].min(axis=0) - (cfg.half_x, cfg.half_y)
+        hi = spots[idx].max(axis=0) + (cfg.half_x, cfg.half_y)
+        centre = (lo + hi) / 2 + offsets[k]
+        half = (hi - lo) / 2
+        _check_clearance(scenario, group, spots, centre, half, cfg.clearance)
+        boxes.append(Box.on_ground(float(centre[0]), float(centre[1]), float(half[0]), float(half[1]), height,
+                                   ground=ground))
+    return boxes
+
+
+def _check_clearance(scenario: Scenario, group: tuple[str, ...], spots: np.ndarray, centre: np.ndarray,
+                     half: np.ndarray, clearance: float) -> None:
+    """Refuse a plank that reaches within ``clearance`` of a foot that should land elsewhere."""
+    for j, foot in enumerate(FEET):
+        if foot in group:
+            continue
+        gap = np.max(np.abs(spots[j] - centre) - half)  # > 0: outside the footprint, by this much (L-inf)
+        if gap < clearance:
+            raise ValueError(
+                f"scenario '{scenario.name}': the plank under {'+'.join(group)} reaches within {max(gap, 0):.3f} m "
+                f"of the planned landing spot of {foot} (clearance {clearance} m). Name feet on separate planks "
+                f"with '/' (e.g. 'FR/RL') or make PlankCfg smaller"
+            )
+
+
+def start_platform(start_feet: np.ndarray, height: float, cfg: PlankCfg = PlankCfg(),
+                   origin: Sequence[float] = (0.0, 0.0, 0.0)) -> Box:
+    """The box the robot stands on before the jump (its top at ``height``), under the four start feet."""
+    spots = np.asarray(start_feet, dtype=float)[:, :2] + np.asarray(origin, dtype=float)[:2]
+    lo = spots.min(axis=0) - cfg.start_platform_margin
+    hi = spots.max(axis=0) + cfg.start_platform_margin
+    c, h = (lo + hi) / 2, (hi - lo) / 2
+    return Box.on_ground(float(c[0]), float(c[1]), float(h[0]), float(h[1]), height, ground=0.0)
+
+
+@dataclass(frozen=True)
+class Cell:
+    """One cell of the evaluation: a scenario at a plank height on a ground, optionally with the band.
+
+    ``suite`` groups cells in the report (landing, slippery, band, flat); ``friction_range`` overrides the
+    randomisation's range (slippery ground); ``band`` switches the elastic band on.
+    """
+
+    suite: str
+    scenario: Scenario
+    height: float = 0.0
+    friction_range: tuple[float, float] | None = None
+    band: bool = False
+    start_height: float = 0.0
+
+    @property
+    def key(self) -> str:
+        """A stable name used in the JSON, the tables and the traces file."""
+        h = f"@{self.height:.2f}" if self.scenario.groups else ""
+        return f"{self.suite}/{self.scenario.name}{h}"
+
+
+@dataclass
+class Trial:
+    """One robot of a batch: its cell, its perturbation and the obstacles it meets."""
+
+    cell_index: int
+    trial_index: int
+    friction: float
+    trigger_time: float
+    plank_offsets: np.ndarray  # (groups, 2)
+    planks: list[Box] = field(default_factory=list)  # the scored planks, in scenario group order
+    platform: Box | None = None
+    origin_z: float = 0.0  # the start stance height (platform top) of the reference frame
+
+
+def sample_trials(cell: Cell, cell_index: int, num_trials: int, reference, rng: np.random.Generator,
+                  rand: RandomisationCfg = RandomisationCfg(), planks: PlankCfg = PlankCfg()) -> list[Trial]:
+    """``num_trials`` perturbed copies of ``cell``; all draws come from ``rng`` in a fixed order."""
+    if num_trials < 1:
+        raise ValueError(f"num_trials must be at least 1, got {num_trials}")
+    landing = planned_touchdown_feet(reference)
+    start = planned_start_feet(reference)
+    f_lo, f_hi = cell.friction_range or rand.friction_range
+    t_lo, t_hi = rand.trigger_range
+    n_groups = len(cell.scenario.groups)
+    trials = []
+    for i in range(num_trials):
+        offsets = rng.uniform(-rand.plank_jitter, rand.plank_jitter, size=(n_groups, 2))
+        friction = float(rng.uniform(f_lo, f_hi))
+        trigger = float(rng.uniform(t_lo, t_hi))
+        boxes = make_planks(cell.scenario, cell.height, landing, planks, offsets=offsets) if n_groups else []
+        platform = start_platform(start, cell.start_height, planks) if cell.start_height > 0 else None
+        trials.append(Trial(cell_index, i, friction, trigger, offsets, boxes, platform, cell.start_height))
+    return trials
