@@ -1,0 +1,333 @@
+"""Run evaluation trials in batches on the jump task: one world per trial, every trial its own scene.
+
+Why one MuJoCo model per trial: a trial's planks sit at their own jittered positions and its ground has its own
+friction, and ``mujoco.rollout`` takes one model per world at no cost beyond the model copy. So a whole cell
+(and usually several cells) runs as one batch of the ordinary :class:`JumpEnv`, with the backend built here and
+the env told not to touch model variants (``domain_rand.randomize_friction = False``).
+
+The env is run exactly as in training (same observations, same PD, same reference clock) except that nothing
+ends an episode early: base collisions are recorded for the scorer instead of resetting the robot, and the
+episode is long enough for the whole protocol (trigger, jump, 1 s to stabilise, a hold after that).
+"""
+
+from __future__ import annotations
+
+import copy
+import math
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import mujoco
+import numpy as np
+import torch
+
+from legged_jump.eval.scenarios import FEET, Trial
+from legged_jump.eval.scoring import Thresholds, TrialTrace
+from legged_jump.sim import MujocoBackend, Terrain, build_model
+
+__all__ = [
+    "BandCfg",
+    "BatchTrace",
+    "PolicyMismatchError",
+    "ReferenceReplay",
+    "actuator_torque_limit",
+    "elastic_band_force",
+    "episode_steps",
+    "eval_env_cfg",
+    "load_policy",
+    "make_eval_env",
+    "rollout_batch",
+    "zero_policy",
+]
+
+Policy = Callable[[Any], torch.Tensor]
+
+
+class PolicyMismatchError(ValueError):
+    """The policy does not fit the task (observation or action size)."""
+
+
+@dataclass(frozen=True)
+class BandCfg:
+    """The elastic band of the paper's disturbance experiment (Sec. III-B-4), as a linear spring that only pulls.
+
+    One end is tied to ``body`` (the hind-left foot), the other to a fixed ``anchor`` given in the robot's start
+    frame (x forward, y left, z up from the ground under the start trunk): the default is 1 m to the robot's
+    right, half way along the jump. The force k * max(0, L - L0) along the band is recomputed from the foot
+    position before every policy step and held over its physics substeps.
+    """
+
+    stiffness: float = 40.0  # N/m
+    rest_length: float = 0.8  # m
+    anchor: tuple[float, float, float] = (0.4, -1.0, 0.1)  # m, start frame
+    body: str = "RL_foot"
+
+    def __post_init__(self) -> None:
+        if not (self.stiffness >= 0 and self.rest_length >= 0):
+            raise ValueError(f"band stiffness and rest length must be non-negative, got {self}")
+        if len(self.anchor) != 3:
+            raise ValueError(f"band anchor must be (x, y, z), got {self.anchor}")
+
+
+def elastic_band_force(foot_pos: torch.Tensor, anchor: torch.Tensor, band: BandCfg) -> torch.Tensor:
+    """Spring force (N, 3) on the foot, pulling it toward ``anchor`` (N, 3) when the band is longer than rest."""
+    vec = anchor - foot_pos
+    length = torch.linalg.norm(vec, dim=-1, keepdim=True)
+    stretch = torch.clamp(length - band.rest_length, min=0.0)
+    return band.stiffness * stretch * vec / torch.clamp(length, min=1e-9)
+
+
+def episode_steps(reference, step_dt: float, latest_trigger: float, th: Thresholds) -> int:
+    """Policy steps a trial needs: the latest trigger, the planned touch-down, a margin for a late touch-down,
+    the settle time and the hold (see :class:`Thresholds`)."""
+    seconds = latest_trigger + float(reference.t_touchdown) + th.late_touchdown_margin + th.settle_time + th.hold_time
+    return int(math.ceil(seconds / step_dt)) + 1
+
+
+def eval_env_cfg(env_cfg: Any, num_envs: int, num_steps: int, sim_dt: float | None = None) -> Any:
+    """A copy of the task config for evaluation: no noise, no env-owned randomisation, no early ends.
+
+    ``sim_dt`` changes the physics step and keeps the policy period (sim-to-sim: dt 1 ms, decimation 20).
+    """
+    cfg = copy.deepcopy(env_cfg)
+    policy_dt = cfg.sim.dt * cfg.sim.decimation
+    if sim_dt is not None:
+        dec = int(round(policy_dt / sim_dt))
+        if dec < 1 or abs(dec * sim_dt - policy_dt) > 1e-9:
+            raise ValueError(f"sim_dt {sim_dt} does not divide the policy period {policy_dt} s")
+        cfg.sim.dt, cfg.sim.decimation = float(sim_dt), dec
+    cfg.env.num_envs = int(num_envs)
+    cfg.env.episode_length_s = (num_steps + 2) * policy_dt  # never time out inside a trial
+    cfg.observations.add_noise = False
+    cfg.domain_rand.randomize_friction = False
+    cfg.termination.base_collision = False  # record it, do not reset the robot
+    return cfg
+
+
+def _trial_model(cfg: Any, trial: Trial) -> mujoco.MjModel:
+    boxes = list(trial.planks) + ([trial.platform] if trial.platform is not None else [])
+    return build_model(terrain=Terrain.flat(), boxes=boxes, kp=cfg.control.kp, kd=cfg.control.kd,
+                       timestep=cfg.sim.dt, friction=trial.friction)
+
+
+def make_eval_env(env_class: type, env_cfg: Any, reference, trials: Sequence[Trial], nthread: int | None = None,
+                  seed: int = 0):
+    """A JumpEnv with one world per trial, each on its own model, placed and triggered as the trial says.
+
+    All robots share the start frame's xy (every world is its own scene), standing at ``trial.origin_z``.
+    """
+    models = [_trial_model(env_cfg, t) for t in trials]
+    backend = MujocoBackend(models, num_worlds=len(trials), decimation=int(env_cfg.sim.decimation), nthread=nthread,
+                            seed=seed)
+    ids = torch.arange(len(trials))
+    backend.set_model_index(ids, ids)
+    env = env_class(env_cfg, reference, device="cpu", seed=seed, backend=backend, terrain=Terrain.flat())
+    env.env_origins[:] = 0.0
+    env.env_origins[:, 2] = torch.tensor([t.origin_z for t in trials], dtype=torch.float)
+    env.friction[:] = torch.tensor([t.friction for t in trials], dtype=torch.float)
+    return env
+
+
+def reset_trials(env, trials: Sequence[Trial]) -> Any:
+    """Reset every robot and set each trial's trigger step (the env's own draw is overwritten)."""
+    obs, _ = env.reset()
+    steps = [max(1, int(round(t.trigger_time / env.step_dt))) for t in trials]
+    env.trigger_step[:] = torch.tensor(steps, dtype=torch.long)
+    return obs
+
+
+@dataclass
+class BatchTrace:
+    """Everything recorded of a batch: policy-step arrays (T, N, ...) and substep arrays (T * dec, N, 12)."""
+
+    dt: float
+    physics_dt: float
+    trigger_time: np.ndarray  # (N,)
+    origins: np.ndarray  # (N, 3)
+    arrays: dict[str, np.ndarray] = field(default_factory=dict)
+
+    def trial(self, i: int) -> TrialTrace:
+        """The trace of world ``i`` as the scorer's input."""
+        a = {k: v[:, i] for k, v in self.arrays.items() if k != "t"}
+        return TrialTrace(
+            dt=self.dt, physics_dt=self.physics_dt, trigger_time=float(self.trigger_time[i]), t=self.arrays["t"],
+            base_pos=a["base_pos"], base_quat=a["base_quat"], base_lin_vel=a["base_lin_vel"],
+            base_ang_vel=a["base_ang_vel"], foot_pos=a["foot_pos"], foot_contact=a["foot_contact"],
+            trunk_contact=a["trunk_contact"], substep_torque=a["substep_torque"],
+            substep_joint_vel=a["substep_joint_vel"], joint_pos=a["joint_pos"], joint_target=a["joint_target"],
+            ref_joint_pos=a["ref_joint_pos"], finite=a["finite"], band_force=a.get("band_force"),
+            leg_contact=a["leg_contact"],
+            origin=self.origins[i],
+        )
+
+
+_STEP_FIELDS = ("base_pos", "base_quat", "base_lin_vel", "base_ang_vel", "joint_pos", "foot_pos", "foot_contact",
+                "trunk_contact", "leg_contact")
+
+
+def rollout_batch(env, policy: Policy, trials: Sequence[Trial], num_steps: int, band: BandCfg | None = None,
+                  band_mask: np.ndarray | None = None) -> BatchTrace:
+    """Reset, run ``num_steps`` policy steps on every world and record what scoring, energy and plots need.
+
+    Args:
+        band: the elastic band; applied to the worlds where ``band_mask`` (N,) is True (all when None).
+    """
+    n, dec = env.num_envs, env.sim.decimation
+    obs = reset_trials(env, trials)
+    if hasattr(policy, "bind"):
+        policy.bind(env)
+    st = env.state
+    rec: dict[str, np.ndarray] = {k: np.zeros((num_steps, *getattr(st, k).shape), dtype=_dtype(getattr(st, k)))
+                                  for k in _STEP_FIELDS}
+    rec["joint_target"] = np.zeros((num_steps, n, 12), np.float32)
+    rec["ref_joint_pos"] = np.zeros((num_steps, n, 12), np.float32)
+    rec["finite"] = np.zeros((num_steps, n), bool)
+    rec["substep_torque"] = np.zeros((num_steps * dec, n, 12), np.float32)
+    rec["substep_joint_vel"] = np.zeros((num_steps * dec, n, 12), np.float32)
+    anchor = None
+    if band is not None:
+        rec["band_force"] = np.zeros((num_steps, n), np.float32)
+        anchor = env.env_origins.clone()
+        anchor[:, :2] += torch.tensor(band.anchor[:2], dtype=torch.float)
+        anchor[:, 2] = torch.tensor(band.anchor[2], dtype=torch.float)  # above the ground, not the platform
+        mask = torch.ones(n, 1) if band_mask is None else torch.as_tensor(band_mask, dtype=torch.float).reshape(n, 1)
+    scale = float(env.cfg.control.action_scale)
+    for k in range(num_steps):
+        if band is not None:
+            force = elastic_band_force(st.foot_pos[:, FEET.index(band.body.split("_")[0])].float(), anchor, band) * mask
+            wrench = torch.cat([force, torch.zeros(n, 3)], dim=-1)
+            env.sim.set_external_wrench(band.body, wrench)
+            rec["band_force"][k] = torch.linalg.norm(force, dim=-1).numpy()
+        with torch.inference_mode():
+            actions = policy(obs)
+        obs, _, _, _ = env.step(actions)
+        for name in _STEP_FIELDS:
+            rec[name][k] = getattr(st, name).numpy()
+        rec["joint_target"][k] = (env.default_joint_pos + scale * env.actions).numpy()
+        rec["ref_joint_pos"][k] = env.ref_joint_pos[env.ref_step].numpy()
+        rec["finite"][k] = (torch.isfinite(st.qpos).all(-1) & torch.isfinite(st.qvel).all(-1)).numpy()
+        rec["substep_torque"][k * dec:(k + 1) * dec] = st.substep_joint_torque.transpose(0, 1).numpy()
+        rec["substep_joint_vel"][k * dec:(k + 1) * dec] = st.substep_joint_vel.transpose(0, 1).numpy()
+    rec["t"] = (np.arange(1, num_steps + 1) * env.step_dt)
+    trig = env.trigger_step.numpy() * env.step_dt
+    return BatchTrace(float(env.step_dt), float(env.sim.dt), trig, env.env_origins.numpy().copy(), rec)
+
+
+def _dtype(t: torch.Tensor) -> type:
+    return bool if t.dtype == torch.bool else np.float32
+
+
+def actuator_torque_limit(model: mujoco.MjModel) -> float:
+    """The smallest actuator force limit of the model (33.5 N m for the A1): the torque limit the scorer uses."""
+    limited = model.actuator_forcelimited.astype(bool)
+    if not limited.any():
+        raise ValueError("the model's actuators have no force limit; set Thresholds.torque_limit explicitly")
+    return float(np.min(np.abs(model.actuator_forcerange[limited])))
+
+
+# ---------------------------------------------------------------------------------------------- policies
+def zero_policy(obs: Any) -> torch.Tensor:
+    """Zero actions: the PD holds the home posture (the robot stands and never jumps). For pipeline checks."""
+    return torch.zeros(obs["policy"].shape[0], 12)
+
+
+class ReferenceReplay:
+    """Open-loop replay of the plan: PD targets = the reference joint angles at the robot's reference clock.
+
+    Not a learned policy: it shows what the TO's joint trajectory does on the simulated robot without RL (the
+    kind of baseline that motivates the paper), and gives the pipeline a policy that actually leaves the ground.
+    It reads the reference from the env it is bound to (``rollout_batch`` binds it to every batch's env).
+    """
+
+    def __init__(self) -> None:
+        self.env = None
+
+    def bind(self, env) -> None:
+        self.env = env
+
+    def __call__(self, obs: Any) -> torch.Tensor:
+        env = self.env
+        if env is None:
+            raise RuntimeError("ReferenceReplay is not bound to an env")
+        return (env.ref_joint_pos[env.ref_step] - env.default_joint_pos) / float(env.cfg.control.action_scale)
+
+
+def load_policy(spec: str, env, train_cfg: Any, checkpoint: Path | None = None) -> tuple[Policy, dict]:
+    """Resolve a policy for ``env``: ``zero``, ``init`` (a freshly initialised rsl-rl actor), ``reference``
+    (open-loop replay of the plan's joint angles), an exported ``.onnx`` / ``.pt`` file, or ``checkpoint`` (a run's
+    ``model_<it>.pt``, when ``spec`` is ``checkpoint``).
+
+    Returns the policy (observation TensorDict -> actions) and a description for the results' metadata.
+
+    Raises:
+        PolicyMismatchError: the policy's observation or action size does not fit the task.
+        FileNotFoundError / ValueError: from the loaders, with the path.
+    """
+    if spec == "zero":
+        policy, info = zero_policy, {"kind": "zero"}
+    elif spec == "reference":
+        policy, info = ReferenceReplay(), {"kind": "reference_replay"}
+        policy.bind(env)
+    elif spec == "init":
+        from legged_jump.rl.runner import make_runner, train_cfg_to_dict
+
+        runner = make_runner(env, train_cfg_to_dict(train_cfg), log_dir=None, device="cpu")
+        actor = runner.get_inference_policy(device="cpu")
+        policy, info = actor, {"kind": "init", "seed": int(train_cfg.seed)}
+    elif spec == "checkpoint":
+        policy, info = _checkpoint_policy(env, train_cfg, checkpoint), {"kind": "checkpoint", "path": str(checkpoint)}
+    else:
+        policy, info = _exported_policy(spec, env.num_obs), {"kind": "exported", "path": str(spec)}
+    check_policy(policy, env)
+    return policy, info
+
+
+def _checkpoint_policy(env, train_cfg: Any, checkpoint: Path | None) -> Policy:
+    from legged_jump.rl.playback import policy_from_checkpoint
+
+    if checkpoint is None:
+        raise ValueError("no checkpoint given")
+    try:
+        policy, _ = policy_from_checkpoint(env, train_cfg, checkpoint)
+    except RuntimeError as exc:  # torch's load_state_dict size mismatch
+        if "size mismatch" in str(exc) or "Missing key" in str(exc) or "Unexpected key" in str(exc):
+            raise PolicyMismatchError(
+                f"checkpoint {checkpoint} does not fit task observations of size {env.num_obs} "
+                f"(or the configured network): {str(exc).splitlines()[0]}") from None
+        raise
+    return policy
+
+
+def _exported_policy(path: str, num_obs: int) -> Policy:
+    from legged_jump.rl.export import load_exported_policy
+
+    fn = load_exported_policy(path)
+    want = getattr(fn, "obs_dim", None)
+    if isinstance(want, int) and want != num_obs:
+        raise PolicyMismatchError(f"policy {path} takes observations of size {want}, but the task gives {num_obs}")
+
+    def policy(obs: Any) -> torch.Tensor:
+        return fn(obs["policy"])
+
+    policy.source = path  # type: ignore[attr-defined]
+    return policy
+
+
+def check_policy(policy: Policy, env) -> None:
+    """Run the policy once on the env's observations; refuse it clearly if sizes do not fit."""
+    obs = env.get_observations()
+    try:
+        with torch.inference_mode():
+            out = policy(obs)
+    except (RuntimeError, ValueError) as exc:  # matmul shape errors (torch, TorchScript, onnxruntime)
+        if isinstance(exc, PolicyMismatchError):
+            raise
+        raise PolicyMismatchError(
+            f"the policy failed on the task's observations of size {env.num_obs}: {str(exc).splitlines()[0]}"
+        ) from None
+    shape = tuple(torch.as_tensor(out).shape)
+    if shape != (env.num_envs, env.num_actions):
+        raise PolicyMismatchError(f"the policy returned actions of shape {shape}, the task needs "
+                                  f"{(env.num_envs, env.num_actions)}")
