@@ -1,0 +1,86 @@
+"""Landing evaluation: the paper's Sec. III-B experiments in simulation, on any policy.
+
+    from legged_jump.eval import build_cells, evaluate, write_outputs, EvalCfg, Thresholds
+
+* :mod:`~legged_jump.eval.scenarios`: planks under the planned landing spots of chosen feet, trial perturbations;
+* :mod:`~legged_jump.eval.scoring`: S / WS / F with every threshold in :class:`Thresholds`;
+* :mod:`~legged_jump.eval.energy`: per-leg joint energy at the physics rate;
+* :mod:`~legged_jump.eval.runner`: batched rollouts on the jump task, the elastic band, policy loading;
+* :mod:`~legged_jump.eval.suite`: suites, results (JSON, Markdown), figures, the ``evaluate.py`` CLI;
+* :mod:`~legged_jump.eval.plots`: the paper's figures (imported lazily: it loads matplotlib).
+"""
+
+from legged_jump.eval.energy import cumulative_energy, energy_between, joint_power, leg_energy
+from legged_jump.eval.runner import BandCfg, PolicyMismatchError, elastic_band_force, load_policy, zero_policy
+from legged_jump.eval.scenarios import (
+    FEET,
+    PAPER_HEIGHTS,
+    PAPER_SCENARIOS,
+    SCENARIOS,
+    Cell,
+    PlankCfg,
+    RandomisationCfg,
+    Scenario,
+    Trial,
+    make_planks,
+    parse_heights,
+    parse_scenario,
+    parse_scenarios,
+    planned_touchdown_feet,
+    sample_trials,
+)
+from legged_jump.eval.scoring import FAIL, SUCCESS, WEAK_SUCCESS, Thresholds, TrialResult, TrialTrace, score_trial
+from legged_jump.eval.suite import (
+    SUITES,
+    EvalCfg,
+    EvalRun,
+    PolicySource,
+    build_cells,
+    compare_results,
+    evaluate,
+    main,
+    write_outputs,
+)
+
+__all__ = [
+    "FAIL",
+    "FEET",
+    "PAPER_HEIGHTS",
+    "PAPER_SCENARIOS",
+    "SCENARIOS",
+    "SUCCESS",
+    "SUITES",
+    "WEAK_SUCCESS",
+    "BandCfg",
+    "Cell",
+    "EvalCfg",
+    "EvalRun",
+    "PlankCfg",
+    "PolicyMismatchError",
+    "PolicySource",
+    "RandomisationCfg",
+    "Scenario",
+    "Thresholds",
+    "Trial",
+    "TrialResult",
+    "TrialTrace",
+    "build_cells",
+    "compare_results",
+    "cumulative_energy",
+    "elastic_band_force",
+    "energy_between",
+    "evaluate",
+    "joint_power",
+    "leg_energy",
+    "load_policy",
+    "main",
+    "make_planks",
+    "parse_heights",
+    "parse_scenario",
+    "parse_scenarios",
+    "planned_touchdown_feet",
+    "sample_trials",
+    "score_trial",
+    "write_outputs",
+    "zero_policy",
+]

@@ -1,0 +1,747 @@
+"""The evaluation suite: cells -> trials -> batched rollouts -> scores, energy, accuracy -> JSON, Markdown, figures.
+
+Suites (the paper's Sec. III-B experiments, in simulation):
+
+* ``landing``: planks under chosen feet, scenarios x heights (Fig. 4);
+* ``slippery``: friction 0.2-0.3 with a 10 cm plank under the front-left foot (Fig. 9);
+* ``band``: the elastic band pulling the hind-left foot toward an anchor on the robot's right (Fig. 10);
+* ``flat``: flat ground, for landing accuracy against the plan (narrow / wide jumps: run it on those tasks).
+
+``python evaluate.py`` is a thin wrapper of :func:`main`; docs/evaluation.md is the protocol.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import subprocess
+import sys
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import asdict, dataclass, field
+from datetime import datetime
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from legged_jump.eval.energy import energy_between
+from legged_jump.eval.runner import (
+    BandCfg,
+    Policy,
+    actuator_torque_limit,
+    episode_steps,
+    eval_env_cfg,
+    load_policy,
+    make_eval_env,
+    rollout_batch,
+)
+from legged_jump.eval.scenarios import (
+    FEET,
+    PAPER_HEIGHTS,
+    PAPER_SCENARIOS,
+    Cell,
+    PlankCfg,
+    RandomisationCfg,
+    Trial,
+    parse_heights,
+    parse_scenario,
+    parse_scenarios,
+    planned_touchdown_feet,
+    sample_trials,
+)
+from legged_jump.eval.scoring import Thresholds, TrialResult, TrialTrace, cell_score, score_trial
+
+__all__ = [
+    "SUITES",
+    "EvalCfg",
+    "EvalRun",
+    "PolicySource",
+    "build_cells",
+    "build_parser",
+    "compare_results",
+    "evaluate",
+    "main",
+    "parse_suites",
+    "write_outputs",
+]
+
+SUITES = ("landing", "slippery", "band", "flat")
+
+
+@dataclass
+class EvalCfg:
+    """How to evaluate: trials per cell, seed, batching, the protocol's thresholds and perturbations."""
+
+    num_trials: int = 20
+    seed: int = 0
+    max_envs: int = 256  # worlds per batch; a cell is never split across batches
+    nthread: int | None = None
+    sim_dt: float | None = None  # None: the task's; 0.001 for the sim-to-sim check (PD at 1 kHz)
+    thresholds: Thresholds = field(default_factory=Thresholds)
+    planks: PlankCfg = field(default_factory=PlankCfg)
+    rand: RandomisationCfg = field(default_factory=RandomisationCfg)
+    band: BandCfg = field(default_factory=BandCfg)
+    slippery_friction: tuple[float, float] = (0.2, 0.3)
+    slippery_scenario: str = "front_left"
+    slippery_height: float = 0.10
+    energy_mode: str = "abs"
+    keep_traces: int = 1  # trials per cell whose full trace is kept (figures, traces.npz)
+
+
+def parse_suites(spec: str | Sequence[str]) -> list[str]:
+    """``landing``, ``slippery``, ``band``, ``flat``, comma-separated, or ``all``."""
+    items = [s.strip() for s in (spec.split(",") if isinstance(spec, str) else spec) if s.strip()]
+    out: list[str] = []
+    for s in items:
+        for name in (SUITES if s == "all" else (s,)):
+            if name not in SUITES:
+                raise ValueError(f"unknown suite '{name}': use one of {', '.join(SUITES)} or 'all'")
+            if name not in out:
+                out.append(name)
+    if not out:
+        raise ValueError(f"no suite given; use one of {', '.join(SUITES)} or 'all'")
+    return out
+
+
+def build_cells(suites: Sequence[str], scenarios: str | Sequence[str] = PAPER_SCENARIOS,
+                heights: str | Sequence[float] = PAPER_HEIGHTS, cfg: EvalCfg | None = None) -> list[Cell]:
+    """The cells of the named suites, in a fixed order (the order trials are drawn in)."""
+    cfg = cfg or EvalCfg()
+    cells: list[Cell] = []
+    for suite in parse_suites(suites):
+        if suite == "landing":
+            for sc in parse_scenarios(scenarios):
+                if not sc.groups:
+                    cells.append(Cell("landing", sc))
+                    continue
+                start = cfg.planks.start_platform_height if sc.uses_hind_feet else 0.0
+                cells.extend(Cell("landing", sc, h, start_height=start) for h in parse_heights(heights))
+        elif suite == "slippery":
+            sc = parse_scenario(cfg.slippery_scenario)
+            start = cfg.planks.start_platform_height if sc.uses_hind_feet else 0.0
+            cells.append(Cell("slippery", sc, parse_heights([cfg.slippery_height])[0],
+                              friction_range=tuple(cfg.slippery_friction), start_height=start))
+        elif suite == "band":
+            cells.append(Cell("band", parse_scenario("flat"), band=True))
+        else:
+            cells.append(Cell("flat", parse_scenario("flat")))
+    return cells
+
+
+@dataclass
+class PolicySource:
+    """A policy to resolve once the first env exists: ``zero``, ``init``, ``checkpoint`` or an exported file."""
+
+    spec: str
+    train_cfg: Any = None
+    checkpoint: Path | None = None
+
+    def resolve(self, env) -> tuple[Policy, dict]:
+        return load_policy(self.spec, env, self.train_cfg, self.checkpoint)
+
+
+@dataclass
+class EvalRun:
+    """The outcome of :func:`evaluate`: per-cell results (JSON-ready), kept traces and the metadata."""
+
+    meta: dict
+    cells: list[dict]
+    traces: dict[str, tuple[TrialTrace, dict]]  # "<cell key>#<trial>" -> (trace, phases)
+
+    def to_dict(self) -> dict:
+        return {"meta": self.meta, "cells": self.cells}
+
+
+# ------------------------------------------------------------------------------------------- evaluation
+def sample_all_trials(cells: Sequence[Cell], reference, cfg: EvalCfg) -> list[Trial]:
+    """Every cell's trials from one generator seeded by ``cfg.seed``, cell by cell: a fixed seed, the same trials."""
+    rng = np.random.default_rng(cfg.seed)
+    out: list[Trial] = []
+    for i, cell in enumerate(cells):
+        out.extend(sample_trials(cell, i, cfg.num_trials, reference, rng, cfg.rand, cfg.planks))
+    return out
+
+
+def plan_batches(trials: Sequence[Trial], max_envs: int) -> list[list[int]]:
+    """Trial indices per batch: whole cells, packed up to ``max_envs`` worlds (a larger cell gets its own batch)."""
+    by_cell: dict[int, list[int]] = {}
+    for i, t in enumerate(trials):
+        by_cell.setdefault(t.cell_index, []).append(i)
+    batches: list[list[int]] = []
+    current: list[int] = []
+    for idx in by_cell.values():
+        if current and len(current) + len(idx) > max_envs:
+            batches.append(current)
+            current = []
+        current = current + idx
+    if current:
+        batches.append(current)
+    return batches
+
+
+def evaluate(policy: Policy | PolicySource, env_class: type, env_cfg: Any, reference, cells: Sequence[Cell],
+             cfg: EvalCfg | None = None, trials: Sequence[Trial] | None = None, meta: dict | None = None,
+             log: Callable[[str], None] = print) -> EvalRun:
+    """Run every trial of ``cells`` with ``policy`` and score it.
+
+    Args:
+        policy: a callable (observation TensorDict -> actions) or a :class:`PolicySource` resolved on the first
+            batch's env (so a policy that does not fit the task fails before any rollout).
+        trials: custom trials (tests script outcomes this way); by default drawn with :func:`sample_all_trials`.
+    """
+    cfg = cfg or EvalCfg()
+    trials = list(trials) if trials is not None else sample_all_trials(cells, reference, cfg)
+    th = cfg.thresholds
+    latest_trigger = max(t.trigger_time for t in trials)
+    step_dt = env_cfg.sim.dt * env_cfg.sim.decimation
+    num_steps = episode_steps(reference, step_dt, latest_trigger, th)
+    per_trial: list[dict | None] = [None] * len(trials)
+    traces: dict[str, tuple[TrialTrace, dict]] = {}
+    policy_info: dict = {"kind": "callable"}
+    torque_limit = math.nan
+    batches = plan_batches(trials, cfg.max_envs)
+    t_start = time.time()
+    for b, idx in enumerate(batches):
+        batch = [trials[i] for i in idx]
+        ecfg = eval_env_cfg(env_cfg, len(batch), num_steps, cfg.sim_dt)
+        env = make_eval_env(env_class, ecfg, reference, batch, nthread=cfg.nthread, seed=cfg.seed + b)
+        if isinstance(policy, PolicySource):
+            policy, policy_info = policy.resolve(env)
+        torque_limit = actuator_torque_limit(env.sim.model)
+        band_mask = np.array([cells[t.cell_index].band for t in batch])
+        trace = rollout_batch(env, policy, batch, num_steps, band=cfg.band if band_mask.any() else None,
+                              band_mask=band_mask)
+        for j, (i, trial) in enumerate(zip(idx, batch, strict=True)):
+            cell = cells[trial.cell_index]
+            tr = trace.trial(j)
+            res = score_trial(tr, cell.scenario.groups, trial.planks, th, torque_limit)
+            phases = trial_phases(tr, res, reference, th)
+            per_trial[i] = _trial_record(trial, tr, res, phases, reference, cfg)
+            if trial.trial_index < cfg.keep_traces:
+                traces[f"{cell.key}#{trial.trial_index}"] = (_compact(tr), phases)
+        env.sim.close()
+        log(f"[evaluate] batch {b + 1}/{len(batches)}: {len(batch)} trials, {time.time() - t_start:.1f} s")
+    cell_dicts = [_cell_record(c, [r for r, t in zip(per_trial, trials, strict=True) if t.cell_index == i])
+                  for i, c in enumerate(cells)]
+    run_meta = {
+        "created": datetime.now().isoformat(timespec="seconds"),
+        "policy": policy_info,
+        "num_trials": cfg.num_trials,
+        "seed": cfg.seed,
+        "sim_dt": float(cfg.sim_dt or env_cfg.sim.dt),
+        "decimation": int(round(step_dt / float(cfg.sim_dt or env_cfg.sim.dt))),
+        "policy_dt": step_dt,
+        "episode_steps": num_steps,
+        "kp": float(env_cfg.control.kp),
+        "kd": float(env_cfg.control.kd),
+        "torque_limit": torque_limit,
+        "thresholds": th.to_dict(),
+        "planks": asdict(cfg.planks),
+        "randomisation": asdict(cfg.rand),
+        "band": asdict(cfg.band),
+        "energy_mode": cfg.energy_mode,
+        "reference": {"t_takeoff": float(reference.t_takeoff), "t_touchdown": float(reference.t_touchdown),
+                      "target": dict(getattr(reference, "target", {}) or {})},
+        "wall_time_s": round(time.time() - t_start, 2),
+    }
+    run_meta.update(meta or {})
+    return EvalRun(run_meta, cell_dicts, traces)
+
+
+def trial_phases(tr: TrialTrace, res: TrialResult, reference, th: Thresholds) -> dict:
+    """Stance / flight / landing-recovery times of a trial; the planned ones when the robot never flew."""
+    measured = res.takeoff_time is not None and res.touchdown_time is not None
+    takeoff = res.takeoff_time if measured else tr.trigger_time + float(reference.t_takeoff)
+    touchdown = res.touchdown_time if measured else tr.trigger_time + float(reference.t_touchdown)
+    # the first contact happened during the step that ends at touchdown_time: recovery starts one step earlier
+    start = touchdown - tr.dt if measured else touchdown
+    end = min(start + th.settle_time, float(tr.t[-1]))
+    return {"trigger": tr.trigger_time, "takeoff": takeoff, "touchdown": start, "recovery_end": end,
+            "measured": measured}
+
+
+def _compact(tr: TrialTrace) -> TrialTrace:
+    """A copy of a trace safe to keep after its batch is gone (slices of the batch arrays would pin them)."""
+    kw = {k: (np.array(v) if isinstance(v, np.ndarray) else v) for k, v in tr.__dict__.items()}
+    return TrialTrace(**kw)
+
+
+def _trial_record(trial: Trial, tr: TrialTrace, res: TrialResult, ph: dict, reference, cfg: EvalCfg) -> dict:
+    """The JSON record of one trial: the verdict, its perturbation, energy and landing accuracy."""
+    ts = tr.substep_time()
+    e_take = energy_between(tr.substep_torque, tr.substep_joint_vel, tr.physics_dt, ph["trigger"], ph["takeoff"],
+                            ts, cfg.energy_mode)
+    e_land = energy_between(tr.substep_torque, tr.substep_joint_vel, tr.physics_dt, ph["touchdown"],
+                            ph["recovery_end"], ts, cfg.energy_mode)
+    rec = res.to_dict()
+    rec.update({
+        "trial": trial.trial_index,
+        "friction": trial.friction,
+        "trigger_time": tr.trigger_time,
+        "plank_offsets": np.asarray(trial.plank_offsets).round(5).tolist(),
+        "energy_takeoff": dict(zip(FEET, e_take.round(4).tolist(), strict=True)),
+        "energy_landing": dict(zip(FEET, e_land.round(4).tolist(), strict=True)),
+        **landing_accuracy(tr, res, reference),
+    })
+    return _jsonable(rec)
+
+
+def landing_accuracy(tr: TrialTrace, res: TrialResult, reference) -> dict:
+    """Landing position error and per-foot placement errors against the plan (xy, metres).
+
+    ``landing_error``: final trunk xy vs the plan's final trunk xy. ``foot_error_touchdown``: each foot's xy at its
+    first contact after the measured touch-down vs its planned touch-down spot. ``foot_error_final``: the same at
+    the end of the trial. NaN where undefined (no touch-down, or a foot that never touched down).
+    """
+    origin = np.asarray(tr.origin, dtype=float)
+    planned_base = origin[:2] + np.asarray(reference.base_pos[-1][:2], dtype=float)
+    planned_feet = origin[:2] + planned_touchdown_feet(reference)[:, :2]
+    final_base = tr.base_pos[-1, :2]
+    out = {
+        "jump_distance": float(tr.base_pos[-1, 0] - origin[0]),
+        "lateral": float(tr.base_pos[-1, 1] - origin[1]),
+        "landing_error": float(np.linalg.norm(final_base - planned_base)),
+    }
+    td_err = np.full(4, np.nan)
+    if res.touchdown_time is not None:
+        k0 = int(np.searchsorted(tr.t, res.touchdown_time - 1e-9))
+        for f in range(4):
+            hits = np.flatnonzero(np.asarray(tr.foot_contact[k0:, f], bool))
+            if hits.size:
+                td_err[f] = np.linalg.norm(tr.foot_pos[k0 + hits[0], f, :2] - planned_feet[f])
+    fin_err = np.linalg.norm(tr.foot_pos[-1, :, :2] - planned_feet, axis=-1)
+    out["foot_error_touchdown"] = dict(zip(FEET, td_err.round(5).tolist(), strict=True))
+    out["foot_error_final"] = dict(zip(FEET, fin_err.round(5).tolist(), strict=True))
+    return out
+
+
+def _cell_record(cell: Cell, trials: list[dict]) -> dict:
+    """Per cell: the success rate and counts, and means of energy and accuracy over its trials."""
+    results = [_as_result(t) for t in trials]
+    rec = {
+        "key": cell.key, "suite": cell.suite, "scenario": cell.scenario.name,
+        "groups": [list(g) for g in cell.scenario.groups], "feet": list(cell.scenario.feet), "height": cell.height,
+        "friction_range": list(cell.friction_range) if cell.friction_range else None, "band": cell.band,
+        "start_height": cell.start_height, **cell_score(results),
+        "mean": _means(trials),
+        "trials": trials,
+    }
+    return _jsonable(rec)
+
+
+def _as_result(t: dict) -> TrialResult:
+    names = TrialResult.__dataclass_fields__
+    return TrialResult(**{k: t[k] for k in names})
+
+
+def _means(trials: list[dict]) -> dict:
+    """Means over trials (NaN-aware) of the scalar and per-foot numbers."""
+    def mean(values: list[float]) -> float | None:
+        arr = np.array([np.nan if v is None else v for v in values], dtype=float)
+        return None if np.all(np.isnan(arr)) else float(np.nanmean(arr))
+
+    out: dict[str, Any] = {}
+    for k in ("landing_error", "jump_distance", "lateral", "peak_torque", "max_abs_roll", "max_abs_pitch"):
+        out[k] = mean([t[k] for t in trials])
+    stab = [t["stabilised_time"] - t["touchdown_time"] for t in trials
+            if t["stabilised_time"] is not None and t["touchdown_time"] is not None]
+    out["time_to_stabilise"] = mean(stab) if stab else None
+    for k in ("energy_takeoff", "energy_landing", "foot_error_touchdown", "foot_error_final"):
+        out[k] = {f: mean([t[k][f] for t in trials]) for f in FEET}
+    land = out["energy_landing"]
+    total = sum(v for v in land.values() if v is not None)
+    out["energy_landing_share"] = {f: (None if v is None or total <= 0 else v / total) for f, v in land.items()}
+    return out
+
+
+def _jsonable(x: Any) -> Any:
+    """Plain JSON types: numpy scalars to Python, NaN to None."""
+    if isinstance(x, dict):
+        return {str(k): _jsonable(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [_jsonable(v) for v in x]
+    if isinstance(x, (np.floating, float)):
+        return None if not np.isfinite(x) else float(x)
+    if isinstance(x, np.integer):
+        return int(x)
+    if isinstance(x, np.bool_):
+        return bool(x)
+    return x
+
+
+# ---------------------------------------------------------------------------------------------- outputs
+def write_outputs(run: EvalRun, out_dir: str | Path, label: str = "policy", figures: bool = True) -> dict[str, Path]:
+    """Write results.json, results.md, traces.npz and figures/ into ``out_dir``; return the paths."""
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    run.meta.setdefault("label", label)
+    paths = {"json": out / "results.json", "markdown": out / "results.md", "traces": out / "traces.npz"}
+    _atomic_write(paths["json"], json.dumps(run.to_dict(), indent=1))
+    _atomic_write(paths["markdown"], markdown_report({label: run.to_dict()}))
+    save_traces(run.traces, paths["traces"])
+    if figures:
+        paths.update(draw_figures({label: (run.to_dict(), run.traces)}, out / "figures"))
+    return paths
+
+
+def _atomic_write(path: Path, text: str) -> None:
+    tmp = path.with_name(f".{path.name}.tmp")
+    tmp.write_text(text)
+    tmp.replace(path)
+
+
+def save_traces(traces: dict[str, tuple[TrialTrace, dict]], path: Path) -> None:
+    """Kept traces as one .npz (no pickles): arrays under ``<n>__<field>`` plus a JSON index."""
+    arrays: dict[str, np.ndarray] = {}
+    index = []
+    for n, (key, (tr, ph)) in enumerate(traces.items()):
+        scalars = {"dt": tr.dt, "physics_dt": tr.physics_dt, "trigger_time": tr.trigger_time}
+        index.append({"key": key, "n": n, "phases": ph, **scalars})
+        for name, value in tr.__dict__.items():
+            if isinstance(value, np.ndarray):
+                arrays[f"{n}__{name}"] = value
+    arrays["index_json"] = np.array(json.dumps(_jsonable(index)))
+    tmp = path.with_name(f".{path.name}.tmp.npz")
+    np.savez_compressed(tmp, **arrays)
+    tmp.replace(path)
+
+
+def load_traces(path: str | Path) -> dict[str, tuple[TrialTrace, dict]]:
+    """Read :func:`save_traces` output back."""
+    with np.load(path, allow_pickle=False) as z:
+        index = json.loads(str(z["index_json"]))
+        out = {}
+        for item in index:
+            n = item["n"]
+            fields = {k.split("__", 1)[1]: z[k] for k in z.files if k.startswith(f"{n}__")}
+            out[item["key"]] = (TrialTrace(dt=item["dt"], physics_dt=item["physics_dt"],
+                                           trigger_time=item["trigger_time"], **fields), item["phases"])
+    return out
+
+
+def _fmt_rate(c: dict) -> str:
+    n = c["counts"]
+    rate = "–" if c["success_rate"] is None else f"{c['success_rate']:.2f}"
+    return f"{rate} ({n['S']}/{n['WS']}/{n['F']})"
+
+
+def markdown_report(results: dict[str, dict]) -> str:
+    """Markdown tables: landing success (scenario x height), other suites, reasons, accuracy and energy."""
+    lines: list[str] = []
+    for label, res in results.items():
+        m = res["meta"]
+        lines += [f"# Landing evaluation: {label}", "",
+                  f"- policy: `{json.dumps(m.get('policy', {}))}`; task: `{m.get('task', '?')}`",
+                  f"- trials per cell: {m['num_trials']}, seed {m['seed']}; sim dt {m['sim_dt']} s, decimation "
+                  f"{m['decimation']} (policy {1 / m['policy_dt']:.0f} Hz); Kp {m['kp']}, Kd {m['kd']}",
+                  "- entries: success rate = mean score (S = 1, WS = 0.8, F = 0), then (S/WS/F) counts", ""]
+        lines += _landing_table(res["cells"])
+        other = [c for c in res["cells"] if c["suite"] != "landing"]
+        if other:
+            lines += ["", "| suite | cell | success rate (S/WS/F) | fail / WS reasons | max roll | max pitch |",
+                      "|---|---|---|---|---|---|"]
+            for c in other:
+                lines.append(f"| {c['suite']} | {c['key']} | {_fmt_rate(c)} | {_reasons(c)} | "
+                             f"{_num(c['mean']['max_abs_roll'])} | {_num(c['mean']['max_abs_pitch'])} |")
+        lines += ["", "## Reasons per cell", "", "| cell | reasons |", "|---|---|"]
+        lines += [f"| {c['key']} | {_reasons(c)} |" for c in res["cells"]]
+        lines += ["", "## Landing accuracy (xy error vs the plan, m)", "",
+                  "| cell | jump distance | landing error | foot error at touch-down FR/FL/RR/RL | final foot error |",
+                  "|---|---|---|---|---|"]
+        for c in res["cells"]:
+            mm = c["mean"]
+            lines.append(f"| {c['key']} | {_num(mm['jump_distance'])} | {_num(mm['landing_error'])} | "
+                         f"{_feet(mm['foot_error_touchdown'])} | {_feet(mm['foot_error_final'])} |")
+        lines += ["", "## Energy per leg (J, mean over trials)", "",
+                  "| cell | take-off FR/FL/RR/RL | landing recovery FR/FL/RR/RL | landing share FR/FL/RR/RL |",
+                  "|---|---|---|---|"]
+        for c in res["cells"]:
+            mm = c["mean"]
+            share = " / ".join("–" if mm["energy_landing_share"][f] is None else f"{100 * mm['energy_landing_share'][f]:.1f}%"
+                               for f in FEET)
+            lines.append(f"| {c['key']} | {_feet(mm['energy_takeoff'], 2)} | {_feet(mm['energy_landing'], 2)} | "
+                         f"{share} |")
+        lines.append("")
+    return "\n".join(lines)
+
+
+def _landing_table(cells: list[dict]) -> list[str]:
+    land = [c for c in cells if c["suite"] == "landing"]
+    if not land:
+        return []
+    heights = sorted({c["height"] for c in land if c["groups"]})
+    scen = list(dict.fromkeys(c["scenario"] for c in land))
+    lines = ["| scenario | " + " | ".join(f"{h * 100:.0f} cm" for h in heights) + " | mean |",
+             "|---" * (len(heights) + 2) + "|"]
+    for s in scen:
+        row = {c["height"]: c for c in land if c["scenario"] == s}
+        rates = [c["success_rate"] for c in row.values() if c["success_rate"] is not None]
+        cols = [_fmt_rate(row[h]) if h in row else "" for h in heights]
+        mean = f"{np.mean(rates):.2f}" if rates else "–"
+        lines.append(f"| {s} | " + "".join(f"{c} | " for c in cols) + f"{mean} |")
+    return lines
+
+
+def _reasons(c: dict) -> str:
+    return ", ".join(f"{k} {v}" for k, v in c["reasons"].items())
+
+
+def _num(x: float | None, d: int = 3) -> str:
+    return "–" if x is None else f"{x:.{d}f}"
+
+
+def _feet(d: dict, digits: int = 3) -> str:
+    return " / ".join(_num(d[f], digits) for f in FEET)
+
+
+def _phases(ph: dict):
+    from legged_jump.eval.plots import Phases
+
+    return Phases(ph["trigger"], ph["takeoff"], ph["touchdown"], ph["recovery_end"], bool(ph["measured"]))
+
+
+def draw_figures(runs: dict[str, tuple[dict, dict]], fig_dir: str | Path, joint_tracking: bool = True
+                 ) -> dict[str, Path]:
+    """The paper's figures for one or several policies: ``{label: (results dict, traces)}``.
+
+    Joint tracking (one figure per suite and policy) is skipped with ``joint_tracking=False``: a comparison only
+    draws the figures that overlay policies (polar, energy, roll / pitch).
+    """
+    from legged_jump.eval import plots
+
+    fig_dir = Path(fig_dir)
+    paths: dict[str, Path] = {}
+    first_res = next(iter(runs.values()))[0]
+    land = [c for c in first_res["cells"] if c["suite"] == "landing" and c["groups"]]
+    if land:
+        scen = list(dict.fromkeys(c["scenario"] for c in land))
+        heights = sorted({c["height"] for c in land})
+        rates = {label: {(c["scenario"], c["height"]): c["success_rate"] for c in res["cells"]
+                         if c["suite"] == "landing" and c["success_rate"] is not None}
+                 for label, (res, _) in runs.items()}
+        paths["polar"] = plots.plot_success_polar(rates, scen, heights, fig_dir / "success_polar.png")
+    for label, (res, traces) in runs.items() if joint_tracking else ():
+        tag = _slug(label) if len(runs) > 1 else ""
+        seen: set[str] = set()
+        for c in res["cells"]:
+            key = f"{c['key']}#0"
+            if c["suite"] in seen or key not in traces:
+                continue
+            seen.add(c["suite"])
+            tr, ph = traces[key]
+            leg = c["feet"][0] if c["feet"] else "RL"
+            name = f"joint_tracking_{c['suite']}{'_' + tag if tag else ''}.png"
+            paths[f"joint_tracking_{c['suite']}{tag}"] = plots.plot_joint_tracking(
+                tr, _phases(ph), fig_dir / name, leg=leg, title=f"{label}: {c['key']}, {leg} leg")
+    energy_key = _pick_cell(first_res, ("landing/right@0.10", "landing/"), require_trace=runs)
+    if energy_key:
+        sel = {label: (tr[energy_key][0], _phases(tr[energy_key][1])) for label, (_, tr) in runs.items()
+               if energy_key in tr}
+        paths["energy"] = plots.plot_energy(sel, fig_dir / "energy.png", legs=FEET,
+                                            title=f"Cumulative joint energy: {energy_key.split('#')[0]}")
+    for suite in ("slippery", "band", "flat"):
+        key = _pick_cell(first_res, (f"{suite}/",), require_trace=runs)
+        if key:
+            sel = {label: (tr[key][0], _phases(tr[key][1])) for label, (_, tr) in runs.items() if key in tr}
+            paths[f"roll_pitch_{suite}"] = plots.plot_roll_pitch(sel, fig_dir / f"roll_pitch_{suite}.png",
+                                                                 title=f"Base roll and pitch: {key.split('#')[0]}")
+    return paths
+
+
+def _pick_cell(res: dict, prefixes: Sequence[str], require_trace: dict) -> str | None:
+    """The first kept trace key whose cell key starts with one of ``prefixes`` (in preference order)."""
+    keys = [f"{c['key']}#0" for c in res["cells"]]
+    for p in prefixes:
+        for k in keys:
+            if k.startswith(p) and all(k in tr for _, tr in require_trace.values()):
+                return k
+    return None
+
+
+def _slug(label: str) -> str:
+    return "".join(ch if ch.isalnum() or ch in "-_." else "_" for ch in label)
+
+
+def compare_results(dirs: Sequence[str | Path], out_dir: str | Path, labels: Sequence[str] | None = None) -> dict:
+    """Several result folders (policies, or one policy at two sim dts) in one table and one set of figures."""
+    dirs = [Path(d) for d in dirs]
+    labels = list(labels) if labels else []
+    runs: dict[str, tuple[dict, dict]] = {}
+    for k, d in enumerate(dirs):
+        f = d / "results.json"
+        if not f.is_file():
+            raise FileNotFoundError(f"{f} does not exist (run evaluate.py --out {d} first)")
+        res = json.loads(f.read_text())
+        label = labels[k] if k < len(labels) else res["meta"].get("label", d.name)
+        if label in runs:
+            label = f"{label} ({d.name})"
+        traces = load_traces(d / "traces.npz") if (d / "traces.npz").is_file() else {}
+        runs[label] = (res, traces)
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    table = comparison_table({k: v[0] for k, v in runs.items()})
+    _atomic_write(out / "comparison.md", table)
+    paths = {"markdown": out / "comparison.md", **draw_figures(runs, out / "figures", joint_tracking=False)}
+    return paths
+
+
+def comparison_table(results: dict[str, dict]) -> str:
+    """Success rate per cell and policy; with two inputs, their difference (e.g. sim-to-sim: dt 1 ms - 5 ms)."""
+    labels = list(results)
+    keys = list(dict.fromkeys(c["key"] for r in results.values() for c in r["cells"]))
+    by = {lab: {c["key"]: c for c in r["cells"]} for lab, r in results.items()}
+    head = "| cell | " + " | ".join(labels) + (" | Δ (2nd − 1st) |" if len(labels) == 2 else " |")
+    lines = ["# Comparison", "", ", ".join(f"{lab}: sim dt {r['meta']['sim_dt']} s" for lab, r in results.items()),
+             "", head, "|---" * (len(labels) + 1 + (len(labels) == 2)) + "|"]
+    for k in keys:
+        cols = [_fmt_rate(by[lab][k]) if k in by[lab] else "" for lab in labels]
+        row = f"| {k} | " + " | ".join(cols)
+        if len(labels) == 2:
+            a, b = (by[lab].get(k, {}).get("success_rate") for lab in labels)
+            row += " | " + ("" if a is None or b is None else f"{b - a:+.2f}")
+        lines.append(row + " |")
+    return "\n".join(lines) + "\n"
+
+
+# ------------------------------------------------------------------------------------------------- CLI
+def build_parser() -> argparse.ArgumentParser:
+    """legged_gym-style flags (``--task``, ``--load_run``, ``--checkpoint``) plus the protocol's own."""
+    p = argparse.ArgumentParser(description="Evaluate a jump policy: landing scenarios, scores, energy, plots")
+    p.add_argument("--task", default="a1_jump_rough", help="registered task (its config and reference)")
+    p.add_argument("--load_run", default=None, help="run folder name or path (default: the latest)")
+    p.add_argument("--checkpoint", type=int, default=None, help="checkpoint iteration (default: the latest)")
+    p.add_argument("--experiment_name", default=None, help="log folder under logs/ (default: the task's)")
+    p.add_argument("--policy", default=None,
+                   help="exported policy (.onnx / .pt), 'zero' (hold home posture), 'init' (fresh actor) or "
+                        "'reference' (open-loop replay of the plan's joint angles); "
+                        "default: the run's checkpoint")
+    p.add_argument("--reference", default=None, help="a JumpReference .npz instead of the run's / task's")
+    p.add_argument("--suite", default="landing", help="landing, slippery, band, flat (comma-separated) or all")
+    p.add_argument("--scenarios", default=",".join(PAPER_SCENARIOS),
+                   help="landing scenarios: names or feet like FR+FL (one plank) / FR/RL (two planks)")
+    p.add_argument("--heights", default=",".join(f"{h:.2f}" for h in PAPER_HEIGHTS), help="plank heights (m)")
+    p.add_argument("--trials", type=int, default=20, help="trials per cell")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--sim_dt", type=float, default=None, help="physics dt (s); 0.001 = PD at 1 kHz, policy 50 Hz")
+    p.add_argument("--max_envs", type=int, default=256, help="worlds per batch")
+    p.add_argument("--nthread", type=int, default=None, help="rollout threads (default: all cores)")
+    p.add_argument("--start_platform", type=float, default=None,
+                   help="start platform height for hind-foot scenarios (m; the paper's 0.10; 0 disables)")
+    p.add_argument("--band_stiffness", type=float, default=None, help="elastic band stiffness (N/m)")
+    p.add_argument("--band_rest_length", type=float, default=None, help="elastic band rest length (m)")
+    p.add_argument("--band_anchor", default=None, help="band anchor x,y,z in the start frame (m)")
+    p.add_argument("--label", default=None, help="policy name in tables and legends")
+    p.add_argument("--out", default=None, help="output folder (default: <run>/eval/<suite> or logs/eval/...)")
+    p.add_argument("--no_figures", action="store_true", help="skip the figures")
+    p.add_argument("--compare", default=None,
+                   help="comma-separated result folders to combine (no evaluation): tables and figures")
+    p.add_argument("--labels", default=None, help="comma-separated labels for --compare")
+    return p
+
+
+def _eval_cfg_from_args(args: argparse.Namespace) -> EvalCfg:
+    cfg = EvalCfg(num_trials=args.trials, seed=args.seed, max_envs=args.max_envs, nthread=args.nthread,
+                  sim_dt=args.sim_dt)
+    if args.start_platform is not None:
+        cfg.planks = PlankCfg(start_platform_height=float(args.start_platform))
+    band = asdict(cfg.band)
+    if args.band_stiffness is not None:
+        band["stiffness"] = args.band_stiffness
+    if args.band_rest_length is not None:
+        band["rest_length"] = args.band_rest_length
+    if args.band_anchor is not None:
+        xyz = [float(v) for v in args.band_anchor.split(",")]
+        if len(xyz) != 3:
+            raise ValueError(f"--band_anchor needs x,y,z, got {args.band_anchor!r}")
+        band["anchor"] = tuple(xyz)
+    cfg.band = BandCfg(**band)
+    return cfg
+
+
+def _resolve_policy(args: argparse.Namespace) -> tuple[PolicySource, Any, Any, dict]:
+    """(policy source, env config, reference, metadata) from the flags: a run, an exported file, zero or init."""
+    import envs  # noqa: F401  (registers the tasks)
+    from legged_jump.planning import JumpReference
+    from legged_jump.rl.playback import load_run
+    from legged_jump.utils.config import update_from_dict
+    from legged_jump.utils.task_registry import task_registry
+
+    env_cfg, train_cfg = task_registry.get_cfgs(args.task)
+    meta: dict = {"task": args.task}
+    if args.policy is None:
+        run = load_run(args.task, args.load_run, args.checkpoint, args.experiment_name)
+        env_cfg, reference = run.env_cfg, run.reference
+        source = PolicySource("checkpoint", train_cfg, run.checkpoint)
+        meta.update(run_dir=str(run.run_dir), checkpoint=str(run.checkpoint))
+    else:
+        reference = None
+        if args.policy not in ("zero", "init", "reference"):
+            path = Path(args.policy)
+            if not path.is_file():
+                raise FileNotFoundError(f"--policy {path}: no such file (an exported .onnx / .pt, 'zero', 'init' or 'reference')")
+            run_dir = next((d for d in (path.parent, path.parent.parent) if (d / "env_cfg.yaml").is_file()), None)
+            if run_dir is not None:  # an export inside a run folder: evaluate it with the run's config and plan
+                import yaml
+
+                update_from_dict(env_cfg, yaml.safe_load((run_dir / "env_cfg.yaml").read_text()))
+                if (run_dir / "reference.npz").is_file():
+                    reference = JumpReference.load(run_dir / "reference.npz")
+                meta["run_dir"] = str(run_dir)
+        if reference is None:
+            reference = task_registry.get(args.task).reference_loader(env_cfg)
+        source = PolicySource(args.policy, train_cfg)
+    if args.reference:
+        reference = JumpReference.load(args.reference)
+        meta["reference_file"] = str(args.reference)
+    return source, env_cfg, reference, meta
+
+
+def _default_out(args: argparse.Namespace, meta: dict) -> Path:
+    from legged_jump import LOGS_DIR
+
+    tag = args.suite.replace(",", "+") + (f"_dt{args.sim_dt:g}" if args.sim_dt else "")
+    if "run_dir" in meta:
+        return Path(meta["run_dir"]) / "eval" / tag
+    return LOGS_DIR / "eval" / f"{args.task}_{Path(args.policy or 'policy').stem}" / tag
+
+
+def _git_commit() -> str | None:
+    try:
+        return subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True,
+                              check=True, cwd=Path(__file__).parent).stdout.strip()
+    except (OSError, subprocess.CalledProcessError):
+        return None
+
+
+def main(argv: Sequence[str] | None = None) -> dict[str, Path]:
+    """Run the CLI; returns the written paths (and prints where they are)."""
+    argv = list(sys.argv[1:] if argv is None else argv)
+    args = build_parser().parse_args(argv)
+    if args.compare:
+        out = Path(args.out or "logs/eval/compare")
+        labels = args.labels.split(",") if args.labels else None
+        paths = compare_results([d for d in args.compare.split(",") if d], out, labels)
+        print(f"Comparison written to {out.resolve()}")
+        for k, v in paths.items():
+            print(f"  {k}: {v}")
+        return paths
+    if args.trials < 1:
+        raise ValueError(f"--trials must be at least 1, got {args.trials}")
+    cfg = _eval_cfg_from_args(args)
+    cells = build_cells(args.suite, args.scenarios, args.heights, cfg)  # bad names fail here, before any loading
+    source, env_cfg, reference, meta = _resolve_policy(args)
+    from legged_jump.utils.task_registry import task_registry
+
+    env_class = task_registry.get(args.task).env_class
+    meta.update(git_commit=_git_commit(), command="python evaluate.py " + " ".join(argv))
+    run = evaluate(source, env_class, env_cfg, reference, cells, cfg, meta=meta)
+    out = Path(args.out) if args.out else _default_out(args, meta)
+    label = args.label or (args.policy and Path(args.policy).stem) or Path(meta.get("run_dir", args.task)).name
+    paths = write_outputs(run, out, label=label, figures=not args.no_figures)
+    print(markdown_report({label: run.to_dict()}).split("## Reasons")[0])
+    print(f"Results written to {out.resolve()}")
+    for k, v in paths.items():
+        print(f"  {k}: {v}")
+    return paths
