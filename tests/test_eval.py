@@ -1,0 +1,357 @@
+"""Landing evaluation: plank geometry, scoring of scripted outcomes (physics and synthetic), energy, seeding,
+figures, the elastic band, sim-to-sim settings and clear errors on bad input.
+
+Kept fast: a handful of worlds per rollout, the zero policy (the PD holds the home posture) unless a test needs
+something else.
+"""
+
+from __future__ import annotations
+
+import json
+
+import mujoco
+import numpy as np
+import pytest
+import torch
+
+import envs  # noqa: F401  (registers the tasks)
+from envs.base.jump_env import JumpEnv
+from legged_jump import REFERENCES_DIR
+from legged_jump.eval import (
+    FAIL,
+    FEET,
+    PAPER_SCENARIOS,
+    SUCCESS,
+    WEAK_SUCCESS,
+    BandCfg,
+    Cell,
+    EvalCfg,
+    PlankCfg,
+    PolicyMismatchError,
+    PolicySource,
+    Thresholds,
+    Trial,
+    TrialTrace,
+    build_cells,
+    compare_results,
+    cumulative_energy,
+    elastic_band_force,
+    energy_between,
+    evaluate,
+    leg_energy,
+    make_planks,
+    parse_heights,
+    parse_scenario,
+    parse_scenarios,
+    planned_touchdown_feet,
+    score_trial,
+    write_outputs,
+    zero_policy,
+)
+from legged_jump.eval.runner import _trial_model, eval_env_cfg
+from legged_jump.eval.scenarios import planned_start_feet
+from legged_jump.eval.suite import main, sample_all_trials
+from legged_jump.planning import JumpReference
+from legged_jump.sim import Box
+from legged_jump.utils.task_registry import task_registry
+
+TASK = "a1_jump_rough"
+
+
+@pytest.fixture(scope="module")
+def task():
+    env_cfg, train_cfg = task_registry.get_cfgs(TASK)
+    env_cfg.sim.nthread = 1
+    reference = task_registry.get(TASK).reference_loader(env_cfg)
+    return env_cfg, train_cfg, reference
+
+
+def _small_cfg(**kw) -> EvalCfg:
+    base = {"num_trials": 2, "seed": 0, "nthread": 1}
+    base.update(kw)
+    return EvalCfg(**base)
+
+
+# ------------------------------------------------------------------------------------------- geometry
+@pytest.mark.parametrize("plan", ["jump_forward_0.8", "jump_narrow_0.8", "jump_wide_0.8"])
+def test_planks_lie_under_the_named_feet_only(plan):
+    """Every paper scenario: the planned touch-down spot of each named foot is on its plank's top (ray cast in
+    the compiled scene), and every other foot's spot is on the floor."""
+    ref = JumpReference.load(REFERENCES_DIR / f"{plan}.npz")
+    spots = planned_touchdown_feet(ref)
+    env_cfg, _ = task_registry.get_cfgs(TASK)
+    scenarios = list(PAPER_SCENARIOS) + (["all"] if "narrow" in plan else []) + (["split"] if "wide" in plan else [])
+    for name in scenarios:
+        sc = parse_scenario(name)
+        h = 0.13
+        planks = make_planks(sc, h, spots)
+        assert len(planks) == len(sc.groups)
+        model = _trial_model(env_cfg, Trial(0, 0, 0.9, 0.4, np.zeros((len(planks), 2)), planks))
+        data = mujoco.MjData(model)
+        mujoco.mj_forward(model, data)
+        for f, foot in enumerate(FEET):
+            hit_z = _ray_hit_z(model, data, spots[f, :2])
+            expect = h if foot in sc.feet else 0.0
+            assert hit_z == pytest.approx(expect, abs=1e-6), f"{plan} {name} {foot}"
+
+
+def _ray_hit_z(model, data, xy) -> float:
+    start = np.array([xy[0], xy[1], 1.0])
+    geomid = np.zeros(1, dtype=np.int32)
+    dist = mujoco.mj_ray(model, data, start, np.array([0.0, 0.0, -1.0]), None, 1, -1, geomid)
+    assert dist > 0
+    return float(1.0 - dist)
+
+
+def test_scenario_groups_and_custom_placements():
+    assert parse_scenario("front").feet == ("FR", "FL")
+    assert parse_scenario("hind_right").feet == ("RR",)
+    assert parse_scenario("FR+RR").groups == (("FR", "RR"),)
+    assert parse_scenario("fr/rl").groups == (("FR",), ("RL",))
+    ref = JumpReference.load(REFERENCES_DIR / "jump_forward_0.8.npz")
+    spots = planned_touchdown_feet(ref)
+    two = make_planks(parse_scenario("FR/RL"), 0.05, spots)
+    assert len(two) == 2 and all(b.top == pytest.approx(0.05) for b in two)
+    with pytest.raises(ValueError, match="reaches within"):  # one diagonal plank would lie under FL and RR too
+        make_planks(parse_scenario("FR+RL"), 0.05, spots)
+
+
+def test_trial_jitter_moves_planks_a_little_and_seed_fixes_it(task):
+    env_cfg, _, ref = task
+    cells = build_cells(["landing"], "front,hind", "0.05", _small_cfg())
+    cfg = _small_cfg(num_trials=5)
+    a, b = sample_all_trials(cells, ref, cfg), sample_all_trials(cells, ref, cfg)
+    c = sample_all_trials(cells, ref, _small_cfg(num_trials=5, seed=1))
+    assert [t.friction for t in a] == [t.friction for t in b]
+    assert [t.friction for t in a] != [t.friction for t in c]
+    offs = np.concatenate([t.plank_offsets for t in a])
+    assert np.abs(offs).max() <= cfg.rand.plank_jitter and np.abs(offs).max() > 0
+    lo, hi = cfg.rand.friction_range
+    assert all(lo <= t.friction <= hi for t in a)
+    hind = [t for t in a if cells[t.cell_index].scenario.name == "hind"]
+    assert all(t.platform is not None and t.origin_z == pytest.approx(0.10) for t in hind)  # the paper's platform
+
+
+# -------------------------------------------------------------------------------- scoring with physics
+def _drop_trials(ref, specs):
+    """Cells and trials that drop the robot (zero policy) from ``z`` onto planks under its *start* stance."""
+    start = planned_start_feet(ref)
+    cells, trials = [], []
+    for k, (name, height, z) in enumerate(specs):
+        sc = parse_scenario(name)
+        cells.append(Cell("drop", sc, height))
+        planks = make_planks(sc, height, start) if sc.groups else []
+        trials.append(Trial(k, 0, 0.9, 0.02, np.zeros((len(sc.groups), 2)), planks, None, z))
+    return cells, trials
+
+
+def test_scripted_physics_outcomes(task):
+    """Dropped onto planks under the hind feet and standing there: S. Dropped with the PD switched off, the trunk
+    hits the ground: F (base collision). Bang-bang actions keep the joints at their torque limit: F (torque)."""
+    env_cfg, _, ref = task
+    cells, trials = _drop_trials(ref, [("hind", 0.05, 0.17), ("front", 0.16, 0.28), ("flat", 0.0, 0.10)])
+    run = evaluate(zero_policy, JumpEnv, env_cfg, ref, cells, _small_cfg(num_trials=1), trials=trials)
+    got = {c["key"]: c["trials"][0] for c in run.cells}
+    assert got["drop/hind@0.05"]["outcome"] == SUCCESS
+    assert got["drop/hind@0.05"]["feet_on_plank_final"] == {"RR": True, "RL": True}
+    assert got["drop/front@0.16"]["outcome"] == SUCCESS  # pitched 0.49 rad by geometry, yet stable
+    assert got["drop/flat"]["outcome"] == SUCCESS
+    for t in got.values():
+        assert t["touchdown_time"] - t["takeoff_time"] > 0.1 and t["stabilised_time"] is not None
+
+    limp = eval_env_cfg(env_cfg, 1, 1)
+    limp.control.kp, limp.control.kd = 0.0, 0.0
+    cells, trials = _drop_trials(ref, [("flat", 0.0, 0.10)])
+    run = evaluate(zero_policy, JumpEnv, limp, ref, cells, _small_cfg(num_trials=1), trials=trials)
+    assert run.cells[0]["trials"][0]["outcome"] == FAIL
+    assert run.cells[0]["trials"][0]["reason"] == "base_collision"
+
+    def bang_bang(obs):
+        bang_bang.k += 1
+        return torch.full((obs["policy"].shape[0], 12), 10.0 if bang_bang.k % 2 else -10.0)
+
+    bang_bang.k = 0
+    run = evaluate(bang_bang, JumpEnv, env_cfg, ref, cells, _small_cfg(num_trials=1), trials=trials)
+    rec = run.cells[0]["trials"][0]
+    assert rec["outcome"] == FAIL and "torque_limit" in rec["reasons"]
+    assert rec["max_saturated_time"] > Thresholds().max_saturated_time
+
+
+# ----------------------------------------------------------------------------- scoring, synthetic traces
+def _synthetic(touch_at: float = 0.3, settle_at: float = 0.6, feet_z=None, feet_xy=None, T: int = 100,
+               dt: float = 0.02) -> TrialTrace:
+    """A robot that stands, flies from 0.1 s to ``touch_at``, moves until ``settle_at``, then stands still."""
+    t = np.arange(1, T + 1) * dt
+    quat = np.tile([1.0, 0, 0, 0], (T, 1))
+    lin = np.zeros((T, 3))
+    lin[t < settle_at] = [0.5, 0, 0]
+    contact = np.ones((T, 4), bool)
+    contact[(t > 0.1) & (t < touch_at)] = False
+    foot = np.zeros((T, 4, 3))
+    foot[:, :, :2] = feet_xy if feet_xy is not None else [[0.98, -0.13], [0.98, 0.13], [0.62, -0.13], [0.62, 0.13]]
+    foot[:, :, 2] = 0.02 if feet_z is None else feet_z
+    dec = 4
+    return TrialTrace(dt=dt, physics_dt=dt / dec, trigger_time=0.04, t=t, base_pos=np.zeros((T, 3)), base_quat=quat,
+                      base_lin_vel=lin, base_ang_vel=np.zeros((T, 3)), foot_pos=foot, foot_contact=contact,
+                      trunk_contact=np.zeros(T, bool), substep_torque=np.zeros((T * dec, 12)),
+                      substep_joint_vel=np.zeros((T * dec, 12)))
+
+
+def test_synthetic_outcomes_S_WS_F():
+    th = Thresholds()
+    plank = Box.on_ground(0.62, 0.0, 0.1, 0.2, 0.10)  # under both hind feet
+    groups = (("RR", "RL"),)
+    on_plank = np.where(np.arange(4) >= 2, 0.12, 0.02)  # hind feet rest on the 10 cm plank
+    res = score_trial(_synthetic(feet_z=on_plank), groups, [plank], th)
+    assert (res.outcome, res.score, res.reason) == (SUCCESS, 1.0, "ok")
+
+    hop = _synthetic(feet_z=on_plank)  # the hind feet land on the plank, then hop back off it to the ground
+    late = hop.t > 0.5
+    hop.foot_pos[late, 2:, 0] = 0.40
+    hop.foot_pos[late, 2:, 2] = 0.02
+    res = score_trial(hop, groups, [plank], th)
+    assert (res.outcome, res.score, res.reason) == (WEAK_SUCCESS, 0.8, "hopped_off")
+    assert res.feet_touched_plank == {"RR": True, "RL": True}
+
+    res = score_trial(_synthetic(), groups, [plank], th)  # landed in front of the plank: never on it
+    assert (res.outcome, res.reason) == (WEAK_SUCCESS, "missed_plank")
+
+    slow = _synthetic(feet_z=on_plank, touch_at=0.3, settle_at=0.3 + th.settle_time + 0.1)
+    res = score_trial(slow, groups, [plank], th)
+    assert (res.outcome, res.score, res.reason) == (FAIL, 0.0, "not_stabilised")
+
+    fell = _synthetic(feet_z=on_plank)
+    fell.trunk_contact[-3:] = True
+    assert score_trial(fell, groups, [plank], th).reason == "base_collision"
+
+    tipped = _synthetic(feet_z=on_plank)
+    roll = 1.0  # rad, beyond max_roll, at the very end only
+    tipped.base_quat[-2:] = [np.cos(roll / 2), np.sin(roll / 2), 0, 0]
+    assert score_trial(tipped, groups, [plank], th).reason == "fell_after_stabilising"
+
+    stand = _synthetic()
+    stand.foot_contact[:] = True  # never airborne: the jump did not happen
+    assert score_trial(stand, (), [], th).reason == "no_takeoff"
+
+
+def test_torque_tolerance_counts_consecutive_physics_steps():
+    th = Thresholds(torque_tolerance=0.5, max_saturated_time=0.05)
+    tr = _synthetic()
+    k = th.saturation_steps(tr.physics_dt)  # 10 steps at 5 ms
+    assert k == 10
+    tr.substep_torque[100:100 + k, 4] = 33.2  # at the limit within tolerance, exactly k steps: allowed
+    assert "torque_limit" not in score_trial(tr, (), [], th, torque_limit=33.5).reasons
+    tr.substep_torque[100 + k, 4] = -33.5  # one more consecutive step: fail
+    assert score_trial(tr, (), [], th, torque_limit=33.5).reason == "torque_limit"
+    assert Thresholds().saturation_steps(0.001) == 50  # the same 50 ms at the sim-to-sim dt
+
+
+# -------------------------------------------------------------------------------------------- energy
+def test_energy_integration_hand_case():
+    """tau = 2 N m, qdot = -3 rad/s on the FL thigh for 1 s at dt 1 ms: 6 J consumed (|P|), 0 J positive work."""
+    dt, n = 0.001, 1000
+    tau, qd = np.zeros((n, 12)), np.zeros((n, 12))
+    tau[:, 4], qd[:, 4] = 2.0, -3.0
+    cum = cumulative_energy(tau, qd, dt)
+    assert cum[-1] == pytest.approx([0.0, 6.0, 0.0, 0.0])
+    assert cum[499, 1] == pytest.approx(3.0)
+    assert leg_energy(tau, qd, dt, mode="positive").sum() == pytest.approx(0.0)
+    tau[:, 9], qd[:, 9] = 1.5, 2.0  # RL hip: 3 W, positive work
+    time = np.arange(1, n + 1) * dt
+    window = energy_between(tau, qd, dt, 0.25, 0.75, time)
+    assert window == pytest.approx([0.0, 3.0, 0.0, 1.5])
+    with pytest.raises(ValueError, match="unknown energy mode"):
+        leg_energy(tau, qd, dt, mode="joules")
+
+
+# --------------------------------------------------------------------- determinism, outputs, figures
+def test_fixed_seed_same_results_and_outputs_render(task, tmp_path):
+    env_cfg, train_cfg, ref = task
+    cfg = _small_cfg()
+    cells = build_cells(["landing", "slippery", "flat"], "front,hind_right", "0.10", cfg)
+    run_a = evaluate(zero_policy, JumpEnv, env_cfg, ref, cells, cfg)
+    run_b = evaluate(zero_policy, JumpEnv, env_cfg, ref, cells, cfg)
+    assert json.dumps(run_a.cells) == json.dumps(run_b.cells)
+    assert all(c["num_trials"] == 2 for c in run_a.cells)
+    slip = next(c for c in run_a.cells if c["suite"] == "slippery")
+    assert all(0.2 <= t["friction"] <= 0.3 for t in slip["trials"])
+    assert [c["reason"] for c in run_a.cells[0]["trials"]] == ["no_takeoff"] * 2  # the zero policy never jumps
+
+    paths = write_outputs(run_a, tmp_path / "a", label="zero")
+    for key in ("json", "markdown", "traces", "polar", "energy", "joint_tracking_landing", "roll_pitch_slippery"):
+        assert paths[key].is_file() and paths[key].stat().st_size > 1000, key
+    saved = json.loads(paths["json"].read_text())
+    assert saved["meta"]["thresholds"]["settle_time"] == 1.0 and len(saved["cells"]) == len(cells)
+    assert "| front |" in paths["markdown"].read_text()
+
+    init = evaluate(PolicySource("init", train_cfg), JumpEnv, env_cfg, ref, cells[:1], cfg)  # a fresh rsl-rl actor
+    assert init.meta["policy"]["kind"] == "init"
+    write_outputs(init, tmp_path / "b", label="init", figures=False)
+    out = compare_results([tmp_path / "a", tmp_path / "b"], tmp_path / "cmp")
+    assert out["polar"].is_file() and "Δ" in out["markdown"].read_text()
+
+
+def test_elastic_band_pulls_toward_the_anchor(task):
+    band = BandCfg(stiffness=100.0, rest_length=0.5, anchor=(0.0, -1.0, 0.0))
+    foot = torch.tensor([[0.0, 0.0, 0.0], [0.0, -0.7, 0.0]])
+    anchor = torch.tensor([[0.0, -1.0, 0.0], [0.0, -1.0, 0.0]])
+    f = elastic_band_force(foot, anchor, band)
+    assert f[0].tolist() == pytest.approx([0.0, -50.0, 0.0])  # 0.5 m stretch * 100 N/m toward the anchor
+    assert f[1].tolist() == pytest.approx([0.0, 0.0, 0.0])  # slack: a band does not push
+
+    env_cfg, _, ref = task
+    cfg = _small_cfg(num_trials=1, band=BandCfg(stiffness=150.0))
+    cells = build_cells(["band", "flat"], cfg=cfg)
+    run = evaluate(zero_policy, JumpEnv, env_cfg, ref, cells, cfg)
+    band_tr, _ = run.traces["band/flat#0"]
+    flat_tr, _ = run.traces["flat/flat#0"]
+    assert band_tr.band_force.min() > 0
+    rl = FEET.index("RL")
+    assert band_tr.foot_pos[-1, rl, 1] < flat_tr.foot_pos[-1, rl, 1] - 0.005  # dragged toward the robot's right
+
+
+def test_sim_to_sim_runs_pd_at_1khz(task):
+    env_cfg, _, ref = task
+    ecfg = eval_env_cfg(env_cfg, 2, 10, sim_dt=0.001)
+    assert (ecfg.sim.dt, ecfg.sim.decimation) == (0.001, 20)
+    with pytest.raises(ValueError, match="does not divide"):
+        eval_env_cfg(env_cfg, 2, 10, sim_dt=0.003)
+    cfg = _small_cfg(num_trials=1, sim_dt=0.001)
+    run = evaluate(zero_policy, JumpEnv, env_cfg, ref, build_cells(["flat"], cfg=cfg), cfg)
+    assert run.meta["sim_dt"] == 0.001 and run.meta["decimation"] == 20
+    tr, _ = run.traces["flat/flat#0"]
+    assert tr.substep_torque.shape[0] == 20 * tr.num_steps
+
+
+# ------------------------------------------------------------------------------------------ bad input
+def test_bad_scenarios_and_heights_are_refused_clearly():
+    with pytest.raises(ValueError, match="unknown scenario 'diagonal'.*front_left"):
+        parse_scenario("diagonal")
+    with pytest.raises(ValueError, match=r"unknown foot \['XX'\]"):
+        parse_scenario("FR+XX")
+    with pytest.raises(ValueError, match="unknown height 'tall'"):
+        parse_heights("0.05,tall")
+    with pytest.raises(ValueError, match="in metres"):
+        parse_heights("10")
+    with pytest.raises(ValueError, match="outside"):
+        parse_heights([0.0])
+    with pytest.raises(ValueError, match="unknown suite 'windy'"):
+        build_cells("windy")
+    assert [s.name for s in parse_scenarios("front,front,FL/RR")] == ["front", "FL/RR"]
+    with pytest.raises(ValueError, match="unknown scenario"):  # the CLI fails before loading anything
+        main(["--policy", "zero", "--scenarios", "front,sideways", "--trials", "1"])
+    with pytest.raises(ValueError, match="clearance"):
+        make_planks(parse_scenario("front"), 0.05, np.zeros((4, 3)), PlankCfg())
+
+
+def test_policy_with_wrong_observation_size_is_refused(task, tmp_path):
+    env_cfg, train_cfg, ref = task
+    lin = torch.nn.Linear(10, 12)
+    onnx_path, jit_path = tmp_path / "small.onnx", tmp_path / "small.pt"
+    torch.onnx.export(lin, (torch.zeros(2, 10),), str(onnx_path), input_names=["obs"], output_names=["actions"],
+                      dynamic_axes={"obs": {0: "batch"}, "actions": {0: "batch"}}, opset_version=18, dynamo=False)
+    torch.jit.script(lin).save(str(jit_path))
+    cells = build_cells(["flat"], cfg=_small_cfg(num_trials=1))
+    for path in (onnx_path, jit_path):
+        with pytest.raises(PolicyMismatchError, match=r"size (10|55)|observations of size"):
+            evaluate(PolicySource(str(path), train_cfg), JumpEnv, env_cfg, ref, cells, _small_cfg(num_trials=1))
