@@ -1,0 +1,96 @@
+"""Training curves from a run's tensorboard scalars, against iteration and wall time.
+
+    python -m legged_jump.rl.curves logs/a1_jump_flat/<run> --out docs/figures/train_a1_jump_flat.png
+
+The wall time is the event files' own timestamps, so a resumed run (a new folder) can be appended with
+several run folders in order.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+import numpy as np
+
+DEFAULT_TAGS = (
+    "Train/mean_reward",
+    "Train/mean_episode_length",
+    "Episode/jump_distance",
+    "Episode/base_collision_rate",
+    "Episode/rew_base_pos",
+    "Episode/rew_joint_pos",
+)
+
+
+def read_scalars(run_dirs: list[Path], tags: tuple[str, ...] = DEFAULT_TAGS) -> dict[str, np.ndarray]:
+    """{tag: array (k, 3) of (iteration, wall seconds since the first run started, value)}."""
+    from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
+
+    out: dict[str, list] = {t: [] for t in tags}
+    t0 = None
+    for run in run_dirs:
+        if not Path(run).is_dir():
+            raise FileNotFoundError(f"run folder {run} does not exist")
+        acc = EventAccumulator(str(run), size_guidance={"scalars": 0})
+        acc.Reload()
+        available = set(acc.Tags().get("scalars", []))
+        for tag in tags:
+            if tag not in available:
+                continue
+            for ev in acc.Scalars(tag):
+                t0 = ev.wall_time if t0 is None else min(t0, ev.wall_time)
+                out[tag].append((ev.step, ev.wall_time, ev.value))
+    result = {}
+    for tag, rows in out.items():
+        if rows:
+            arr = np.array(sorted(rows), dtype=float)
+            arr[:, 1] -= t0
+            result[tag] = arr
+    if not result:
+        raise ValueError(f"no scalars among {tags} in {', '.join(map(str, run_dirs))}")
+    return result
+
+
+def plot_curves(scalars: dict[str, np.ndarray], out: Path, title: str = "") -> Path:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    tags = list(scalars)
+    fig, axes = plt.subplots(len(tags), 1, figsize=(7, 2.0 * len(tags)), sharex=True)
+    axes = np.atleast_1d(axes)
+    for ax, tag in zip(axes, tags, strict=True):
+        arr = scalars[tag]
+        ax.plot(arr[:, 0], arr[:, 2], lw=1.2)
+        ax.set_ylabel(tag.split("/")[-1], fontsize=8)
+        ax.grid(alpha=0.3)
+    last = max(scalars.values(), key=lambda a: a[-1, 0])
+    axes[-1].set_xlabel(f"iteration (wall time at the end: {last[-1, 1] / 3600:.2f} h)")
+    if title:
+        axes[0].set_title(title)
+    fig.tight_layout()
+    out.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(out, dpi=110)
+    plt.close(fig)
+    return out
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description=__doc__)
+    p.add_argument("runs", nargs="+", type=Path, help="run folders (in order, for resumed runs)")
+    p.add_argument("--out", type=Path, required=True, help="PNG file")
+    p.add_argument("--json", type=Path, default=None, help="also dump the scalars as JSON")
+    p.add_argument("--title", default="")
+    args = p.parse_args()
+    scalars = read_scalars(args.runs)
+    plot_curves(scalars, args.out, args.title)
+    if args.json:
+        args.json.write_text(json.dumps({k: v.tolist() for k, v in scalars.items()}))
+    print(f"wrote {args.out}")
+
+
+if __name__ == "__main__":
+    main()
