@@ -282,3 +282,19 @@ def test_bad_inputs_are_named(model: mujoco.MjModel) -> None:
         MujocoBackend(model, num_worlds=10**11)
     with pytest.raises(ValueError, match="num_worlds"):
         MujocoBackend(model, num_worlds=0)
+
+
+def test_device_staging_path_matches_shared_path(model: mujoco.MjModel) -> None:
+    """The copy-to-device path (used off the CPU) publishes the same values as the shared-memory CPU path."""
+    qpos, qvel = _random_starts(model, 4, seed=11)
+    shared = MujocoBackend(model, num_worlds=4, nthread=1)
+    staged = MujocoBackend(model, num_worlds=4, nthread=1)
+    staged.state = SimState(**{k: v.clone() for k, v in vars(staged.state).items()})  # detach from host arrays
+    staged._shared = False
+    ctrl = torch.tensor(model.key_ctrl[0]).repeat(4, 1)
+    for sim in (shared, staged):
+        sim.reset(torch.arange(4), torch.tensor(qpos), torch.tensor(qvel))
+        sim.step(ctrl)
+        sim.reset(torch.tensor([2]), torch.tensor(qpos[:1]), torch.tensor(qvel[:1]))
+    for name, value in vars(shared.state).items():
+        assert torch.equal(value, getattr(staged.state, name)), name

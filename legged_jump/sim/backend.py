@@ -9,10 +9,13 @@ Where each state field comes from (all vectorised, no per-world Python on ``step
 * qpos / qvel and everything derived from them (base pose, base velocities, joint angles / rates) come from the
   rollout's *post-step* state. Free-joint qvel is (world linear velocity of the trunk origin, body-frame angular
   velocity), exactly the two base velocities the task wants.
-* foot positions are the forward kinematics of that post-step qpos, computed in torch from the model's own body
+* foot positions are the forward kinematics of that post-step qpos, computed in numpy from the model's own body
   offsets. (A ``framepos`` sensor would lag one physics step: MuJoCo evaluates sensors before integrating.)
 * contacts, contact forces and actuator torques come from sensordata of each substep, i.e. what acted *during*
   that substep, which is the meaningful definition for forces.
+
+On the CPU the state tensors share memory with numpy buffers that the backend writes (no torch ops on the hot
+path); on another device they are copied from those buffers after each step.
 """
 
 from __future__ import annotations
