@@ -18,8 +18,10 @@ LANDINGS = ("default", "narrow", "wide")
 class InfeasibleJumpError(RuntimeError):
     """The planner found no plan: IPOPT did not converge, or the problem was ill-posed before solving.
 
-    ``status`` is IPOPT's return status (e.g. ``Infeasible_Problem_Detected``) or a short code for a problem caught
-    before solving (``inconsistent_bounds``, ``unreachable_landing``).
+    ``status`` is IPOPT's return status (e.g. ``Maximum_Iterations_Exceeded``), ``Target_Out_Of_Reach`` when IPOPT
+    converged but only by using the landing slack beyond ``PlannerCfg.landing_tolerance`` (the target is further than
+    the robot can jump), or a code for a problem caught before solving (``inconsistent_bounds``,
+    ``unreachable_landing``). ``stats`` holds iterations, solve time and the slack when a solve ran.
     """
 
     def __init__(self, message: str, status: str, stats: dict | None = None) -> None:
@@ -151,7 +153,7 @@ class PlannerCfg:
     t_flight_bounds: tuple[float, float] = (0.1, 1.0)
     t_stance_ref: float = 0.4  # regularisation target of the stance duration (picks one local optimum)
     min_takeoff_vz: float = 0.1  # the CoM must leave the ground upwards [m/s]
-    landing_tolerance: float = 0.005  # bound of the slack xi on the landing CoM position [m]
+    landing_tolerance: float = 0.005  # largest accepted landing slack xi (per axis) [m]; beyond: out of reach
     hold_time: float = 1.0  # landing posture held in the record after touch-down [s]
     hold_dt: float = 0.01  # sample spacing of the hold part of the record [s]
     flight_swing_fraction: float = 0.8  # joints reach the landing posture after this fraction of the flight

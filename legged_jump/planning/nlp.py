@@ -2,10 +2,11 @@
 
 Decision vector, knot-major so that the KKT matrix is banded (AMD ordering then factorises it in ~linear time)::
 
-    w = [ r_0 v_0 q_0 u_0 | r_1 v_1 q_1 u_1 | ... | r_{N_s-1} ... u_{N_s-1} | T_s T_f xi ]
+    w = [ r_0 v_0 q_0 u_0 dt_0 | r_1 v_1 q_1 u_1 dt_1 | ... | r_{N_s-1} ... dt_{N_s-1} | T_f xi ]
 
 ``r, v`` CoM position/velocity (X over stance), ``q`` the 12 joint angles (Q), ``u = f / (m g)`` the four ground
-forces in body weights (U), ``T_s, T_f`` the stance and flight durations (t), ``xi`` the landing slack. The ballistic
+forces in body weights (U), ``dt`` the stance step (T_s = (N_s - 1) dt; one value copied into every knot and chained
+by equalities so that no variable couples all knots), ``T_f`` the flight duration, ``xi`` the landing slack. The ballistic
 flight has a closed form, so X over the N_f flight knots is a function of the take-off state and ``T_f`` instead of
 decision variables: the NLP stays ~30 N_s variables while the record still holds N_f flight knots.
 
@@ -24,9 +25,8 @@ import numpy as np
 from .config import PlannerCfg
 from .robot import RobotModel
 
-NX = 30  # per-knot variables: r(3) v(3) q(12) u(12)
+NX = 31  # per-knot variables: r(3) v(3) q(12) u(12) dt(1)
 GRAVITY = 9.81
-CONE_EPS = 1e-3  # smooths the friction cone at f = 0 (in body weights)
 
 
 @dataclass
@@ -57,7 +57,8 @@ class NLPSolution:
     success: bool
     status: str
     iterations: int
-    solve_time: float
+    solve_time: float  # wall clock [s]
+    cpu_time: float  # process CPU time [s] (the machine is shared: wall time is noisy)
     objective: float
     w: np.ndarray  # full decision vector (warm start for the next solve)
 
@@ -82,12 +83,13 @@ class JumpNLP:
     # ------------------------------------------------------------------ layout helpers
     @property
     def n_w(self) -> int:
-        return NX * self.n + 3
+        return NX * self.n + 2
 
     def pack(self, r, v, q, u, t_stance, t_flight, slack) -> np.ndarray:
         """Decision vector from per-knot arrays (r, v: (N,3); q, u: (N,12))."""
-        knots = np.hstack([r, v, q, u])  # (N, 30)
-        return np.concatenate([knots.ravel(), [t_stance, t_flight, slack]])
+        dt = np.full((self.n, 1), t_stance / (self.n - 1))
+        knots = np.hstack([r, v, q, u, dt])  # (N, 31)
+        return np.concatenate([knots.ravel(), [t_flight, slack]])
 
     def unpack(self, w: np.ndarray) -> dict:
         knots = np.asarray(w[: NX * self.n]).reshape(self.n, NX)
@@ -96,7 +98,7 @@ class JumpNLP:
             "v": knots[:, 3:6],
             "q": knots[:, 6:18],
             "u": knots[:, 18:30],
-            "t_stance": float(w[-3]),
+            "t_stance": float(knots[-1, 30]) * (self.n - 1),
             "t_flight": float(w[-2]),
             "slack": float(w[-1]),
         }
@@ -108,8 +110,9 @@ class JumpNLP:
         w = ca.SX.sym("w", self.n_w)
         p = ca.SX.sym("p", 3 + 12 + 3 + 1)
         knots = ca.reshape(w[: NX * n], NX, n)
-        r, v, q, u = knots[0:3, :], knots[3:6, :], knots[6:18, :], knots[18:30, :]
-        t_s, t_f, xi = w[NX * n], w[NX * n + 1], w[NX * n + 2]
+        r, v, q, u, dts = knots[0:3, :], knots[3:6, :], knots[6:18, :], knots[18:30, :], knots[30, :]
+        t_f, xi = w[NX * n], w[NX * n + 1]
+        t_s = dts[n - 1] * (n - 1)
         com_start, contacts, com_land, t_f_ref = p[0:3], ca.reshape(p[3:15], 3, 4), p[15:18], p[18]
         del com_start  # fixed through the variable bounds instead (keeps the first knot out of the KKT system)
 
@@ -119,7 +122,6 @@ class JumpNLP:
         kin = ca.Function("kin", [qs], [ca.reshape(feet, 12, 1) - ca.repmat(robot.com_expr(qs), 4, 1)])
         tau = ca.Function("tau", [qs, us], [robot.joint_torques_expr(qs, us)])
 
-        dt = t_s / (n - 1)
         gvec = ca.DM([0.0, 0.0, -GRAVITY])
         acc = [GRAVITY * ca.sum2(ca.reshape(u[:, k], 3, 4)) + gvec for k in range(n)]
         weight = robot.mass * GRAVITY
@@ -133,15 +135,22 @@ class JumpNLP:
             lbg.append(np.broadcast_to(lo, (size,)).astype(float))
             ubg.append(np.broadcast_to(hi, (size,)).astype(float))
 
-        mu = cfg.mu
+        cone_mu = cfg.mu * np.cos(np.pi / 8)  # apothem of the inscribed octagon
         for k in range(n):
             uk = ca.reshape(u[:, k], 3, 4)
             if k < n - 1:
+                # one stance dt, copied into every knot and chained: keeps the KKT matrix banded (a single T_s
+                # variable would couple every dynamics constraint into one dense row/column)
+                dt = dts[k]
+                add(dts[k + 1] - dt, 0.0, 0.0)
                 # discretised dynamics: exact for ground forces linear between knots
                 add(v[:, k + 1] - v[:, k] - dt / 2 * (acc[k] + acc[k + 1]), 0.0, 0.0)
                 add(r[:, k + 1] - r[:, k] - dt * v[:, k] - dt**2 / 6 * (2 * acc[k] + acc[k + 1]), 0.0, 0.0)
-                # joint speed (finite differences over the stance dt)
-                add((q[:, k + 1] - q[:, k]) / dt, -self.speed_limit, self.speed_limit)
+                # joint speed (finite differences over the stance dt), written linear in (q, dt): two rows per
+                # joint, but zero curvature -- IPOPT needed ~30 % fewer iterations than with one row dq/dt
+                dq = q[:, k + 1] - q[:, k]
+                add(dq - self.speed_limit * dt, -np.inf, 0.0)
+                add(dq + self.speed_limit * dt, 0.0, np.inf)
             if k > 0:
                 # kinematics: with the trunk in its homing orientation, the feet stay on the contacts
                 add(ca.repmat(r[:, k], 4, 1) + kin(q[:, k]) - ca.reshape(contacts, 12, 1), 0.0, 0.0)
@@ -149,9 +158,15 @@ class JumpNLP:
                 # zero net moment about the CoM (constant, zero centroidal angular momentum)
                 moment = sum(_cross(contacts[:, i] - r[:, k], uk[:, i]) for i in range(4))
                 add(moment, 0.0, 0.0)
-                # friction cone (exact, smoothed at f = 0) and joint torques tau = -J^T f
+                # friction cone: the regular octagon inscribed in the circle |f_xy| <= mu f_z (at most 7.6 % below
+                # the exact cone, so the exact cone always holds). Linear rows keep MFCQ at f = 0, where the
+                # quadratic form |f_xy|^2 <= (mu f_z)^2 loses its gradient and IPOPT needed 3-5x the iterations on
+                # long jumps (forces vanish towards take-off). Then the joint torques tau = -J^T f.
                 for i in range(4):
-                    add(ca.sqrt(uk[0, i] ** 2 + uk[1, i] ** 2 + CONE_EPS**2) - mu * uk[2, i], -np.inf, 0.0)
+                    fx, fy, fz = uk[0, i], uk[1, i], uk[2, i]
+                    e = ca.vertcat(fx, fy, (fx + fy) / np.sqrt(2), (fx - fy) / np.sqrt(2))
+                    add(e - cone_mu * fz, -np.inf, 0.0)
+                    add(e + cone_mu * fz, 0.0, np.inf)
                 add(tau(q[:, k], uk) * tau_scale, -1.0, 1.0)
         # start: static equilibrium at the trigger
         add(ca.sum2(ca.reshape(u[:, 0], 3, 4)), np.array([0.0, 0.0, 1.0]), np.array([0.0, 0.0, 1.0]))
@@ -206,8 +221,9 @@ class JumpNLP:
         robot, cfg, n = self.robot, self.cfg, self.n
         inf = np.inf
         umax = 5.0  # body weights per foot: far above anything the torque limits allow
-        lo_knot = np.concatenate([[-inf, -inf, 0.0], [-10.0] * 3, robot.q_lower, [-umax, -umax, 0.0] * 4])
-        hi_knot = np.concatenate([[inf, inf, inf], [10.0] * 3, robot.q_upper, [umax, umax, umax] * 4])
+        dt_lo, dt_hi = (b / (n - 1) for b in cfg.t_stance_bounds)
+        lo_knot = np.concatenate([[-inf, -inf, 0.0], [-10.0] * 3, robot.q_lower, [-umax, -umax, 0.0] * 4, [dt_lo]])
+        hi_knot = np.concatenate([[inf, inf, inf], [10.0] * 3, robot.q_upper, [umax, umax, umax] * 4, [dt_hi]])
         lo = np.tile(lo_knot, (n, 1))
         hi = np.tile(hi_knot, (n, 1))
         for arr in (lo, hi):
@@ -216,17 +232,17 @@ class JumpNLP:
             arr[0, 6:18] = params.q_start
             arr[n - 1, 18:30] = 0.0  # the feet lift off together: no force at the take-off knot
         lo[n - 1, 5] = cfg.min_takeoff_vz
-        lbx = np.concatenate([lo.ravel(), [cfg.t_stance_bounds[0], cfg.t_flight_bounds[0], 0.0]])
-        ubx = np.concatenate([hi.ravel(), [cfg.t_stance_bounds[1], cfg.t_flight_bounds[1], cfg.landing_tolerance]])
+        lbx = np.concatenate([lo.ravel(), [cfg.t_flight_bounds[0], 0.0]])
+        ubx = np.concatenate([hi.ravel(), [cfg.t_flight_bounds[1], np.inf]])  # xi is checked after the solve
         return lbx, ubx
 
     def solve(self, params: NLPParams, w0: np.ndarray) -> NLPSolution:
         """Run IPOPT from ``w0`` and unpack the result (no exception on failure: check ``success``)."""
         lbx, ubx = self.bounds(params)
         w0 = np.clip(w0, lbx, ubx)
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         res = self.solver(x0=w0, p=params.vector(), lbx=lbx, ubx=ubx, lbg=self._lbg, ubg=self._ubg)
-        elapsed = time.perf_counter() - t0
+        elapsed, cpu = time.perf_counter() - t0, time.process_time() - c0
         stats = self.solver.stats()
         w = np.asarray(res["x"]).ravel()
         parts = self.unpack(w)
@@ -243,6 +259,7 @@ class JumpNLP:
             status=str(stats.get("return_status", "unknown")),
             iterations=int(stats.get("iter_count", -1)),
             solve_time=elapsed,
+            cpu_time=cpu,
             objective=float(res["f"]),
             w=w,
         )

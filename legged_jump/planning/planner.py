@@ -129,11 +129,21 @@ class JumpPlanner:
             t_flight_ref=t_f_ref,
         )
         sol = self.nlp.solve(params, guess if w0 is None else w0)
+        stats = {"iterations": sol.iterations, "solve_time": sol.solve_time, "slack": sol.slack}
         if not sol.success:
             raise InfeasibleJumpError(
                 f"no jump plan for {target} after {sol.iterations} IPOPT iterations ({sol.solve_time:.2f} s)",
                 status=sol.status,
-                stats={"iterations": sol.iterations, "solve_time": sol.solve_time},
+                stats=stats,
+            )
+        if sol.slack > self.cfg.landing_tolerance:
+            # The landing slack is unbounded in the NLP, so an out-of-reach target converges to the closest jump
+            # the robot can do (fast and informative) instead of IPOPT wandering to its iteration limit.
+            raise InfeasibleJumpError(
+                f"target out of reach: the best plan for {target} misses the landing CoM by up to "
+                f"{sol.slack:.3f} m per axis (tolerance {self.cfg.landing_tolerance} m; IPOPT: {sol.status})",
+                status="Target_Out_Of_Reach",
+                stats=stats,
             )
         ref = self._assemble(target, geo, sol, params)
         ref.meta["solver"]["total_time"] = time.perf_counter() - t_start
@@ -224,6 +234,7 @@ class JumpPlanner:
                 "success": sol.success,
                 "iterations": sol.iterations,
                 "solve_time": sol.solve_time,
+                "cpu_time": sol.cpu_time,
                 "objective": sol.objective,
                 "cost_terms": self.nlp.cost_terms(sol.w, params),
                 "nlp_build_time": self.nlp.build_time,
