@@ -158,3 +158,23 @@ def test_legged_gym_tracking_form_is_the_wider_kernel():
     np.testing.assert_allclose(env._tracking(err, 0.02).numpy(), np.exp(-np.array([0.01, 0.04]) / 0.02), rtol=1e-6)
     env.cfg.rewards.tracking_form = "paper"
     np.testing.assert_allclose(env._tracking(err, 0.1).numpy(), np.exp(-np.array([0.01, 0.04]) / 0.01), rtol=1e-6)
+
+
+def test_reference_state_init_starts_on_the_plan():
+    env = _env(n=32, init_state__reference_init_prob=1.0)
+    k = env.ref_step
+    assert (k >= 1).all() and (k < env.touchdown_step).all()
+    assert torch.equal(env.ref_step, env.episode_length_buf - env.trigger_step)
+    np.testing.assert_allclose(env.state.base_pos.numpy(), (env.ref_base_pos[k] + env.env_origins).numpy(), atol=1e-5)
+    np.testing.assert_allclose(env.state.joint_pos.numpy(), env.ref_joint_pos[k].numpy(), atol=1e-5)
+    assert (env.get_observations()["policy"][:, -1] == 1.0).all()  # already triggered
+
+
+def test_tracking_termination_ends_a_robot_that_does_not_jump():
+    env = _env(n=4, termination__max_base_pos_error=0.3)
+    zero = torch.zeros(4, 12)
+    ended_at = torch.full((4,), -1)
+    for i in range(env.max_episode_length - 1):
+        _, _, dones, extras = env.step(zero)
+        ended_at[(ended_at < 0) & dones & ~extras["time_outs"]] = i
+    assert (ended_at > 0).all()  # standing still: ended once the plan is 0.3 m away, long before the time-out

@@ -39,6 +39,10 @@ class JumpTaskCfg(BaseConfig):
         base_height = 0.27  # trunk origin above the ground at home (foot centres 0.25 below)
         default_joint_angles = [0.0, 0.896, -1.791] * 4  # the paper's homing posture, MJCF order
         joint_noise = 0.02  # uniform +- rad on the start posture
+        # Reference state initialisation (DeepMimic's RSI, not in the paper): this fraction of episodes starts
+        # at a random point of the planned motion before touch-down, already triggered, in the planned pose
+        # and velocity. It lets the policy practise flight and landing before it can take off well.
+        reference_init_prob = 0.0
 
     class terrain:
         kind = "flat"  # "flat" | "discrete_obstacles"
@@ -107,6 +111,9 @@ class JumpTaskCfg(BaseConfig):
 
     class termination:
         base_collision = True  # end the episode when the trunk touches anything
+        # End the episode once the trunk is this far (m) from the planned trunk position after the trigger
+        # (0 = never; not in the paper). Without it, standing still is a strong local optimum of tracking.
+        max_base_pos_error = 0.0
 
     class domain_rand:
         randomize_friction = True  # False: the env never changes a world's model variant (evaluation sets its own)

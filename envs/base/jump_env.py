@@ -106,6 +106,9 @@ class JumpEnv(VecEnv):
         self.ref_base_quat = as_t(ref.base_quat)
         self.ref_joint_pos = as_t(ref.joint_pos)
         self.ref_contact = as_t(ref.contact)
+        # planned velocities for reference state initialisation: central differences at the policy step
+        self.ref_base_vel = torch.gradient(self.ref_base_pos, spacing=self.step_dt, dim=0)[0]
+        self.ref_joint_vel = torch.gradient(self.ref_joint_pos, spacing=self.step_dt, dim=0)[0]
         self.ref_len = self.ref_base_pos.shape[0]
         self.touchdown_step = int(round(reference.t_touchdown / self.step_dt))
         self.takeoff_step = int(round(reference.t_takeoff / self.step_dt))
@@ -240,6 +243,10 @@ class JumpEnv(VecEnv):
         collided = st.trunk_contact.bool() if self.cfg.termination.base_collision else torch.zeros_like(self.reset_buf)
         self.time_out_buf[:] = self.episode_length_buf >= self.max_episode_length
         self.reset_buf[:] = collided | self.time_out_buf | self.nan_buf
+        max_err = self.cfg.termination.max_base_pos_error
+        if max_err > 0:
+            err = torch.linalg.norm(self.ref_base_pos[self.ref_step] + self.env_origins - st.base_pos, dim=-1)
+            self.reset_buf |= (err > max_err) & (self.episode_length_buf > self.trigger_step)
         if not self.cfg.env.send_timeouts:
             self.time_out_buf.zero_()
 
@@ -283,9 +290,30 @@ class JumpEnv(VecEnv):
         self.trigger_step[env_ids] = trig
         self.episode_length_buf[env_ids] = 0
         self.ref_step[env_ids] = 0
+        p_rsi = self.cfg.init_state.reference_init_prob
+        if p_rsi > 0:
+            self._reference_init(env_ids, qpos, p_rsi)
         self.actions[env_ids] = 0.0
         self.last_actions[env_ids] = 0.0
         self.last_last_actions[env_ids] = 0.0
+
+    def _reference_init(self, env_ids: torch.Tensor, qpos: torch.Tensor, prob: float) -> None:
+        """Move a random subset of ``env_ids`` to a random planned state before touch-down, already triggered."""
+        chosen = torch.rand(len(env_ids), generator=self._torch_gen).to(self.device) < prob
+        if not chosen.any():
+            return
+        ids = env_ids[chosen]
+        k = torch.randint(1, max(self.touchdown_step, 2), (len(ids),), generator=self._torch_gen).to(self.device)
+        q = qpos[chosen]
+        q[:, :3] = self.env_origins[ids] + self.ref_base_pos[k]
+        q[:, 3:7] = self.ref_base_quat[k]
+        q[:, 7:] = self.ref_joint_pos[k]
+        v = torch.zeros(len(ids), 18, device=self.device)
+        v[:, :3] = self.ref_base_vel[k]  # free joint: world-frame linear velocity; the plan keeps attitude fixed
+        v[:, 6:] = self.ref_joint_vel[k]
+        self.sim.reset(ids, q, v)
+        self.trigger_step[ids] = -k  # the reference clock then reads k at episode step 0
+        self.ref_step[ids] = k
 
     def _log_episodes(self, env_ids: torch.Tensor) -> None:
         ep: dict[str, torch.Tensor] = {}
