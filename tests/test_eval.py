@@ -270,11 +270,12 @@ def test_fixed_seed_same_results_and_outputs_render(task, tmp_path):
     cfg = _small_cfg()
     cells = build_cells(["landing", "slippery", "flat"], "front,hind_right", "0.10", cfg)
     run_a = evaluate(zero_policy, JumpEnv, env_cfg, ref, cells, cfg)
-    run_b = evaluate(zero_policy, JumpEnv, env_cfg, ref, cells, cfg)
+    run_b = evaluate(zero_policy, JumpEnv, env_cfg, ref, cells, _small_cfg(max_envs=2))  # other batches
     assert json.dumps(run_a.cells) == json.dumps(run_b.cells)
     assert all(c["num_trials"] == 2 for c in run_a.cells)
     slip = next(c for c in run_a.cells if c["suite"] == "slippery")
     assert all(0.2 <= t["friction"] <= 0.3 for t in slip["trials"])
+    assert all(t["plank_friction"] >= 0.7 for t in slip["trials"])  # slippery board, wooden plank
     assert [c["reason"] for c in run_a.cells[0]["trials"]] == ["no_takeoff"] * 2  # the zero policy never jumps
 
     paths = write_outputs(run_a, tmp_path / "a", label="zero")
@@ -355,3 +356,34 @@ def test_policy_with_wrong_observation_size_is_refused(task, tmp_path):
     for path in (onnx_path, jit_path):
         with pytest.raises(PolicyMismatchError, match=r"size (10|55)|observations of size"):
             evaluate(PolicySource(str(path), train_cfg), JumpEnv, env_cfg, ref, cells, _small_cfg(num_trials=1))
+
+
+# ------------------------------------------------------------------------------------ CLI on a real run
+def test_cli_on_a_trained_run_checkpoint_export_and_sim_to_sim(tmp_path, monkeypatch, capsys):
+    """An (untrained) run folder as train.py writes it, evaluated from its checkpoint and from its ONNX export at
+    dt 1 ms, then compared."""
+    from legged_jump.rl.export import export_policy
+
+    monkeypatch.setenv("LEGGED_JUMP_LOGS", str(tmp_path / "logs"))
+    task = "a1_jump_flat"
+    cfg, _ = task_registry.get_cfgs(task)
+    cfg.env.num_envs = 2
+    env, _ = task_registry.make_env(task, env_cfg=cfg)
+    runner, _, log_dir = task_registry.make_runner(env, task)
+    runner.save(str(log_dir / "model_0.pt"))
+    onnx = export_policy(runner.alg.get_policy(), env.num_obs, log_dir / "exported")["onnx"]
+
+    common = ["--task", task, "--suite", "flat,landing", "--scenarios", "front", "--heights", "0.05",
+              "--trials", "1", "--nthread", "1", "--no_figures"]
+    a = main(common + ["--out", str(tmp_path / "ckpt")])
+    printed = capsys.readouterr().out
+    assert f"Results written to {(tmp_path / 'ckpt').resolve()}" in printed
+    res = json.loads(a["json"].read_text())
+    assert res["meta"]["policy"]["kind"] == "checkpoint" and res["meta"]["checkpoint"].endswith("model_0.pt")
+    b = main(common + ["--policy", str(onnx), "--sim_dt", "0.001", "--out", str(tmp_path / "onnx")])
+    res_b = json.loads(b["json"].read_text())
+    assert res_b["meta"]["run_dir"] == str(log_dir)  # the export picked up its run's config and plan
+    assert (res_b["meta"]["sim_dt"], res_b["meta"]["decimation"]) == (0.001, 20)
+    cmp = main(["--compare", f"{tmp_path / 'ckpt'},{tmp_path / 'onnx'}", "--labels", "dt5ms,dt1ms",
+                "--out", str(tmp_path / "cmp"), "--no_figures"])
+    assert "dt1ms" in cmp["markdown"].read_text()

@@ -93,7 +93,7 @@ def plot_success_polar(rates: Mapping[str, Mapping[tuple[str, float], float]], s
         ax.tick_params(axis="y", labelsize=7)
         ax.set_title(f"{h * 100:.0f} cm", fontsize=10)
     axes[0][-1].legend(loc="upper left", bbox_to_anchor=(1.05, 1.0), fontsize=8)
-    fig.suptitle(title)
+    fig.suptitle(title, y=1.02)
     return _save(fig, path)
 
 
@@ -154,7 +154,7 @@ def plot_energy(traces: Mapping[str, tuple[TrialTrace, Phases]], path: str | Pat
                             va="bottom", fontsize=8)
         row[1].set_title("landing recovery (J)", fontsize=9)
     axes[-1][0].set_xlabel("time from jump trigger (s)")
-    fig.suptitle(title)
+    fig.suptitle(title, y=1.02)
     return _save(fig, path)
 
 
@@ -188,5 +188,5 @@ def plot_roll_pitch(traces: Mapping[str, tuple[TrialTrace, Phases]], path: str |
     for ax in axes:
         ax.grid(alpha=0.3)
     axes[0].legend(fontsize=7)
-    fig.suptitle(title)
+    fig.suptitle(title, y=1.02)
     return _save(fig, path)

@@ -25,7 +25,7 @@ import torch
 
 from legged_jump.eval.scenarios import FEET, Trial
 from legged_jump.eval.scoring import Thresholds, TrialTrace
-from legged_jump.sim import MujocoBackend, Terrain, build_model
+from legged_jump.sim import Box, MujocoBackend, Terrain, build_model
 
 __all__ = [
     "BandCfg",
@@ -69,6 +69,8 @@ class BandCfg:
             raise ValueError(f"band stiffness and rest length must be non-negative, got {self}")
         if len(self.anchor) != 3:
             raise ValueError(f"band anchor must be (x, y, z), got {self.anchor}")
+        if self.body not in {f"{f}_foot" for f in FEET}:
+            raise ValueError(f"band body must be a foot ({', '.join(f + '_foot' for f in FEET)}), got {self.body!r}")
 
 
 def elastic_band_force(foot_pos: torch.Tensor, anchor: torch.Tensor, band: BandCfg) -> torch.Tensor:
@@ -101,24 +103,50 @@ def eval_env_cfg(env_cfg: Any, num_envs: int, num_steps: int, sim_dt: float | No
     cfg.env.num_envs = int(num_envs)
     cfg.env.episode_length_s = (num_steps + 2) * policy_dt  # never time out inside a trial
     cfg.observations.add_noise = False
+    cfg.init_state.joint_noise = 0.0  # a trial is defined by its Trial record alone, whatever batch it runs in
     cfg.domain_rand.randomize_friction = False
     cfg.termination.base_collision = False  # record it, do not reset the robot
     return cfg
 
 
-def _trial_model(cfg: Any, trial: Trial) -> mujoco.MjModel:
-    boxes = list(trial.planks) + ([trial.platform] if trial.platform is not None else [])
-    return build_model(terrain=Terrain.flat(), boxes=boxes, kp=cfg.control.kp, kd=cfg.control.kd,
-                       timestep=cfg.sim.dt, friction=trial.friction)
+# Where unused box slots are parked: far away and below the floor, where nothing ever touches them.
+_PARKED_BOX = Box(pos=(50.0, 50.0, -1.0), size=(0.01, 0.01, 0.01))
+
+
+def trial_boxes(trial: Trial) -> list[Box]:
+    """The trial's obstacles: its planks, then its start platform (if any)."""
+    return list(trial.planks) + ([trial.platform] if trial.platform is not None else [])
+
+
+def _trial_model(cfg: Any, trial: Trial, num_boxes: int | None = None) -> mujoco.MjModel:
+    """The trial's scene: flat ground of the trial's friction, its planks (``box_<i>``) and start platform.
+
+    ``num_boxes`` pads the scene with parked boxes: ``mujoco.rollout`` steps every world of a batch with shared
+    per-thread MjData, so all models of a batch must have the same sizes (geom count included).
+    """
+    boxes = trial_boxes(trial)
+    n = len(boxes) if num_boxes is None else int(num_boxes)
+    if n < len(boxes):
+        raise ValueError(f"num_boxes {n} is less than the trial's {len(boxes)} boxes")
+    model = build_model(terrain=Terrain.flat(), boxes=boxes + [_PARKED_BOX] * (n - len(boxes)), kp=cfg.control.kp,
+                        kd=cfg.control.kd, timestep=cfg.sim.dt, friction=trial.friction)
+    if trial.plank_friction is not None:
+        for i in range(len(boxes)):
+            model.geom(f"box_{i}").friction[0] = trial.plank_friction
+    return model
 
 
 def make_eval_env(env_class: type, env_cfg: Any, reference, trials: Sequence[Trial], nthread: int | None = None,
-                  seed: int = 0):
+                  seed: int = 0, num_boxes: int | None = None):
     """A JumpEnv with one world per trial, each on its own model, placed and triggered as the trial says.
 
     All robots share the start frame's xy (every world is its own scene), standing at ``trial.origin_z``.
+    ``num_boxes`` (default: the most any trial has) pads every scene to the same size; passing the maximum over
+    all batches makes every batch's models identical in size, so results do not depend on the batching.
     """
-    models = [_trial_model(env_cfg, t) for t in trials]
+    if num_boxes is None:
+        num_boxes = max(len(trial_boxes(t)) for t in trials)
+    models = [_trial_model(env_cfg, t, num_boxes) for t in trials]
     backend = MujocoBackend(models, num_worlds=len(trials), decimation=int(env_cfg.sim.decimation), nthread=nthread,
                             seed=seed)
     ids = torch.arange(len(trials))
@@ -170,6 +198,9 @@ _STEP_FIELDS = ("base_pos", "base_quat", "base_lin_vel", "base_ang_vel", "joint_
 def rollout_batch(env, policy: Policy, trials: Sequence[Trial], num_steps: int, band: BandCfg | None = None,
                   band_mask: np.ndarray | None = None) -> BatchTrace:
     """Reset, run ``num_steps`` policy steps on every world and record what scoring, energy and plots need.
+
+    The band force is computed from the foot position at the start of each policy step and held over its
+    substeps (``set_external_wrench`` persists until changed).
 
     Args:
         band: the elastic band; applied to the worlds where ``band_mask`` (N,) is True (all when None).

@@ -277,6 +277,7 @@ class Trial:
     planks: list[Box] = field(default_factory=list)  # the scored planks, in scenario group order
     platform: Box | None = None
     origin_z: float = 0.0  # the start stance height (platform top) of the reference frame
+    plank_friction: float | None = None  # None: the ground's friction (planks on slippery ground are wood)
 
 
 def sample_trials(cell: Cell, cell_index: int, num_trials: int, reference, rng: np.random.Generator,
@@ -287,6 +288,7 @@ def sample_trials(cell: Cell, cell_index: int, num_trials: int, reference, rng: 
     landing = planned_touchdown_feet(reference)
     start = planned_start_feet(reference)
     f_lo, f_hi = cell.friction_range or rand.friction_range
+    own_plank_friction = cell.friction_range is not None  # low-friction ground, ordinary (wooden) planks
     t_lo, t_hi = rand.trigger_range
     n_groups = len(cell.scenario.groups)
     trials = []
@@ -294,7 +296,11 @@ def sample_trials(cell: Cell, cell_index: int, num_trials: int, reference, rng: 
         offsets = rng.uniform(-rand.plank_jitter, rand.plank_jitter, size=(n_groups, 2))
         friction = float(rng.uniform(f_lo, f_hi))
         trigger = float(rng.uniform(t_lo, t_hi))
+        plank_mu = float(rng.uniform(*rand.friction_range)) if own_plank_friction else None
         boxes = make_planks(cell.scenario, cell.height, landing, planks, offsets=offsets) if n_groups else []
         platform = start_platform(start, cell.start_height, planks) if cell.start_height > 0 else None
-        trials.append(Trial(cell_index, i, friction, trigger, offsets, boxes, platform, cell.start_height))
+        if platform is not None and platform.covers(landing[:, :2]).any():
+            raise ValueError(f"cell {cell.key}: the start platform reaches under a planned landing spot; "
+                             "the jump is too short for PlankCfg.start_platform_margin")
+        trials.append(Trial(cell_index, i, friction, trigger, offsets, boxes, platform, cell.start_height, plank_mu))
     return trials

@@ -36,6 +36,7 @@ from legged_jump.eval.runner import (
     load_policy,
     make_eval_env,
     rollout_batch,
+    trial_boxes,
 )
 from legged_jump.eval.scenarios import (
     FEET,
@@ -202,11 +203,13 @@ def evaluate(policy: Policy | PolicySource, env_class: type, env_cfg: Any, refer
     policy_info: dict = {"kind": "callable"}
     torque_limit = math.nan
     batches = plan_batches(trials, cfg.max_envs)
+    num_boxes = max(len(trial_boxes(t)) for t in trials)  # one scene size for every batch
     t_start = time.time()
     for b, idx in enumerate(batches):
         batch = [trials[i] for i in idx]
         ecfg = eval_env_cfg(env_cfg, len(batch), num_steps, cfg.sim_dt)
-        env = make_eval_env(env_class, ecfg, reference, batch, nthread=cfg.nthread, seed=cfg.seed + b)
+        env = make_eval_env(env_class, ecfg, reference, batch, nthread=cfg.nthread, seed=0,
+                            num_boxes=num_boxes)
         if isinstance(policy, PolicySource):
             policy, policy_info = policy.resolve(env)
         torque_limit = actuator_torque_limit(env.sim.model)
@@ -279,6 +282,7 @@ def _trial_record(trial: Trial, tr: TrialTrace, res: TrialResult, ph: dict, refe
     rec.update({
         "trial": trial.trial_index,
         "friction": trial.friction,
+        "plank_friction": trial.plank_friction,
         "trigger_time": tr.trigger_time,
         "plank_offsets": np.asarray(trial.plank_offsets).round(5).tolist(),
         "energy_takeoff": dict(zip(FEET, e_take.round(4).tolist(), strict=True)),
@@ -564,7 +568,8 @@ def _slug(label: str) -> str:
     return "".join(ch if ch.isalnum() or ch in "-_." else "_" for ch in label)
 
 
-def compare_results(dirs: Sequence[str | Path], out_dir: str | Path, labels: Sequence[str] | None = None) -> dict:
+def compare_results(dirs: Sequence[str | Path], out_dir: str | Path, labels: Sequence[str] | None = None,
+                    figures: bool = True) -> dict:
     """Several result folders (policies, or one policy at two sim dts) in one table and one set of figures."""
     dirs = [Path(d) for d in dirs]
     labels = list(labels) if labels else []
@@ -583,7 +588,9 @@ def compare_results(dirs: Sequence[str | Path], out_dir: str | Path, labels: Seq
     out.mkdir(parents=True, exist_ok=True)
     table = comparison_table({k: v[0] for k, v in runs.items()})
     _atomic_write(out / "comparison.md", table)
-    paths = {"markdown": out / "comparison.md", **draw_figures(runs, out / "figures", joint_tracking=False)}
+    paths = {"markdown": out / "comparison.md"}
+    if figures:
+        paths.update(draw_figures(runs, out / "figures", joint_tracking=False))
     return paths
 
 
@@ -632,6 +639,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--band_stiffness", type=float, default=None, help="elastic band stiffness (N/m)")
     p.add_argument("--band_rest_length", type=float, default=None, help="elastic band rest length (m)")
     p.add_argument("--band_anchor", default=None, help="band anchor x,y,z in the start frame (m)")
+    p.add_argument("--set", dest="overrides", action="append", default=[], metavar="SECTION.FIELD=VALUE",
+                   help="override a task config field, e.g. --set control.kd=0.8 (repeatable)")
     p.add_argument("--label", default=None, help="policy name in tables and legends")
     p.add_argument("--out", default=None, help="output folder (default: <run>/eval/<suite> or logs/eval/...)")
     p.add_argument("--no_figures", action="store_true", help="skip the figures")
@@ -661,50 +670,92 @@ def _eval_cfg_from_args(args: argparse.Namespace) -> EvalCfg:
 
 
 def _resolve_policy(args: argparse.Namespace) -> tuple[PolicySource, Any, Any, dict]:
-    """(policy source, env config, reference, metadata) from the flags: a run, an exported file, zero or init."""
+    """(policy source, env config, reference, metadata) from the flags: a run, an exported file, or a built-in.
+
+    The env config and reference are the run's own when there is a run (a checkpoint, or an export inside a run
+    folder), else the task's; ``--set`` overrides apply to the config before the task's reference is loaded.
+    """
     import envs  # noqa: F401  (registers the tasks)
     from legged_jump.planning import JumpReference
     from legged_jump.rl.playback import load_run
-    from legged_jump.utils.config import update_from_dict
     from legged_jump.utils.task_registry import task_registry
 
+    entry = task_registry.get(args.task)
     env_cfg, train_cfg = task_registry.get_cfgs(args.task)
     meta: dict = {"task": args.task}
+    reference = None
     if args.policy is None:
         run = load_run(args.task, args.load_run, args.checkpoint, args.experiment_name)
         env_cfg, reference = run.env_cfg, run.reference
+        _load_run_train_cfg(run.run_dir, train_cfg)
         source = PolicySource("checkpoint", train_cfg, run.checkpoint)
         meta.update(run_dir=str(run.run_dir), checkpoint=str(run.checkpoint))
     else:
-        reference = None
-        if args.policy not in ("zero", "init", "reference"):
-            path = Path(args.policy)
-            if not path.is_file():
-                raise FileNotFoundError(f"--policy {path}: no such file (an exported .onnx / .pt, 'zero', 'init' or 'reference')")
-            run_dir = next((d for d in (path.parent, path.parent.parent) if (d / "env_cfg.yaml").is_file()), None)
-            if run_dir is not None:  # an export inside a run folder: evaluate it with the run's config and plan
-                import yaml
-
-                update_from_dict(env_cfg, yaml.safe_load((run_dir / "env_cfg.yaml").read_text()))
-                if (run_dir / "reference.npz").is_file():
-                    reference = JumpReference.load(run_dir / "reference.npz")
-                meta["run_dir"] = str(run_dir)
-        if reference is None:
-            reference = task_registry.get(args.task).reference_loader(env_cfg)
+        if args.policy not in BUILTIN_POLICIES:
+            reference = _exported_run_config(Path(args.policy), env_cfg, meta)
         source = PolicySource(args.policy, train_cfg)
+    _apply_overrides(env_cfg, entry.task_cfg(), args.overrides, meta)
     if args.reference:
         reference = JumpReference.load(args.reference)
         meta["reference_file"] = str(args.reference)
+    if reference is None:
+        reference = entry.reference_loader(env_cfg)
     return source, env_cfg, reference, meta
 
 
+BUILTIN_POLICIES = ("zero", "init", "reference")
+
+
+def _load_run_train_cfg(run_dir: Path, train_cfg: Any) -> None:
+    """The run's own train config (network sizes, normalisation) so that its checkpoint loads as trained."""
+    path = Path(run_dir) / "train_cfg.yaml"
+    if path.is_file():
+        import yaml
+
+        from legged_jump.utils.config import update_from_dict
+
+        update_from_dict(train_cfg, yaml.safe_load(path.read_text()))
+
+
+def _exported_run_config(path: Path, env_cfg: Any, meta: dict):
+    """For an export inside a run folder (``<run>/exported/policy.onnx``): load the run's config into ``env_cfg``
+    and return its reference (None when the file stands alone: the task's config and plan are used)."""
+    import yaml
+
+    from legged_jump.planning import JumpReference
+    from legged_jump.utils.config import update_from_dict
+
+    if not path.is_file():
+        raise FileNotFoundError(f"--policy {path}: no such file (an exported .onnx / .pt, or one of "
+                                f"{', '.join(BUILTIN_POLICIES)})")
+    run_dir = next((d for d in (path.parent, path.parent.parent) if (d / "env_cfg.yaml").is_file()), None)
+    if run_dir is None:
+        return None
+    update_from_dict(env_cfg, yaml.safe_load((run_dir / "env_cfg.yaml").read_text()))
+    meta["run_dir"] = str(run_dir)
+    ref = run_dir / "reference.npz"
+    return JumpReference.load(ref) if ref.is_file() else None
+
+
+def _apply_overrides(env_cfg: Any, schema: Any, overrides: Sequence[str], meta: dict) -> None:
+    """``--set SECTION.FIELD=VALUE`` on the env config, validated against the task's config class."""
+    if not overrides:
+        return
+    from legged_jump.utils.config import update_from_dict, validate_config
+    from legged_jump.utils.helpers import parse_overrides
+
+    update_from_dict(env_cfg, parse_overrides(list(overrides)))
+    validate_config(env_cfg, schema, open_sections=("rewards.scales",))
+    meta["overrides"] = list(overrides)
+
+
 def _default_out(args: argparse.Namespace, meta: dict) -> Path:
-    from legged_jump import LOGS_DIR
+    from legged_jump import logs_dir
 
     tag = args.suite.replace(",", "+") + (f"_dt{args.sim_dt:g}" if args.sim_dt else "")
     if "run_dir" in meta:
         return Path(meta["run_dir"]) / "eval" / tag
-    return LOGS_DIR / "eval" / f"{args.task}_{Path(args.policy or 'policy').stem}" / tag
+    return logs_dir() / "eval" / f"{args.task}_{Path(args.policy or 'policy').stem}" / tag
 
 
 def _git_commit() -> str | None:
@@ -720,9 +771,11 @@ def main(argv: Sequence[str] | None = None) -> dict[str, Path]:
     argv = list(sys.argv[1:] if argv is None else argv)
     args = build_parser().parse_args(argv)
     if args.compare:
-        out = Path(args.out or "logs/eval/compare")
+        from legged_jump import logs_dir
+
+        out = Path(args.out) if args.out else logs_dir() / "eval" / "compare"
         labels = args.labels.split(",") if args.labels else None
-        paths = compare_results([d for d in args.compare.split(",") if d], out, labels)
+        paths = compare_results([d for d in args.compare.split(",") if d], out, labels, figures=not args.no_figures)
         print(f"Comparison written to {out.resolve()}")
         for k, v in paths.items():
             print(f"  {k}: {v}")
