@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 import torch
 
-from legged_jump.sim import LEGS, MujocoBackend, SimState, Terrain, build_model, friction_bank
+from legged_jump.sim import LEGS, Box, MujocoBackend, SimState, Terrain, build_model, friction_bank
 
 # The A1 with legged_gym's kp = 20 sags ~7 cm under its own weight and the rear thighs touch down, so "holds the
 # home pose" is tested with stiffer gains: kp = 60, kd = 1.5 leave ~1.8 cm of sag.
@@ -247,7 +247,7 @@ def test_holds_home_pose_on_a_spawn_pad(rough_terrain: Terrain) -> None:
 
 def test_holds_home_pose_on_the_central_platform(rough_terrain: Terrain) -> None:
     m = build_model(terrain=rough_terrain, kp=HOLD_KP, kd=HOLD_KD)
-    _hold_home(m, xy=(1.0, -0.5), ground=0.0, seconds=2.0)
+    _hold_home(m, xy=(1.0, -0.5), ground=0.0)
 
 
 def test_state_tensors_are_updated_in_place(model: mujoco.MjModel) -> None:
@@ -282,6 +282,15 @@ def test_bad_inputs_are_named(model: mujoco.MjModel) -> None:
         MujocoBackend(model, num_worlds=10**11)
     with pytest.raises(ValueError, match="num_worlds"):
         MujocoBackend(model, num_worlds=0)
+
+
+def test_structurally_different_models_are_rejected(model: mujoco.MjModel) -> None:
+    """Worlds share per-thread MjData sized for the first model: a scene with more geoms must not slip in."""
+    plank = build_model(boxes=[Box.on_ground(0.5, 0.0, 0.1, 0.1, 0.05)], kp=HOLD_KP, kd=HOLD_KD)
+    moved = build_model(boxes=[Box.on_ground(0.9, 0.2, 0.3, 0.1, 0.13)], kp=HOLD_KP, kd=HOLD_KD)
+    with pytest.raises(ValueError, match="structurally different"):
+        MujocoBackend([model, plank], num_worlds=2)
+    MujocoBackend([plank, moved], num_worlds=2)  # same structure, other values: fine
 
 
 def test_device_staging_path_matches_shared_path(model: mujoco.MjModel) -> None:

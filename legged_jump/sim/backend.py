@@ -499,11 +499,17 @@ def _check_models(models: list[mujoco.MjModel]) -> None:
     if not models:
         raise ValueError("need at least one MjModel")
     m0 = models[0]
-    for m in models[1:]:
-        same = (m.nq, m.nv, m.nu, m.nbody, m.nsensordata, m.opt.timestep) == (
-            m0.nq, m0.nv, m0.nu, m0.nbody, m0.nsensordata, m0.opt.timestep)
-        if not same:
-            raise ValueError("all models must share sizes (nq, nv, nu, nbody, nsensordata) and timestep")
+    for i, m in enumerate(models[1:], start=1):
+        # The rollout steps every world in per-thread MjData allocated for models[0]: a model with more geoms,
+        # bodies or contacts than that would overrun its buffers. MuJoCo's structural signature catches any
+        # difference in element counts while allowing different values (friction, box positions and sizes).
+        if m.signature != m0.signature:
+            raise ValueError(
+                f"model {i} is structurally different from model 0 (ngeom {m.ngeom} vs {m0.ngeom}, nbody "
+                f"{m.nbody} vs {m0.nbody}, nsensordata {m.nsensordata} vs {m0.nsensordata}): one backend needs "
+                "variants of one scene, e.g. the same number of boxes (park unused ones out of reach)")
+        if m.opt.timestep != m0.opt.timestep:
+            raise ValueError(f"model {i} has timestep {m.opt.timestep}, model 0 has {m0.opt.timestep}")
     if m0.nq < 7 or m0.jnt_type[0] != mujoco.mjtJoint.mjJNT_FREE:
         raise ValueError("the first joint must be the floating base (free joint)")
 
