@@ -178,3 +178,12 @@ def test_tracking_termination_ends_a_robot_that_does_not_jump():
         _, _, dones, extras = env.step(zero)
         ended_at[(ended_at < 0) & dones & ~extras["time_outs"]] = i
     assert (ended_at > 0).all()  # standing still: ended once the plan is 0.3 m away, long before the time-out
+
+
+def test_rough_task_spawns_on_flat_pads_of_the_obstacle_terrain():
+    env = _env(A1JumpRoughCfg, n=8)
+    assert not env.terrain.is_flat
+    origins = env.env_origins.numpy()
+    np.testing.assert_allclose(origins[:, 2], env.terrain.height_at(origins[:, :2]), atol=1e-6)
+    feet_z = env.state.foot_pos[:, :, 2].numpy() - origins[:, 2:3]
+    np.testing.assert_allclose(feet_z, 0.02, atol=0.01)  # standing on the pad, feet spheres touching

@@ -51,9 +51,12 @@ class JumpTaskCfg(BaseConfig):
         min_size = 0.4
         max_size = 2.0
         platform_size = 5.0
-        size = [20.0, 20.0]  # heightfield extent (m)
+        size = [40.0, 40.0]  # heightfield extent (m)
         resolution = 0.05  # heightfield cell (m)
-        spawn_pad = 0.7  # flat pad under the four feet at each spawn (m)
+        # Robots spawn on small flat pads (x, y full size) on a grid; the landing zone 0.8 m ahead stays rough.
+        # (A 5 m flat platform around the spawn, read literally from Table III, would make every landing flat.)
+        pad_size = [0.6, 0.45]
+        pad_spacing = 2.0
 
     class reference:
         """The planned jump the policy tracks (solved by the TO, or loaded from ``file``)."""

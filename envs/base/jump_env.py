@@ -47,7 +47,8 @@ def make_terrain(cfg: JumpTaskCfg) -> Terrain:
             platform_size=t.platform_size,
             size=tuple(t.size),
             resolution=t.resolution,
-            spawn_pad=t.spawn_pad,
+            pad_size=tuple(t.pad_size),
+            pad_spacing=t.pad_spacing,
         )
     raise ValueError(f"unknown terrain.kind '{t.kind}': use 'flat' or 'discrete_obstacles'")
 
