@@ -57,8 +57,9 @@ def plan(request, plans) -> tuple[str, JumpReference]:
     return request.param, plans[request.param]
 
 
-def _mj_state(robot, base_pos, q):
-    data = mujoco.MjData(robot.model)
+def _mj_state(robot, base_pos, q, data=None):
+    """MuJoCo data at the trunk position ``base_pos`` (homing orientation) and joint angles ``q``."""
+    data = mujoco.MjData(robot.model) if data is None else data
     data.qpos[:3] = base_pos
     data.qpos[3:7] = (1.0, 0.0, 0.0, 0.0)
     data.qpos[robot.qpos_adr] = q
@@ -125,9 +126,10 @@ def test_torques_within_limits_by_mujoco_jacobian(plan, robot):
     k = ref.knots
     limit = robot.model.actuator_forcerange[:, 1].min()
     jacp = np.zeros((3, robot.model.nv))
+    data = mujoco.MjData(robot.model)
     for j in range(len(k["stance_t"])):
         base = k["stance_com_pos"][j] - robot.com_rel(k["stance_q"][j])
-        data = _mj_state(robot, base, k["stance_q"][j])
+        _mj_state(robot, base, k["stance_q"][j], data)
         tau = np.zeros(12)
         for leg, sid in enumerate(robot.foot_site_ids):
             mujoco.mj_jacSite(robot.model, data, jacp, None, sid)
@@ -143,8 +145,9 @@ def test_feet_on_contacts_by_mujoco_kinematics(plan, robot):
     _, ref = plan
     contacts = ref.knots["stance_contacts"]
     n_s = len(ref.knots["stance_t"])
+    data = mujoco.MjData(robot.model)
     for j in range(ref.num_samples):
-        data = _mj_state(robot, ref.base_pos[j], ref.joint_pos[j])
+        _mj_state(robot, ref.base_pos[j], ref.joint_pos[j], data)
         feet = data.site_xpos[list(robot.foot_site_ids)]
         assert np.max(np.abs(feet - ref.foot_pos[j])) < 1e-9
         assert np.max(np.abs(data.subtree_com[robot.trunk_body_id] - ref.com_pos[j])) < 1e-9

@@ -1,0 +1,168 @@
+"""JumpReference: file round trip, validation on load, interpolation and the shipped default plans."""
+
+from __future__ import annotations
+
+import json
+import os
+import stat
+
+import numpy as np
+import pytest
+
+from legged_jump import REFERENCES_DIR
+from legged_jump.planning import DEFAULT_PLANS, JumpReference, PlannerCfg, ReferenceFileError, default_robot
+from legged_jump.planning.config import plan_hash
+from legged_jump.planning.reference import SAMPLE_FIELDS
+
+FIELDS = ["t", *SAMPLE_FIELDS]
+
+
+@pytest.fixture(scope="module")
+def ref() -> JumpReference:
+    return JumpReference.load(REFERENCES_DIR / "jump_forward_0.8.npz")
+
+
+def _rewrite(src, dst, **changes):
+    """Copy a reference file with some raw arrays replaced (None deletes the entry)."""
+    with np.load(src, allow_pickle=False) as npz:
+        data = {k: npz[k] for k in npz.files}
+    for k, v in changes.items():
+        if v is None:
+            data.pop(k)
+        else:
+            data[k] = v
+    np.savez(dst, **data)
+    return dst
+
+
+@pytest.mark.parametrize("name", list(DEFAULT_PLANS))
+def test_shipped_plans_load_and_are_current(name):
+    """The shipped files are what the planner would produce now (same hash); else regenerate them with
+    ``python -m legged_jump.planning --regenerate-defaults``."""
+    shipped = JumpReference.load(REFERENCES_DIR / name)
+    expected = plan_hash(DEFAULT_PLANS[name], PlannerCfg(), default_robot().fingerprint())
+    assert shipped.meta["cfg_hash"] == expected, "stale shipped plan: run --regenerate-defaults"
+    assert shipped.meta["solver"]["status"] == "Solve_Succeeded"
+    assert shipped.target["landing"] == DEFAULT_PLANS[name].landing
+
+
+def test_contract_fields(ref):
+    n = ref.num_samples
+    assert ref.t[0] == 0.0 and np.all(np.diff(ref.t) > 0)
+    assert ref.com_pos.shape == ref.com_vel.shape == ref.base_pos.shape == (n, 3)
+    assert ref.base_quat.shape == (n, 4) and ref.joint_pos.shape == (n, 12)
+    assert ref.foot_pos.shape == ref.grf.shape == (n, 4, 3)
+    assert ref.contact.shape == (n, 4) and ref.contact.dtype == bool
+    assert 0.0 < ref.t_takeoff < ref.t_touchdown < ref.duration
+    assert ref.duration == pytest.approx(ref.t_touchdown + 1.0)  # default hold time
+    assert {"cfg_hash", "robot", "solver", "cfg"} <= set(ref.meta)
+    assert {"status", "solve_time", "iterations"} <= set(ref.meta["solver"])
+    assert ref.meta["robot"]["mass"] == pytest.approx(default_robot().mass)
+    for key in ("stance_t", "stance_com_pos", "stance_q", "stance_grf", "flight_t", "flight_com_pos"):
+        assert key in ref.knots
+
+
+def test_save_load_round_trip(ref, tmp_path):
+    path = ref.save(tmp_path / "sub" / "plan.npz")
+    back = JumpReference.load(path)
+    for name in FIELDS:
+        np.testing.assert_array_equal(getattr(back, name), getattr(ref, name))
+    assert back.meta == ref.meta and back.target == ref.target
+    assert back.t_takeoff == ref.t_takeoff and back.t_touchdown == ref.t_touchdown
+    assert set(back.knots) == set(ref.knots)
+    for k in ref.knots:
+        np.testing.assert_array_equal(back.knots[k], ref.knots[k])
+    # atomic write leaves no temporary file behind, with ordinary permissions
+    assert [p.name for p in path.parent.iterdir()] == ["plan.npz"]
+    assert stat.S_IMODE(os.stat(path).st_mode) & 0o044
+
+
+def test_metadata_is_readable_json(ref, tmp_path):
+    path = ref.save(tmp_path / "plan.npz")
+    with np.load(path, allow_pickle=False) as npz:
+        meta = json.loads(str(npz["meta_json"]))
+    assert meta["solver"]["status"] == "Solve_Succeeded"
+
+
+def test_resample_uniform_keeps_knots(ref):
+    r = ref.resample(0.02)
+    assert np.allclose(np.diff(r.t), 0.02)
+    assert r.t[0] == 0.0 and r.duration <= ref.duration + 1e-12 and r.duration > ref.duration - 0.02
+    assert r.knots is ref.knots or set(r.knots) == set(ref.knots)
+    assert r.meta["cfg_hash"] == ref.meta["cfg_hash"] and r.meta["resampled_dt"] == 0.02
+    assert r.t_takeoff == ref.t_takeoff and r.t_touchdown == ref.t_touchdown
+    np.testing.assert_allclose(np.linalg.norm(r.base_quat, axis=1), 1.0)
+    np.testing.assert_array_equal(r.contact[:, 0], (r.t <= ref.t_takeoff) | (r.t >= ref.t_touchdown))
+    # linear interpolation: samples lie between the neighbouring original samples
+    i = 10
+    j = np.searchsorted(ref.t, r.t[i]) - 1
+    s = (r.t[i] - ref.t[j]) / (ref.t[j + 1] - ref.t[j])
+    np.testing.assert_allclose(r.joint_pos[i], (1 - s) * ref.joint_pos[j] + s * ref.joint_pos[j + 1])
+    with pytest.raises(ValueError):
+        ref.resample(0.0)
+
+
+def test_at_interpolates_and_clamps(ref):
+    first, last = ref.at(-1.0), ref.at(ref.duration + 5.0)
+    np.testing.assert_array_equal(first["base_pos"], ref.base_pos[0])
+    np.testing.assert_array_equal(last["joint_pos"], ref.joint_pos[-1])
+    mid = ref.at(ref.t[5])
+    np.testing.assert_allclose(mid["com_pos"], ref.com_pos[5])
+    assert mid["com_pos"].shape == (3,) and mid["foot_pos"].shape == (4, 3) and mid["contact"].shape == (4,)
+    assert mid["contact"].all() and not ref.at(0.5 * (ref.t_takeoff + ref.t_touchdown))["contact"].any()
+    many = ref.at(np.array([0.0, 0.1, 0.2]))
+    assert many["joint_pos"].shape == (3, 12)
+
+
+def test_load_missing_file(tmp_path):
+    with pytest.raises(ReferenceFileError, match="no such reference file"):
+        JumpReference.load(tmp_path / "nope.npz")
+
+
+def test_load_corrupt_file(tmp_path, ref):
+    garbage = tmp_path / "garbage.npz"
+    garbage.write_bytes(b"this is not a zip archive")
+    with pytest.raises(ReferenceFileError, match="not a readable"):
+        JumpReference.load(garbage)
+    good = ref.save(tmp_path / "good.npz")
+    truncated = tmp_path / "truncated.npz"
+    truncated.write_bytes(good.read_bytes()[: good.stat().st_size // 2])
+    with pytest.raises(ReferenceFileError):
+        JumpReference.load(truncated)
+
+
+@pytest.mark.parametrize(
+    ("changes", "message"),
+    [
+        ({"joint_pos": None}, "missing fields"),
+        ({"joint_pos": np.zeros((5, 12))}, "joint_pos has shape"),
+        ({"t": None}, "missing fields"),
+        ({"format_version": np.array(99)}, "format version"),
+        ({"meta_json": np.array("{not json")}, "not valid JSON"),
+        ({"contact": np.zeros((10, 4))}, "contact"),
+        ({"t_touchdown": np.array(-1.0)}, "t_takeoff"),
+    ],
+)
+def test_load_rejects_mismatched_content(tmp_path, changes, message):
+    path = _rewrite(REFERENCES_DIR / "jump_forward_0.8.npz", tmp_path / "bad.npz", **changes)
+    with pytest.raises(ReferenceFileError, match=message):
+        JumpReference.load(path)
+
+
+def test_load_rejects_bad_values(tmp_path, ref):
+    t = ref.t.copy()
+    t[3] = t[2]
+    with pytest.raises(ReferenceFileError, match="increase strictly"):
+        JumpReference.load(_rewrite(REFERENCES_DIR / "jump_forward_0.8.npz", tmp_path / "a.npz", t=t))
+    com = ref.com_pos.copy()
+    com[4, 0] = np.nan
+    with pytest.raises(ReferenceFileError, match="non-finite"):
+        JumpReference.load(_rewrite(REFERENCES_DIR / "jump_forward_0.8.npz", tmp_path / "b.npz", com_pos=com))
+    quat = ref.base_quat * 2.0
+    with pytest.raises(ReferenceFileError, match="unit quaternions"):
+        JumpReference.load(_rewrite(REFERENCES_DIR / "jump_forward_0.8.npz", tmp_path / "c.npz", base_quat=quat))
+
+
+def test_load_rejects_wrong_hash():
+    with pytest.raises(ReferenceFileError, match="does not match"):
+        JumpReference.load(REFERENCES_DIR / "jump_forward_0.8.npz", expect_hash="0" * 16)
