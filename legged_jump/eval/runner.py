@@ -106,6 +106,11 @@ def eval_env_cfg(env_cfg: Any, num_envs: int, num_steps: int, sim_dt: float | No
     cfg.init_state.joint_noise = 0.0  # a trial is defined by its Trial record alone, whatever batch it runs in
     cfg.domain_rand.randomize_friction = False
     cfg.termination.base_collision = False  # record it, do not reset the robot
+    # training aids that would end or shortcut a trial (absent from older run configs)
+    if hasattr(cfg.termination, "max_base_pos_error"):
+        cfg.termination.max_base_pos_error = 0.0
+    if hasattr(cfg.init_state, "reference_init_prob"):
+        cfg.init_state.reference_init_prob = 0.0
     return cfg
 
 
@@ -238,7 +243,10 @@ def rollout_batch(env, policy: Policy, trials: Sequence[Trial], num_steps: int, 
             rec[name][k] = getattr(st, name).numpy()
         rec["joint_target"][k] = (env.default_joint_pos + scale * env.actions).numpy()
         rec["ref_joint_pos"][k] = env.ref_joint_pos[env.ref_step].numpy()
-        rec["finite"][k] = (torch.isfinite(st.qpos).all(-1) & torch.isfinite(st.qvel).all(-1)).numpy()
+        # With every termination off, the env resets a world only when its physics diverged (NaN): the state
+        # seen after such a step is the reset one, so the step is marked non-finite for the scorer.
+        was_reset = env.episode_length_buf != k + 1
+        rec["finite"][k] = (torch.isfinite(st.qpos).all(-1) & torch.isfinite(st.qvel).all(-1) & ~was_reset).numpy()
         rec["substep_torque"][k * dec:(k + 1) * dec] = st.substep_joint_torque.transpose(0, 1).numpy()
         rec["substep_joint_vel"][k * dec:(k + 1) * dec] = st.substep_joint_vel.transpose(0, 1).numpy()
     rec["t"] = (np.arange(1, num_steps + 1) * env.step_dt)

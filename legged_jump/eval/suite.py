@@ -609,7 +609,20 @@ def comparison_table(results: dict[str, dict]) -> str:
             a, b = (by[lab].get(k, {}).get("success_rate") for lab in labels)
             row += " | " + ("" if a is None or b is None else f"{b - a:+.2f}")
         lines.append(row + " |")
+    lines += ["", "Means per cell: jump distance / landing error (m), max |roll| (rad), landing-recovery energy of all "
+              "legs (J)", "", "| cell | " + " | ".join(labels) + " |", "|---" * (len(labels) + 1) + "|"]
+    for k in keys:
+        lines.append(f"| {k} | " + " | ".join(_metrics(by[lab].get(k)) for lab in labels) + " |")
     return "\n".join(lines) + "\n"
+
+
+def _metrics(cell: dict | None) -> str:
+    if cell is None:
+        return ""
+    m = cell["mean"]
+    energy = [v for v in m["energy_landing"].values() if v is not None]
+    total = f"{sum(energy):.1f}" if energy else "–"
+    return f"{_num(m['jump_distance'], 2)} / {_num(m['landing_error'], 2)}, {_num(m['max_abs_roll'], 2)}, {total}"
 
 
 # ------------------------------------------------------------------------------------------------- CLI
