@@ -234,6 +234,22 @@ def test_synthetic_outcomes_S_WS_F():
     assert score_trial(stand, (), [], th).reason == "no_takeoff"
 
 
+def test_landing_accuracy_against_the_plan():
+    """Feet landing 3 cm behind their planned spots (narrow plan), trunk 5 cm short: errors 0.03 and 0.05 m."""
+    from legged_jump.eval.suite import landing_accuracy
+
+    ref = JumpReference.load(REFERENCES_DIR / "jump_narrow_0.8.npz")
+    spots = planned_touchdown_feet(ref)
+    tr = _synthetic(feet_xy=spots[:, :2] - [0.03, 0.0])
+    tr.base_pos[:, :2] = ref.base_pos[-1][:2] - [0.05, 0.0]
+    res = score_trial(tr, (), [], Thresholds())
+    acc = landing_accuracy(tr, res, ref)
+    assert acc["landing_error"] == pytest.approx(0.05, abs=1e-9)
+    assert acc["jump_distance"] == pytest.approx(ref.base_pos[-1][0] - 0.05)
+    assert list(acc["foot_error_touchdown"].values()) == pytest.approx([0.03] * 4, abs=1e-5)
+    assert list(acc["foot_error_final"].values()) == pytest.approx([0.03] * 4, abs=1e-5)
+
+
 def test_torque_tolerance_counts_consecutive_physics_steps():
     th = Thresholds(torque_tolerance=0.5, max_saturated_time=0.05)
     tr = _synthetic()
