@@ -83,3 +83,21 @@ def test_missing_run_says_where_it_looked(tmp_path, monkeypatch):
     monkeypatch.setenv("LEGGED_JUMP_LOGS", str(tmp_path))
     with pytest.raises(FileNotFoundError, match=str(tmp_path / TASK)):
         load_run(TASK)
+
+
+def test_video_recorder_writes_an_mp4(tmp_path):
+    os.environ.setdefault("MUJOCO_GL", "egl")
+    from legged_jump.rl.playback import VideoRecorder, rollout_jump
+
+    cfg, _ = task_registry.get_cfgs(TASK)
+    cfg.env.num_envs = 2
+    env, _ = task_registry.make_env(TASK, env_cfg=cfg)
+    try:
+        recorder = VideoRecorder(env.sim.model, width=160, height=120)
+    except Exception as exc:  # no EGL / GL on this machine
+        pytest.skip(f"headless rendering unavailable: {exc}")
+    rollout_jump(env, lambda obs: torch.zeros(2, 12), num_steps=10, on_step=recorder)
+    assert len(recorder.frames) == 10 and recorder.frames[0].shape == (120, 160, 3)
+    assert recorder.frames[0].std() > 0  # not a blank image
+    path = recorder.save(tmp_path / "jump.mp4", fps=50)
+    assert path.is_file() and path.stat().st_size > 1000
