@@ -194,63 +194,73 @@ def evaluate(policy: Policy | PolicySource, env_class: type, env_cfg: Any, refer
     """
     cfg = cfg or EvalCfg()
     trials = list(trials) if trials is not None else sample_all_trials(cells, reference, cfg)
-    th = cfg.thresholds
-    latest_trigger = max(t.trigger_time for t in trials)
     step_dt = env_cfg.sim.dt * env_cfg.sim.decimation
-    num_steps = episode_steps(reference, step_dt, latest_trigger, th)
+    num_steps = episode_steps(reference, step_dt, max(t.trigger_time for t in trials), cfg.thresholds)
+    num_boxes = max(len(trial_boxes(t)) for t in trials)  # one scene size for every batch
     per_trial: list[dict | None] = [None] * len(trials)
     traces: dict[str, tuple[TrialTrace, dict]] = {}
-    policy_info: dict = {"kind": "callable"}
-    torque_limit = math.nan
+    info = {"policy": {"kind": "callable"}, "torque_limit": math.nan}
     batches = plan_batches(trials, cfg.max_envs)
-    num_boxes = max(len(trial_boxes(t)) for t in trials)  # one scene size for every batch
     t_start = time.time()
     for b, idx in enumerate(batches):
-        batch = [trials[i] for i in idx]
-        ecfg = eval_env_cfg(env_cfg, len(batch), num_steps, cfg.sim_dt)
-        env = make_eval_env(env_class, ecfg, reference, batch, nthread=cfg.nthread, seed=0,
+        ecfg = eval_env_cfg(env_cfg, len(idx), num_steps, cfg.sim_dt)
+        env = make_eval_env(env_class, ecfg, reference, [trials[i] for i in idx], nthread=cfg.nthread,
                             num_boxes=num_boxes)
         if isinstance(policy, PolicySource):
-            policy, policy_info = policy.resolve(env)
-        torque_limit = actuator_torque_limit(env.sim.model)
-        band_mask = np.array([cells[t.cell_index].band for t in batch])
-        trace = rollout_batch(env, policy, batch, num_steps, band=cfg.band if band_mask.any() else None,
-                              band_mask=band_mask)
-        for j, (i, trial) in enumerate(zip(idx, batch, strict=True)):
-            cell = cells[trial.cell_index]
-            tr = trace.trial(j)
-            res = score_trial(tr, cell.scenario.groups, trial.planks, th, torque_limit)
-            phases = trial_phases(tr, res, reference, th)
-            per_trial[i] = _trial_record(trial, tr, res, phases, reference, cfg)
-            if trial.trial_index < cfg.keep_traces:
-                traces[f"{cell.key}#{trial.trial_index}"] = (_compact(tr), phases)
+            policy, info["policy"] = policy.resolve(env)
+        info["torque_limit"] = actuator_torque_limit(env.sim.model)
+        _run_batch(env, policy, cells, trials, idx, num_steps, reference, cfg, per_trial, traces,
+                   info["torque_limit"])
         env.sim.close()
-        log(f"[evaluate] batch {b + 1}/{len(batches)}: {len(batch)} trials, {time.time() - t_start:.1f} s")
+        log(f"[evaluate] batch {b + 1}/{len(batches)}: {len(idx)} trials, {time.time() - t_start:.1f} s")
     cell_dicts = [_cell_record(c, [r for r, t in zip(per_trial, trials, strict=True) if t.cell_index == i])
                   for i, c in enumerate(cells)]
-    run_meta = {
+    run_meta = _run_meta(env_cfg, reference, cfg, step_dt, num_steps, info)
+    run_meta["wall_time_s"] = round(time.time() - t_start, 2)
+    run_meta.update(meta or {})
+    return EvalRun(run_meta, cell_dicts, traces)
+
+
+def _run_batch(env, policy: Policy, cells: Sequence[Cell], trials: Sequence[Trial], idx: list[int], num_steps: int,
+               reference, cfg: EvalCfg, per_trial: list, traces: dict, torque_limit: float) -> None:
+    """Roll one batch out and score its trials into ``per_trial`` (by trial index) and ``traces`` (kept ones)."""
+    batch = [trials[i] for i in idx]
+    band_mask = np.array([cells[t.cell_index].band for t in batch])
+    trace = rollout_batch(env, policy, batch, num_steps, band=cfg.band if band_mask.any() else None,
+                          band_mask=band_mask)
+    for j, (i, trial) in enumerate(zip(idx, batch, strict=True)):
+        cell = cells[trial.cell_index]
+        tr = trace.trial(j)
+        res = score_trial(tr, cell.scenario.groups, trial.planks, cfg.thresholds, torque_limit)
+        phases = trial_phases(tr, res, reference, cfg.thresholds)
+        per_trial[i] = _trial_record(trial, tr, res, phases, reference, cfg)
+        if trial.trial_index < cfg.keep_traces:
+            traces[f"{cell.key}#{trial.trial_index}"] = (_compact(tr), phases)
+
+
+def _run_meta(env_cfg: Any, reference, cfg: EvalCfg, step_dt: float, num_steps: int, info: dict) -> dict:
+    """Everything needed to interpret (and reproduce) a result: settings, thresholds, the plan's timing."""
+    sim_dt = float(cfg.sim_dt or env_cfg.sim.dt)
+    return {
         "created": datetime.now().isoformat(timespec="seconds"),
-        "policy": policy_info,
+        "policy": info["policy"],
         "num_trials": cfg.num_trials,
         "seed": cfg.seed,
-        "sim_dt": float(cfg.sim_dt or env_cfg.sim.dt),
-        "decimation": int(round(step_dt / float(cfg.sim_dt or env_cfg.sim.dt))),
+        "sim_dt": sim_dt,
+        "decimation": int(round(step_dt / sim_dt)),
         "policy_dt": step_dt,
         "episode_steps": num_steps,
         "kp": float(env_cfg.control.kp),
         "kd": float(env_cfg.control.kd),
-        "torque_limit": torque_limit,
-        "thresholds": th.to_dict(),
+        "torque_limit": info["torque_limit"],
+        "thresholds": cfg.thresholds.to_dict(),
         "planks": asdict(cfg.planks),
         "randomisation": asdict(cfg.rand),
         "band": asdict(cfg.band),
         "energy_mode": cfg.energy_mode,
         "reference": {"t_takeoff": float(reference.t_takeoff), "t_touchdown": float(reference.t_touchdown),
                       "target": dict(getattr(reference, "target", {}) or {})},
-        "wall_time_s": round(time.time() - t_start, 2),
     }
-    run_meta.update(meta or {})
-    return EvalRun(run_meta, cell_dicts, traces)
 
 
 def trial_phases(tr: TrialTrace, res: TrialResult, reference, th: Thresholds) -> dict:
