@@ -21,9 +21,10 @@ def play(args) -> dict:
     cfg = run.env_cfg
     cfg.env.num_envs = args.num_envs or 16
     cfg.observations.add_noise = False
+    cfg.init_state.reference_init_prob = 0.0  # training aids off: every robot starts standing and jumps on trigger
+    cfg.termination.max_base_pos_error = 0.0
     env, _ = task_registry.make_env(args.task, args, env_cfg=cfg, reference=run.reference)
-    _, train_cfg = task_registry.get_cfgs(args.task)
-    policy, runner = policy_from_checkpoint(env, train_cfg, run.checkpoint)
+    policy, runner = policy_from_checkpoint(env, run.train_cfg, run.checkpoint)
     paths = export_policy(runner.alg.get_policy(), env.num_obs, run.run_dir / "exported")
     print(f"Loaded {run.checkpoint}\nExported {paths['torchscript']} and {paths['onnx']}")
 

@@ -32,6 +32,7 @@ class LoadedRun:
     checkpoint: Path
     env_cfg: Any
     reference: Any
+    train_cfg: Any = None
 
 
 def load_run(task: str, load_run: str | None = None, checkpoint: int | None = None,
@@ -48,9 +49,13 @@ def load_run(task: str, load_run: str | None = None, checkpoint: int | None = No
     if cfg_file.is_file():
         with open(cfg_file) as f:
             update_from_dict(env_cfg, yaml.safe_load(f))
+    train_file = run_dir / "train_cfg.yaml"
+    if train_file.is_file():  # the network the run was trained with, not today's default
+        with open(train_file) as f:
+            update_from_dict(train_cfg, yaml.safe_load(f))
     ref_file = run_dir / "reference.npz"
     reference = JumpReference.load(ref_file) if ref_file.is_file() else task_registry.get(task).reference_loader(env_cfg)
-    return LoadedRun(task, run_dir, ckpt, env_cfg, reference)
+    return LoadedRun(task, run_dir, ckpt, env_cfg, reference, train_cfg)
 
 
 def policy_from_checkpoint(env: Any, train_cfg: Any, checkpoint: Path) -> tuple[Policy, Any]:
