@@ -134,6 +134,9 @@ class IpoptCfg:
     tol: float = 1e-6
     acceptable_tol: float = 1e-4
     mumps_pivot_order: int = 0  # AMD: ~8x faster per iteration than the default here (DESIGN.md)
+    mumps_scaling: int = 0  # no MUMPS row/column scaling: ~20 % less time per factorisation, same iterations
+    mumps_permuting_scaling: int = 0
+    nlp_scaling_method: str = "none"  # the NLP is scaled by construction (body weights, radians, metres)
     mu_strategy: str = "adaptive"
     max_cpu_time: float = 60.0
     print_level: int = 0
@@ -201,7 +204,9 @@ def _digest(obj) -> str:
 
 
 def plan_hash(target: JumpTarget, cfg: PlannerCfg, robot_fingerprint: dict) -> str:
-    """Cache key of a plan: target, full config, robot numbers and the formulation version."""
+    """Cache key of a plan: target, config (all but IPOPT's verbosity), robot numbers and the formulation version."""
+    cfg_dict = cfg.to_dict()
+    cfg_dict["ipopt"].pop("print_level")
     return _digest(
-        {"version": PLANNER_VERSION, "target": target.to_dict(), "cfg": cfg.to_dict(), "robot": robot_fingerprint}
+        {"version": PLANNER_VERSION, "target": target.to_dict(), "cfg": cfg_dict, "robot": robot_fingerprint}
     )
