@@ -12,7 +12,7 @@ import os
 import envs  # noqa: F401  (registers the tasks)
 from legged_jump.rl.export import export_policy
 from legged_jump.rl.playback import VideoRecorder, load_run, policy_from_checkpoint, rollout_jump
-from legged_jump.utils.helpers import get_args
+from legged_jump.utils.helpers import get_args, run_cli
 from legged_jump.utils.task_registry import task_registry
 
 
@@ -59,7 +59,7 @@ def _view(env, policy) -> None:
 
 
 if __name__ == "__main__":
-    play(get_args("Replay a trained legged_jump policy", extra=[
+    run_cli(play, get_args("Replay a trained legged_jump policy", extra=[
         {"name": "--no_video", "action": "store_true", "help": "skip the MP4"},
         {"name": "--viewer", "action": "store_true", "help": "open the MuJoCo viewer (needs a display)"},
     ]))

@@ -7,7 +7,7 @@
 from __future__ import annotations
 
 import envs  # noqa: F401  (registers the tasks)
-from legged_jump.utils.helpers import get_args
+from legged_jump.utils.helpers import get_args, run_cli
 from legged_jump.utils.task_registry import task_registry
 
 
@@ -24,4 +24,4 @@ def train(args) -> None:
 
 
 if __name__ == "__main__":
-    train(get_args("Train a legged_jump task with rsl-rl PPO"))
+    run_cli(train, get_args("Train a legged_jump task with rsl-rl PPO"))

@@ -96,3 +96,16 @@ def parse_overrides(items: list[str]) -> dict:
             node = node.setdefault(part, {})
         node[last] = yaml.safe_load(raw)
     return out
+
+
+def run_cli(main, args) -> None:
+    """Run a script's main; a user error (unknown task, missing run, bad config) exits with its message, no traceback."""
+    import sys
+
+    from legged_jump.planning import InfeasibleJumpError, ReferenceFileError
+
+    try:
+        main(args)
+    except (KeyError, FileNotFoundError, ValueError, InfeasibleJumpError, ReferenceFileError) as exc:
+        msg = exc.args[0] if isinstance(exc, KeyError) and exc.args else str(exc)
+        sys.exit(f"error: {msg}")
