@@ -10,7 +10,7 @@ from dataclasses import asdict, dataclass, field
 import numpy as np
 
 #: Bumped whenever the formulation changes in a way that changes plans (part of the cache hash).
-PLANNER_VERSION = 1
+PLANNER_VERSION = 2
 
 LANDINGS = ("default", "narrow", "wide")
 
