@@ -118,6 +118,12 @@ def test_friction_cone_and_unilateral(plan):
     mu = ref.meta["cfg"]["mu"]
     assert np.all(grf[..., 2] >= -1e-6)
     assert np.all(np.linalg.norm(grf[..., :2], axis=-1) <= mu * grf[..., 2] + 1e-6)
+    # the feet stay loaded until take-off (no free-fall phase in stance), and lift off with zero force
+    weight = ref.meta["robot"]["mass"] * 9.81
+    assert np.all(
+        grf[1:-1, :, 2] >= ref.meta["cfg"]["min_normal_force"] * weight - 1e-5
+    )  # IPOPT relaxes bounds by 1e-8
+    assert np.all(grf[-1] == 0.0)
 
 
 def test_torques_within_limits_by_mujoco_jacobian(plan, robot):

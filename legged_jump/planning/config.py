@@ -156,6 +156,9 @@ class PlannerCfg:
     t_flight_bounds: tuple[float, float] = (0.1, 1.0)
     t_stance_ref: float = 0.4  # regularisation target of the stance duration (picks one local optimum)
     min_takeoff_vz: float = 0.1  # the CoM must leave the ground upwards [m/s]
+    min_normal_force: float = 0.05  # per foot between the first and the take-off knot [body weights]: keeps the
+    # feet loaded (without it the optimum unloads all feet for ~50 ms mid-stance, a free fall before the push, which
+    # a simulated foot turns into slipping); costs nothing in iterations
     landing_tolerance: float = 0.005  # largest accepted landing slack xi (per axis) [m]; beyond: out of reach
     hold_time: float = 1.0  # landing posture held in the record after touch-down [s]
     hold_dt: float = 0.01  # sample spacing of the hold part of the record [s]
@@ -180,6 +183,8 @@ class PlannerCfg:
             problems.append(f"torque_scale={self.torque_scale} (need > 0)")
         if self.speed_limit is not None and self.speed_limit <= 0.0:
             problems.append(f"speed_limit={self.speed_limit} (need > 0)")
+        if not (0.0 <= self.min_normal_force <= 0.25):
+            problems.append(f"min_normal_force={self.min_normal_force} (need 0 <= value <= 0.25 body weights)")
         if self.landing_tolerance < 0.0:
             problems.append(f"landing_tolerance={self.landing_tolerance} (need >= 0)")
         if self.homing_height <= 0.0:

@@ -242,6 +242,7 @@ class JumpNLP:
             arr[n - 1, 31:43] = 0.0  # unused joint speed after the last knot
             arr[n - 1, 18:30] = 0.0  # the feet lift off together: no force at the take-off knot
         lo[n - 1, 5] = cfg.min_takeoff_vz
+        lo[1 : n - 1, 20:30:3] = cfg.min_normal_force
         lbx = np.concatenate([lo.ravel(), [cfg.t_flight_bounds[0], 0.0]])
         ubx = np.concatenate([hi.ravel(), [cfg.t_flight_bounds[1], np.inf]])  # xi is checked after the solve
         return lbx, ubx
