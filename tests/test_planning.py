@@ -112,6 +112,28 @@ def test_zero_moment_about_com(plan):
     assert np.max(np.abs(moment)) < 1e-4  # N m; typical leg moments are ~20 N m
 
 
+def test_whole_body_angular_momentum_is_bounded(plan, robot):
+    """The centroidal model treats the robot as one rigid body and drops the legs' own angular momentum. MuJoCo's
+    multibody value at take-off (trunk held level, joint speeds from the plan) says how far the trunk would turn in
+    flight: a known limit of the model, guarded here against regressions. Measured: forward <= 0.18 rad of pitch
+    (1.0 m jump), jumps with a lateral part up to ~0.37 rad of roll (the hips swing the legs sideways)."""
+    name, ref = plan
+    k = ref.knots
+    t, q = k["stance_t"], k["stance_q"]
+    qd = np.gradient(q, t, axis=0)
+    data = mujoco.MjData(robot.model)
+    j = len(t) - 1
+    _mj_state(robot, k["stance_com_pos"][j] - robot.com_rel(q[j]), q[j], data)
+    data.qvel[:] = 0.0
+    data.qvel[robot.dof_adr] = qd[j]
+    mujoco.mj_forward(robot.model, data)
+    mujoco.mj_subtreeVel(robot.model, data)
+    h = data.subtree_angmom[robot.trunk_body_id]  # about the CoM; independent of the base's linear velocity
+    turn = np.abs(h) / np.diag(robot.inertia_home) * (ref.t_touchdown - ref.t_takeoff)
+    bound = 0.25 if TARGETS[name].lateral == 0.0 else 0.5
+    assert np.all(turn < bound), (h, turn)
+
+
 def test_friction_cone_and_unilateral(plan):
     _, ref = plan
     grf = ref.knots["stance_grf"]
