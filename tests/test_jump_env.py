@@ -187,3 +187,14 @@ def test_rough_task_spawns_on_flat_pads_of_the_obstacle_terrain():
     np.testing.assert_allclose(origins[:, 2], env.terrain.height_at(origins[:, :2]), atol=1e-6)
     feet_z = env.state.foot_pos[:, :, 2].numpy() - origins[:, 2:3]
     np.testing.assert_allclose(feet_z, 0.02, atol=0.01)  # standing on the pad, feet spheres touching
+
+
+def test_residual_actions_are_offsets_from_the_plan():
+    env = _env(n=4, control__action_offset="reference")
+    env.episode_length_buf[:] = env.trigger_step + torch.tensor([0, 10, 20, 200])
+    env.actions[:] = 0.4
+    nxt = torch.clamp(env.episode_length_buf + 1 - env.trigger_step, 0, env.ref_len - 1)
+    expected = env.ref_joint_pos[nxt] + env.cfg.control.action_scale * 0.4
+    assert torch.allclose(env._joint_targets(), expected)
+    env.cfg.control.action_offset = "default"
+    assert torch.allclose(env._joint_targets(), env.default_joint_pos + 0.1)

@@ -33,6 +33,10 @@ class JumpTaskCfg(BaseConfig):
         kp = 20.0  # paper: Kp = 20 on every joint
         kd = 0.95  # paper: Kd 0.8 / 1.0 / 0.95 (baseline / ablation / proposed)
         action_scale = 0.25  # target = action_scale * action + default posture
+        # What the action is an offset from. "default": the homing posture (the paper, legged_gym).
+        # "reference": the plan's joint angles at the end of the step (a residual policy; not in the paper): an
+        # untrained policy then replays the plan, which already leaves the ground, so learning starts from a jump.
+        action_offset = "default"
         clip_actions = 10.0
 
     class init_state:

@@ -66,6 +66,8 @@ class JumpEnv(VecEnv):
         terrain: Terrain | None = None,
     ) -> None:
         validate_config(cfg, JumpTaskCfg(), open_sections=("rewards.scales",))
+        if cfg.control.action_offset not in ("default", "reference"):
+            raise ValueError(f"control.action_offset must be 'default' or 'reference', got '{cfg.control.action_offset}'")
         if cfg.rewards.tracking_form not in ("paper", "legged_gym"):
             raise ValueError(f"rewards.tracking_form must be 'paper' or 'legged_gym', got '{cfg.rewards.tracking_form}'")
         self.cfg = cfg
@@ -218,8 +220,7 @@ class JumpEnv(VecEnv):
     def step(self, actions: torch.Tensor) -> tuple[TensorDict, torch.Tensor, torch.Tensor, dict]:
         clip = self.cfg.control.clip_actions
         self.actions[:] = torch.clamp(actions.to(self.device), -clip, clip)
-        targets = self.default_joint_pos + self.cfg.control.action_scale * self.actions
-        self.sim.step(targets)
+        self.sim.step(self._joint_targets())
         self.episode_length_buf += 1
         self._update_ref_step()
         self._check_termination()
@@ -232,6 +233,14 @@ class JumpEnv(VecEnv):
         self.last_last_actions[:] = self.last_actions
         self.last_actions[:] = self.actions
         return self._obs, self.rew_buf, self.reset_buf, self.extras
+
+    def _joint_targets(self) -> torch.Tensor:
+        """PD targets: scaled actions around the homing posture, or around the plan at the end of this step."""
+        offset = self.default_joint_pos
+        if self.cfg.control.action_offset == "reference":
+            nxt = torch.clamp(self.episode_length_buf + 1 - self.trigger_step, 0, self.ref_len - 1)
+            offset = self.ref_joint_pos[nxt]
+        return offset + self.cfg.control.action_scale * self.actions
 
     def _update_ref_step(self) -> None:
         """Reference clock: 0 until the trigger, then one reference sample per policy step (clamped at the end)."""

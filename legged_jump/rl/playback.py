@@ -7,6 +7,7 @@ the run folder's own ``env_cfg.yaml`` and ``reference.npz`` (what it was trained
 from __future__ import annotations
 
 import os
+import warnings
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -48,14 +49,19 @@ def load_run(task: str, load_run: str | None = None, checkpoint: int | None = No
     cfg_file = run_dir / "env_cfg.yaml"
     if cfg_file.is_file():
         with open(cfg_file) as f:
-            update_from_dict(env_cfg, yaml.safe_load(f))
+            _warn_skipped(cfg_file, update_from_dict(env_cfg, yaml.safe_load(f), strict=False))
     train_file = run_dir / "train_cfg.yaml"
     if train_file.is_file():  # the network the run was trained with, not today's default
         with open(train_file) as f:
-            update_from_dict(train_cfg, yaml.safe_load(f))
+            _warn_skipped(train_file, update_from_dict(train_cfg, yaml.safe_load(f), strict=False))
     ref_file = run_dir / "reference.npz"
     reference = JumpReference.load(ref_file) if ref_file.is_file() else task_registry.get(task).reference_loader(env_cfg)
     return LoadedRun(task, run_dir, ckpt, env_cfg, reference, train_cfg)
+
+
+def _warn_skipped(path: Path, skipped: list[str]) -> None:
+    if skipped:
+        warnings.warn(f"{path}: fields no longer in the config were ignored: {', '.join(skipped)}", stacklevel=3)
 
 
 def policy_from_checkpoint(env: Any, train_cfg: Any, checkpoint: Path) -> tuple[Policy, Any]:

@@ -56,17 +56,26 @@ def class_to_dict(obj: Any) -> Any:
     return {k: class_to_dict(v) for k, v in _fields(obj).items()}
 
 
-def update_from_dict(obj: Any, values: dict[str, Any], path: str = "") -> None:
-    """Write nested dict values into a config instance, refusing names the config does not have."""
+def update_from_dict(obj: Any, values: dict[str, Any], path: str = "", strict: bool = True) -> list[str]:
+    """Write nested dict values into a config instance.
+
+    A name the config does not have raises ``KeyError`` (a typo on the command line), unless ``strict`` is
+    False: then it is skipped and returned, so that a run saved by an older version still loads.
+    """
+    skipped: list[str] = []
     for key, value in values.items():
         where = f"{path}.{key}" if path else key
         if not hasattr(obj, key):
-            raise KeyError(f"config has no field '{where}'")
+            if strict:
+                raise KeyError(f"config has no field '{where}'")
+            skipped.append(where)
+            continue
         current = getattr(obj, key)
         if _is_section(current) and isinstance(value, dict):
-            update_from_dict(current, value, where)
+            skipped += update_from_dict(current, value, where, strict)
         else:
             setattr(obj, key, value)
+    return skipped
 
 
 def _type_ok(value: Any, reference: Any) -> bool:
