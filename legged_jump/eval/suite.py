@@ -709,13 +709,12 @@ def _resolve_policy(args: argparse.Namespace) -> tuple[PolicySource, Any, Any, d
     reference = None
     if args.policy is None:
         run = load_run(args.task, args.load_run, args.checkpoint, args.experiment_name)
-        env_cfg, reference = run.env_cfg, run.reference
-        _load_run_train_cfg(run.run_dir, train_cfg)
+        env_cfg, reference, train_cfg = run.env_cfg, run.reference, run.train_cfg
         source = PolicySource("checkpoint", train_cfg, run.checkpoint)
         meta.update(run_dir=str(run.run_dir), checkpoint=str(run.checkpoint))
     else:
         if args.policy not in BUILTIN_POLICIES:
-            reference = _exported_run_config(Path(args.policy), env_cfg, meta)
+            env_cfg, train_cfg, reference = _exported_run_config(args.task, Path(args.policy), env_cfg, train_cfg, meta)
         source = PolicySource(args.policy, train_cfg)
     _apply_overrides(env_cfg, entry.task_cfg(), args.overrides, meta)
     if args.reference:
@@ -729,35 +728,19 @@ def _resolve_policy(args: argparse.Namespace) -> tuple[PolicySource, Any, Any, d
 BUILTIN_POLICIES = ("zero", "init", "reference")
 
 
-def _load_run_train_cfg(run_dir: Path, train_cfg: Any) -> None:
-    """The run's own train config (network sizes, normalisation) so that its checkpoint loads as trained."""
-    path = Path(run_dir) / "train_cfg.yaml"
-    if path.is_file():
-        import yaml
-
-        from legged_jump.utils.config import update_from_dict
-
-        update_from_dict(train_cfg, yaml.safe_load(path.read_text()))
-
-
-def _exported_run_config(path: Path, env_cfg: Any, meta: dict):
-    """For an export inside a run folder (``<run>/exported/policy.onnx``): load the run's config into ``env_cfg``
-    and return its reference (None when the file stands alone: the task's config and plan are used)."""
-    import yaml
-
-    from legged_jump.planning import JumpReference
-    from legged_jump.utils.config import update_from_dict
+def _exported_run_config(task: str, path: Path, env_cfg: Any, train_cfg: Any, meta: dict):
+    """For an export inside a run folder (``<run>/exported/policy.onnx``): that run's configs and reference;
+    for a file standing alone: the task's configs and no reference (the task's plan is used)."""
+    from legged_jump.rl.playback import read_run_dir
 
     if not path.is_file():
         raise FileNotFoundError(f"--policy {path}: no such file (an exported .onnx / .pt, or one of "
                                 f"{', '.join(BUILTIN_POLICIES)})")
     run_dir = next((d for d in (path.parent, path.parent.parent) if (d / "env_cfg.yaml").is_file()), None)
     if run_dir is None:
-        return None
-    update_from_dict(env_cfg, yaml.safe_load((run_dir / "env_cfg.yaml").read_text()))
+        return env_cfg, train_cfg, None
     meta["run_dir"] = str(run_dir)
-    ref = run_dir / "reference.npz"
-    return JumpReference.load(ref) if ref.is_file() else None
+    return read_run_dir(task, run_dir)
 
 
 def _apply_overrides(env_cfg: Any, schema: Any, overrides: Sequence[str], meta: dict) -> None:

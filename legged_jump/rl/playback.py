@@ -38,25 +38,31 @@ class LoadedRun:
 
 def load_run(task: str, load_run: str | None = None, checkpoint: int | None = None,
              experiment: str | None = None) -> LoadedRun:
-    """Find a run (latest by default) of ``task`` and rebuild its env config and reference."""
+    """Find a run (latest by default) of ``task`` and rebuild its env config, train config and reference."""
+    from legged_jump.utils.task_registry import task_registry
+
+    _, train_cfg = task_registry.get_cfgs(task)
+    root = logs_dir() / (experiment or train_cfg.runner.experiment_name)
+    ckpt = get_load_path(root, load_run, checkpoint)
+    env_cfg, train_cfg, reference = read_run_dir(task, ckpt.parent)
+    return LoadedRun(task, ckpt.parent, ckpt, env_cfg, reference, train_cfg)
+
+
+def read_run_dir(task: str, run_dir: Path) -> tuple[Any, Any, Any]:
+    """(env_cfg, train_cfg, reference) of a run folder: the task's configs updated from the run's YAML files,
+    and the run's ``reference.npz`` (the task's reference loader where the run has none)."""
     from legged_jump.planning import JumpReference
     from legged_jump.utils.task_registry import task_registry
 
     env_cfg, train_cfg = task_registry.get_cfgs(task)
-    root = logs_dir() / (experiment or train_cfg.runner.experiment_name)
-    ckpt = get_load_path(root, load_run, checkpoint)
-    run_dir = ckpt.parent
-    cfg_file = run_dir / "env_cfg.yaml"
-    if cfg_file.is_file():
-        with open(cfg_file) as f:
-            _warn_skipped(cfg_file, update_from_dict(env_cfg, yaml.safe_load(f), strict=False))
-    train_file = run_dir / "train_cfg.yaml"
-    if train_file.is_file():  # the network the run was trained with, not today's default
-        with open(train_file) as f:
-            _warn_skipped(train_file, update_from_dict(train_cfg, yaml.safe_load(f), strict=False))
-    ref_file = run_dir / "reference.npz"
+    for cfg, name in ((env_cfg, "env_cfg.yaml"), (train_cfg, "train_cfg.yaml")):
+        path = Path(run_dir) / name
+        if path.is_file():  # what the run was trained with (network sizes included), not today's default
+            with open(path) as f:
+                _warn_skipped(path, update_from_dict(cfg, yaml.safe_load(f), strict=False))
+    ref_file = Path(run_dir) / "reference.npz"
     reference = JumpReference.load(ref_file) if ref_file.is_file() else task_registry.get(task).reference_loader(env_cfg)
-    return LoadedRun(task, run_dir, ckpt, env_cfg, reference, train_cfg)
+    return env_cfg, train_cfg, reference
 
 
 def _warn_skipped(path: Path, skipped: list[str]) -> None:
