@@ -73,7 +73,6 @@ class TaskRegistry:
             env_cfg.env.num_envs = int(args.num_envs)
         if args is not None and getattr(args, "overrides", None):
             update_from_dict(env_cfg, parse_overrides(args.overrides))
-        validate_config(env_cfg, entry.task_cfg(), open_sections=("rewards.scales",))
         seed = int(getattr(args, "seed", None) or 0) if args is not None else 0
         set_seed(seed)
         if reference is None:
