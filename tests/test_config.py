@@ -90,3 +90,15 @@ def test_command_line_overrides_are_validated():
     assert cfg.rewards.tracking_form == "legged_gym" and cfg.control.kd == 0.5
     with pytest.raises(KeyError, match="rewards.tracking_fom"):
         update_from_dict(cfg, parse_overrides(["rewards.tracking_fom=x"]))
+
+
+def test_train_prefix_overrides_reach_the_train_config_only():
+    from legged_jump.utils.task_registry import split_overrides
+
+    task, train = split_overrides(["control.kd=0.5", "train.actor.distribution_cfg.init_std=0.5"])
+    assert task == {"control": {"kd": 0.5}}
+    train_cfg = JumpTrainCfg()
+    update_from_dict(train_cfg, train)
+    assert train_cfg.actor.distribution_cfg.init_std == 0.5
+    with pytest.raises(KeyError, match="algorithm.entropy_cof"):
+        update_from_dict(JumpTrainCfg(), split_overrides(["train.algorithm.entropy_cof=0"])[1])

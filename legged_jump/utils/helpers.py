@@ -27,7 +27,8 @@ def get_args(description: str = "legged_jump", extra: list[dict] | None = None) 
     p.add_argument("--run_name", type=str, default=None, help="suffix of the run folder")
     p.add_argument("--device", type=str, default=None, help="torch device, e.g. cpu or cuda:0")
     p.add_argument("--set", dest="overrides", action="append", default=[], metavar="SECTION.FIELD=VALUE",
-                   help="override a task config field, e.g. --set rewards.tracking_form=legged_gym (repeatable)")
+                   help="override a config field, e.g. --set rewards.tracking_form=legged_gym; a train. prefix addresses "
+                        "the train config: --set train.algorithm.entropy_coef=0.005 (repeatable)")
     for spec in extra or []:
         spec = dict(spec)
         name = spec.pop("name")

@@ -72,7 +72,7 @@ class TaskRegistry:
         if args is not None and getattr(args, "num_envs", None):
             env_cfg.env.num_envs = int(args.num_envs)
         if args is not None and getattr(args, "overrides", None):
-            update_from_dict(env_cfg, parse_overrides(args.overrides))
+            update_from_dict(env_cfg, split_overrides(args.overrides)[0])
         seed = int(getattr(args, "seed", None) or 0) if args is not None else 0
         set_seed(seed)
         if reference is None:
@@ -121,6 +121,15 @@ def _apply_train_args(train_cfg: Any, args: argparse.Namespace | None) -> None:
         train_cfg.seed = int(args.seed)
     if getattr(args, "device", None):
         train_cfg.device = args.device
+    if getattr(args, "overrides", None):
+        update_from_dict(train_cfg, split_overrides(args.overrides)[1])
+
+
+def split_overrides(items: list[str]) -> tuple[dict, dict]:
+    """``--set`` items as (task config dict, train config dict): a ``train.`` prefix addresses the train config,
+    e.g. ``--set train.actor.distribution_cfg.init_std=0.5``; everything else the task config."""
+    overrides = parse_overrides(items)
+    return {k: v for k, v in overrides.items() if k != "train"}, overrides.get("train", {})
 
 
 def _write_run_files(log_dir: Path, env: Any, train_cfg: Any) -> None:
