@@ -102,3 +102,9 @@ def test_train_prefix_overrides_reach_the_train_config_only():
     assert train_cfg.actor.distribution_cfg.init_std == 0.5
     with pytest.raises(KeyError, match="algorithm.entropy_cof"):
         update_from_dict(JumpTrainCfg(), split_overrides(["train.algorithm.entropy_cof=0"])[1])
+
+
+def test_task_flight_bound_matches_the_planner_default_so_shipped_plans_are_used():
+    from legged_jump.planning import PlannerCfg
+
+    assert JumpTaskCfg().reference.min_flight_time == PlannerCfg().t_flight_bounds[0]

@@ -70,6 +70,9 @@ class JumpTaskCfg(BaseConfig):
         height = 0.0  # landing height relative to take-off (m)
         yaw = 0.0  # rad
         landing = "default"  # "default" | "narrow" | "wide" landing feet polygon
+        # Shortest flight the planner may choose (s). Equal to PlannerCfg's default, so that the shipped plans
+        # are used; shorter flights land faster (2.4 m/s at 0.1 s for 0.8 m) and the A1 pitches over on landing.
+        min_flight_time = 0.35
         file = ""  # a .npz JumpReference to use instead of planning
 
     class trigger:

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import argparse
 import sys
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -28,6 +29,7 @@ def _parser() -> argparse.ArgumentParser:
     ap.add_argument("--height", type=float, default=0.0, help="landing ground height (platform) [m]")
     ap.add_argument("--landing", choices=LANDINGS, default="default", help="landing feet polygon")
     ap.add_argument("--mu", type=float, default=None, help="friction coefficient (default: PlannerCfg.mu)")
+    ap.add_argument("--min_flight", type=float, default=None, help="shortest flight [s] (default: PlannerCfg's)")
     ap.add_argument("--out", type=Path, help="output .npz (default: the plan cache)")
     ap.add_argument("--plot", action="store_true", help="also write PNG figures next to --out")
     ap.add_argument("--no-cache", action="store_true", help="solve even if a plan with the same hash exists")
@@ -57,7 +59,11 @@ def main(argv: list[str] | None = None) -> int:
             print(f"{path.name}: {_summary(ref)}")
         return 0
     target = JumpTarget(distance=args.distance, lateral=args.lateral, height=args.height, landing=args.landing)
-    cfg = PlannerCfg() if args.mu is None else PlannerCfg(mu=args.mu)
+    cfg = PlannerCfg()
+    if args.mu is not None:
+        cfg = replace(cfg, mu=args.mu)
+    if args.min_flight is not None:
+        cfg = replace(cfg, t_flight_bounds=(args.min_flight, cfg.t_flight_bounds[1]))
     digest = plan_hash(target, cfg, default_robot().fingerprint())
     cached = None if args.no_cache else find_plan(digest)
     try:

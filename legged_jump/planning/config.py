@@ -153,7 +153,10 @@ class PlannerCfg:
     torque_scale: float = 1.0  # fraction of the MJCF actuator limit the plan may use
     speed_limit: float | None = None  # rad/s; None = the robot's (21 rad/s for the A1)
     t_stance_bounds: tuple[float, float] = (0.2, 1.0)
-    t_flight_bounds: tuple[float, float] = (0.1, 1.0)
+    # Flight at least 0.35 s. With the lower bound at 0.1 s the optimum for 0.8 m is a flat 0.25 s jump that
+    # touches down at 2.4 m/s forward: in MuJoCo with the paper's Kp 20 the A1 then skids and pitches over on
+    # every landing, even from the exact planned flight state. From the 0.35 s plan (1.9 m/s) it lands upright.
+    t_flight_bounds: tuple[float, float] = (0.35, 1.0)
     t_stance_ref: float = 0.4  # regularisation target of the stance duration (picks one local optimum)
     min_takeoff_vz: float = 0.1  # the CoM must leave the ground upwards [m/s]
     min_normal_force: float = 0.05  # per foot between the first and the take-off knot [body weights]: keeps the

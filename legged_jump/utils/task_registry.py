@@ -24,13 +24,17 @@ from legged_jump.utils.helpers import get_load_path, parse_overrides, set_seed
 
 def load_reference(cfg: Any):
     """Default reference loader: the file named in ``cfg.reference.file``, else the (cached) TO solution."""
-    from legged_jump.planning import JumpReference, JumpTarget, plan_jump
+    from dataclasses import replace
+
+    from legged_jump.planning import JumpReference, JumpTarget, PlannerCfg, plan_jump
 
     r = cfg.reference
     if r.file:
         return JumpReference.load(r.file)
     target = JumpTarget(distance=r.distance, lateral=r.lateral, height=r.height, yaw=r.yaw, landing=r.landing)
-    return plan_jump(target)
+    planner_cfg = PlannerCfg()
+    planner_cfg = replace(planner_cfg, t_flight_bounds=(float(r.min_flight_time), planner_cfg.t_flight_bounds[1]))
+    return plan_jump(target, planner_cfg)
 
 
 @dataclass
