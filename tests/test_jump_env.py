@@ -198,3 +198,30 @@ def test_residual_actions_are_offsets_from_the_plan():
     assert torch.allclose(env._joint_targets(), expected)
     env.cfg.control.action_offset = "default"
     assert torch.allclose(env._joint_targets(), env.default_joint_pos + 0.1)
+
+
+def test_feedforward_adds_the_plans_torque_and_speed_through_the_target():
+    env = _env(n=4, control__action_offset="reference", control__feedforward=True)
+    c = env.cfg.control
+    env.episode_length_buf[:] = env.trigger_step + torch.tensor([0, 10, 20, 200])
+    env.actions[:] = 0.4
+    nxt = torch.clamp(env.episode_length_buf + 1 - env.trigger_step, 0, env.ref_len - 1)
+    expected = env.ref_joint_pos[nxt] + (env.ref_joint_tau[nxt] + c.kd * env.ref_joint_vel[nxt]) / c.kp
+    assert torch.allclose(env._joint_targets(), expected + c.action_scale * 0.4)
+    # before the trigger the plan's standing forces: -J^T f balances the weight (~ mg / 4 per foot)
+    ref = env.reference.resample(env.step_dt)
+    np.testing.assert_allclose(ref.grf[0, :, 2].sum(), 12.454 * 9.81, rtol=0.02)
+    assert abs(env.ref_joint_tau[0, 2].item()) > 3.0  # calf torque holding the knee against gravity
+    assert torch.allclose(env.ref_joint_tau[-1], env.ref_joint_tau[0], atol=1.0)  # landed: the same stand
+
+
+def test_feedforward_holds_the_homing_height_that_kp_20_alone_sags_from():
+    """Kp 20 alone: the trunk sinks ~6 cm under its weight before the trigger; with the feedforward it stays."""
+    heights = {}
+    for ff in (False, True):
+        env = _env(n=2, control__action_offset="reference", control__feedforward=ff, trigger__time_range=[1.0, 1.0])
+        for _ in range(40):  # 0.8 s, all before the trigger
+            env.step(torch.zeros(2, 12))
+        heights[ff] = (env.state.base_pos[:, 2] - env.env_origins[:, 2]).mean().item()
+    assert heights[False] < 0.23
+    assert abs(heights[True] - env.cfg.init_state.base_height) < 0.01

@@ -37,6 +37,13 @@ class JumpTaskCfg(BaseConfig):
         # "reference": the plan's joint angles at the end of the step (a residual policy; not in the paper): an
         # untrained policy then replays the plan, which already leaves the ground, so learning starts from a jump.
         action_offset = "default"
+        # With action_offset = "reference": feed the plan forward through the PD target,
+        # q* + (tau* + kd qd*) / kp, so that the PD gives tau* + kp (q* - q) + kd (qd* - qd): the plan's
+        # quasi-static joint torques tau* = -J^T f* (its ground forces; standing forces before the trigger and
+        # after touch-down, none in flight) and its joint speeds. Kp 20 needs 1.5 rad of error for the launch's
+        # 30 N m and Kd 0.8 brakes a 21 rad/s joint with 17 N m; without this the policy must learn both first.
+        # The policy still only sets PD targets (not in the paper, which leaves all of it to the policy).
+        feedforward = False
         clip_actions = 10.0
 
     class init_state:

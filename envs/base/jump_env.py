@@ -115,6 +115,17 @@ class JumpEnv(VecEnv):
         self.ref_len = self.ref_base_pos.shape[0]
         self.touchdown_step = int(round(reference.t_touchdown / self.step_dt))
         self.takeoff_step = int(round(reference.t_takeoff / self.step_dt))
+        self.ref_joint_tau = as_t(self._plan_torques(ref))
+
+    def _plan_torques(self, ref: JumpReference) -> np.ndarray:
+        """Quasi-static joint torques -J(q*)^T f* of the plan per sample; after touch-down the standing forces."""
+        from legged_jump.planning import default_robot
+
+        robot = default_robot()
+        forces = np.array(ref.grf, dtype=float)
+        landed = np.asarray(ref.t) >= ref.t_touchdown
+        forces[landed] = forces[0]  # the landing posture is the homing posture: hold the body weight there
+        return np.stack([robot.torques(q, f) for q, f in zip(ref.joint_pos, forces, strict=True)])
 
     def _init_buffers(self) -> None:
         n, dev = self.num_envs, self.device
@@ -241,6 +252,9 @@ class JumpEnv(VecEnv):
         if self.cfg.control.action_offset == "reference":
             nxt = torch.clamp(self.episode_length_buf + 1 - self.trigger_step, 0, self.ref_len - 1)
             offset = self.ref_joint_pos[nxt]
+            if self.cfg.control.feedforward:
+                c = self.cfg.control
+                offset = offset + (self.ref_joint_tau[nxt] + c.kd * self.ref_joint_vel[nxt]) / c.kp
         return offset + self.cfg.control.action_scale * self.actions
 
     def _update_ref_step(self) -> None:
