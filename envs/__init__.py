@@ -6,6 +6,7 @@
 from envs.a1.a1_jump_config import (
     A1JumpFlatCfg,
     A1JumpNarrowCfg,
+    A1JumpPaperFlatCfg,
     A1JumpRoughCfg,
     A1JumpRoughNoRelaxCfg,
     A1JumpWideCfg,
@@ -20,5 +21,7 @@ task_registry.register("a1_jump_rough_norelax", JumpEnv, A1JumpRoughNoRelaxCfg, 
 task_registry.register("a1_jump_rough", JumpEnv, A1JumpRoughCfg, train_cfg("a1_jump_rough"))
 task_registry.register("a1_jump_narrow", JumpEnv, A1JumpNarrowCfg, train_cfg("a1_jump_narrow"))
 task_registry.register("a1_jump_wide", JumpEnv, A1JumpWideCfg, train_cfg("a1_jump_wide"))
+# the baseline with the paper's settings only (no training aids, rsl-rl's initial action std 1.0)
+task_registry.register("a1_jump_flat_paper", JumpEnv, A1JumpPaperFlatCfg, train_cfg("a1_jump_flat_paper", init_std=1.0))
 
 __all__ = ["JumpEnv", "JumpTaskCfg", "JumpTrainCfg", "task_registry"]

@@ -62,6 +62,9 @@ TASK = "a1_jump_rough"
 def task():
     env_cfg, train_cfg = task_registry.get_cfgs(TASK)
     env_cfg.sim.nthread = 1
+    # actions around the homing posture, as in the paper: the zero policy then stands (residual actions around the
+    # plan would make it replay the jump), which the scripted outcomes below rely on
+    env_cfg.control.action_offset, env_cfg.control.feedforward = "default", False
     reference = task_registry.get(TASK).reference_loader(env_cfg)
     return env_cfg, train_cfg, reference
 

@@ -10,14 +10,15 @@ import pytest
 import torch
 
 import envs  # noqa: F401
-from envs.a1.a1_jump_config import A1JumpFlatCfg, A1JumpRoughCfg
+from envs.a1.a1_jump_config import A1JumpFlatCfg, A1JumpPaperFlatCfg, A1JumpRoughCfg
 from legged_jump.rl.runner import make_runner, train_cfg_to_dict
 from legged_jump.utils.task_registry import task_registry
 
 N = 8
 
 
-def _env(cfg_cls=A1JumpFlatCfg, n=N, **changes):
+def _env(cfg_cls=A1JumpPaperFlatCfg, n=N, **changes):
+    """The paper's baseline config (no training aids) unless told otherwise: the mechanics tested here."""
     cfg = cfg_cls()
     cfg.env.num_envs = n
     cfg.observations.add_noise = False
@@ -181,7 +182,7 @@ def test_tracking_termination_ends_a_robot_that_does_not_jump():
 
 
 def test_rough_task_spawns_on_flat_pads_of_the_obstacle_terrain():
-    env = _env(A1JumpRoughCfg, n=8)
+    env = _env(A1JumpRoughCfg, n=8, init_state__reference_init_prob=0.0)
     assert not env.terrain.is_flat
     origins = env.env_origins.numpy()
     np.testing.assert_allclose(origins[:, 2], env.terrain.height_at(origins[:, :2]), atol=1e-6)

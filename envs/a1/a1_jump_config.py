@@ -1,6 +1,12 @@
 """The A1 jump tasks of the paper: baseline, ablation, proposed, and the two landing-polygon jumps.
 
-Each differs from the base config in a handful of fields; that is the whole point of the nested-class style.
+Each differs from its parent in a handful of fields; that is the whole point of the nested-class style.
+
+``JumpTaskCfg`` (envs/base) reads as the paper: actions around the homing posture, no help. ``A1JumpCfg`` adds
+the training aids that make the jump learnable on a CPU budget (see docs/training.md for the runs behind each):
+actions as residuals around the plan with the plan's torques and joint speeds fed through the PD target, half
+of the episodes started on the planned motion, an end to episodes 0.5 m off the plan, and legged_gym's wider
+tracking kernel. ``A1JumpPaperFlatCfg`` is the baseline with none of them, for comparison.
 """
 
 from __future__ import annotations
@@ -8,42 +14,59 @@ from __future__ import annotations
 from envs.base.jump_config import JumpTaskCfg, JumpTrainCfg
 
 
-class A1JumpFlatCfg(JumpTaskCfg):
+class A1JumpCfg(JumpTaskCfg):
+    """The A1 jump with the training aids on (the paper's reward table, PD gains and episode otherwise)."""
+
+    class control(JumpTaskCfg.control):
+        action_offset = "reference"
+        feedforward = True
+
+    class init_state(JumpTaskCfg.init_state):
+        reference_init_prob = 0.5
+
+    class rewards(JumpTaskCfg.rewards):
+        tracking_form = "legged_gym"
+
+    class termination(JumpTaskCfg.termination):
+        max_base_pos_error = 0.5
+
+
+class A1JumpFlatCfg(A1JumpCfg):
     """The paper's baseline: flat ground, no reward relaxation (deployed with Kd = 0.8)."""
 
-    class control(JumpTaskCfg.control):
+    class control(A1JumpCfg.control):
         kd = 0.8
 
-    class terrain(JumpTaskCfg.terrain):
+    class terrain(A1JumpCfg.terrain):
         kind = "flat"
 
-    class rewards(JumpTaskCfg.rewards):
+    class rewards(A1JumpCfg.rewards):
         relaxation = False
 
 
-class A1JumpRoughNoRelaxCfg(JumpTaskCfg):
+class A1JumpRoughNoRelaxCfg(A1JumpCfg):
     """The ablation: discrete obstacles (Table III), no reward relaxation (Kd = 1.0)."""
 
-    class control(JumpTaskCfg.control):
+    class control(A1JumpCfg.control):
         kd = 1.0
 
-    class terrain(JumpTaskCfg.terrain):
+    class terrain(A1JumpCfg.terrain):
         kind = "discrete_obstacles"
 
-    class rewards(JumpTaskCfg.rewards):
+    class rewards(A1JumpCfg.rewards):
         relaxation = False
 
 
-class A1JumpRoughCfg(JumpTaskCfg):
+class A1JumpRoughCfg(A1JumpCfg):
     """The proposed method: discrete obstacles and reward relaxation (Kd = 0.95)."""
 
-    class control(JumpTaskCfg.control):
+    class control(A1JumpCfg.control):
         kd = 0.95
 
-    class terrain(JumpTaskCfg.terrain):
+    class terrain(A1JumpCfg.terrain):
         kind = "discrete_obstacles"
 
-    class rewards(JumpTaskCfg.rewards):
+    class rewards(A1JumpCfg.rewards):
         relaxation = True
 
 
@@ -61,12 +84,28 @@ class A1JumpWideCfg(A1JumpFlatCfg):
         landing = "wide"
 
 
-def train_cfg(experiment: str) -> type[JumpTrainCfg]:
-    """A train config class whose only change is the experiment (log folder) name."""
+class A1JumpPaperFlatCfg(JumpTaskCfg):
+    """The baseline exactly as the paper trains it: flat ground, no relaxation, none of the training aids."""
+
+    class control(JumpTaskCfg.control):
+        kd = 0.8
+
+    class rewards(JumpTaskCfg.rewards):
+        relaxation = False
+
+
+def train_cfg(experiment: str, init_std: float = 0.5) -> type[JumpTrainCfg]:
+    """The paper's PPO (Table II) logging to ``logs/<experiment>``; the initial action std is 0.5 (rsl-rl's
+    default 1.0 is 0.25 rad of noise per joint around a plan that already jumps)."""
 
     class _Cfg(JumpTrainCfg):
         class runner(JumpTrainCfg.runner):
             experiment_name = experiment
 
+        class actor(JumpTrainCfg.actor):
+            class distribution_cfg(JumpTrainCfg.actor.distribution_cfg):
+                pass
+
+    _Cfg.actor.distribution_cfg.init_std = init_std
     _Cfg.__name__ = f"TrainCfg_{experiment}"
     return _Cfg
