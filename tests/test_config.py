@@ -114,7 +114,7 @@ def test_a1_tasks_carry_the_training_aids_and_the_paper_task_none():
     for name in ["a1_jump_flat", "a1_jump_rough_norelax", "a1_jump_rough", "a1_jump_narrow", "a1_jump_wide"]:
         env_cfg, train_cfg = task_registry.get_cfgs(name)
         assert env_cfg.control.action_offset == "reference" and env_cfg.control.feedforward, name
-        assert env_cfg.init_state.reference_init_prob == 0.5 and env_cfg.termination.max_base_pos_error == 0.5
+        assert env_cfg.init_state.reference_init_prob == 0.5 and env_cfg.termination.max_base_pos_error == 0.25
         assert train_cfg.actor.distribution_cfg.init_std == 0.5
     paper, paper_train = task_registry.get_cfgs("a1_jump_flat_paper")
     assert paper.control.action_offset == "default" and not paper.control.feedforward
