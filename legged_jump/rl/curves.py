@@ -25,32 +25,38 @@ DEFAULT_TAGS = (
 
 
 def read_scalars(run_dirs: list[Path], tags: tuple[str, ...] = DEFAULT_TAGS) -> dict[str, np.ndarray]:
-    """{tag: array (k, 3) of (iteration, wall seconds since the first run started, value)}."""
+    """{tag: array (k, 3) of (iteration, wall seconds of training, value)} over run folders given in order.
+
+    A later folder is a resume: its iterations replace the earlier folders' from its first one on (a run resumed
+    from checkpoint 100 re-logs 101...), and its wall clock continues where the earlier run was at that iteration,
+    so the time between the two runs (idle, or spent on other runs) is not counted.
+    """
     from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
 
-    out: dict[str, list] = {t: [] for t in tags}
-    t0 = None
+    merged: dict[str, np.ndarray] = {}
     for run in run_dirs:
         if not Path(run).is_dir():
             raise FileNotFoundError(f"run folder {run} does not exist")
         acc = EventAccumulator(str(run), size_guidance={"scalars": 0})
         acc.Reload()
         available = set(acc.Tags().get("scalars", []))
-        for tag in tags:
-            if tag not in available:
-                continue
-            for ev in acc.Scalars(tag):
-                t0 = ev.wall_time if t0 is None else min(t0, ev.wall_time)
-                out[tag].append((ev.step, ev.wall_time, ev.value))
-    result = {}
-    for tag, rows in out.items():
-        if rows:
-            arr = np.array(sorted(rows), dtype=float)
-            arr[:, 1] -= t0
-            result[tag] = arr
-    if not result:
+        rows = {t: np.array(sorted((e.step, e.wall_time, e.value) for e in acc.Scalars(t)), dtype=float)
+                for t in tags if t in available}
+        rows = {t: r for t, r in rows.items() if len(r)}
+        if not rows:
+            continue
+        t_start = min(r[0, 1] for r in rows.values())
+        for tag, new in rows.items():
+            new[:, 1] -= t_start
+            old = merged.get(tag)
+            if old is not None:
+                old = old[old[:, 0] < new[0, 0]]
+                new[:, 1] += old[-1, 1] if len(old) else 0.0
+                new = np.concatenate([old, new])
+            merged[tag] = new
+    if not merged:
         raise ValueError(f"no scalars among {tags} in {', '.join(map(str, run_dirs))}")
-    return result
+    return merged
 
 
 def plot_curves(scalars: dict[str, np.ndarray], out: Path, title: str = "") -> Path:
