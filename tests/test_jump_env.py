@@ -226,3 +226,28 @@ def test_feedforward_holds_the_homing_height_that_kp_20_alone_sags_from():
         heights[ff] = (env.state.base_pos[:, 2] - env.env_origins[:, 2]).mean().item()
     assert heights[False] < 0.23
     assert abs(heights[True] - env.cfg.init_state.base_height) < 0.01
+
+
+def test_the_plan_lands_upright_from_its_own_flight_state():
+    """Started in the planned mid-flight state, zero residual actions (the plan's joint targets, Kp 20 / Kd 0.8):
+    the shipped 0.35 s-flight plan lands without trunk contact and with moderate pitch. (The earlier 0.25 s flight,
+    2.4 m/s at touch-down, pitched over to 1.5 rad and hit the trunk from the same start. With the feedforward's
+    standing torques held after touch-down the same start also pitches over: the policy has to learn the landing.)"""
+    env = _env(A1JumpFlatCfg, n=1, init_state__reference_init_prob=0.0, termination__max_base_pos_error=0.0,
+               domain_rand__randomize_friction=False, control__feedforward=False)
+    k = torch.tensor([(env.takeoff_step + env.touchdown_step) // 2])
+    q = torch.zeros(1, 19)
+    q[:, :3] = env.env_origins + env.ref_base_pos[k]
+    q[:, 3:7], q[:, 7:] = env.ref_base_quat[k], env.ref_joint_pos[k]
+    v = torch.zeros(1, 18)
+    v[:, :3], v[:, 6:] = env.ref_base_vel[k], env.ref_joint_vel[k]
+    env.sim.reset(torch.arange(1), q, v)
+    env.trigger_step[:], env.ref_step[:], env.episode_length_buf[:] = -k, k, 0
+    max_pitch = 0.0
+    for _ in range(60):  # 1.2 s: touch-down and landing
+        env.step(torch.zeros(1, 12))
+        assert not env.state.trunk_contact.any()
+        w, x, y, z = env.state.base_quat[0].tolist()
+        max_pitch = max(max_pitch, abs(math.asin(2 * (w * y - z * x))))
+    assert max_pitch < 0.6
+    assert (env.state.base_pos[0, 2] - env.env_origins[0, 2]).item() > 0.18  # standing, not lying
