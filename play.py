@@ -36,7 +36,13 @@ def play(args) -> dict:
         _view(env, policy)
     metrics = rollout_jump(env, policy, on_step=recorder)
     summary = metrics.summary()
+    summary["checkpoint"] = str(run.checkpoint)
     print(json.dumps(summary, indent=2))
+    if args.json:
+        tmp = f"{args.json}.tmp"
+        with open(tmp, "w") as f:
+            json.dump(summary, f, indent=2)
+        os.replace(tmp, args.json)  # never a half-written file
     if recorder is not None:
         video = recorder.save(run.run_dir / "videos" / f"{run.checkpoint.stem}.mp4", fps=int(round(1 / env.step_dt)))
         print(f"Video: {video}")
@@ -62,4 +68,5 @@ if __name__ == "__main__":
     run_cli(play, get_args("Replay a trained legged_jump policy", extra=[
         {"name": "--no_video", "action": "store_true", "help": "skip the MP4"},
         {"name": "--viewer", "action": "store_true", "help": "open the MuJoCo viewer (needs a display)"},
+        {"name": "--json", "default": "", "help": "also write the jump numbers to this JSON file"},
     ]))

@@ -247,15 +247,20 @@ class JumpEnv(VecEnv):
         return self._obs, self.rew_buf, self.reset_buf, self.extras
 
     def _joint_targets(self) -> torch.Tensor:
-        """PD targets: scaled actions around the homing posture, or around the plan at the end of this step."""
-        offset = self.default_joint_pos
-        if self.cfg.control.action_offset == "reference":
-            nxt = torch.clamp(self.episode_length_buf + 1 - self.trigger_step, 0, self.ref_len - 1)
-            offset = self.ref_joint_pos[nxt]
-            if self.cfg.control.feedforward:
-                c = self.cfg.control
-                offset = offset + (self.ref_joint_tau[nxt] + c.kd * self.ref_joint_vel[nxt]) / c.kp
-        return offset + self.cfg.control.action_scale * self.actions
+        """PD targets: the scaled actions around ``action_offset()``."""
+        return self.action_offset() + self.cfg.control.action_scale * self.actions
+
+    def action_offset(self) -> torch.Tensor:
+        """The PD target of a zero action: the homing posture, or the plan at the end of this step (residual
+        mode), plus its torque and speed feedforward if enabled."""
+        c = self.cfg.control
+        if c.action_offset != "reference":
+            return self.default_joint_pos.expand(self.num_envs, NUM_JOINTS)
+        nxt = torch.clamp(self.episode_length_buf + 1 - self.trigger_step, 0, self.ref_len - 1)
+        offset = self.ref_joint_pos[nxt]
+        if c.feedforward:
+            offset = offset + (self.ref_joint_tau[nxt] + c.kd * self.ref_joint_vel[nxt]) / c.kp
+        return offset
 
     def _update_ref_step(self) -> None:
         """Reference clock: 0 until the trigger, then one reference sample per policy step (clamped at the end)."""

@@ -268,7 +268,9 @@ def actuator_torque_limit(model: mujoco.MjModel) -> float:
 
 # ---------------------------------------------------------------------------------------------- policies
 def zero_policy(obs: Any) -> torch.Tensor:
-    """Zero actions: the PD holds the home posture (the robot stands and never jumps). For pipeline checks."""
+    """Zero actions: the PD target is the env's action offset. With actions around the homing posture the robot
+    stands and never jumps (a pipeline check); with residual actions (the A1 tasks) it replays the plan with its
+    feedforward."""
     return torch.zeros(obs["policy"].shape[0], 12)
 
 
@@ -290,7 +292,7 @@ class ReferenceReplay:
         env = self.env
         if env is None:
             raise RuntimeError("ReferenceReplay is not bound to an env")
-        return (env.ref_joint_pos[env.ref_step] - env.default_joint_pos) / float(env.cfg.control.action_scale)
+        return (env.ref_joint_pos[env.ref_step] - env.action_offset()) / float(env.cfg.control.action_scale)
 
 
 def load_policy(spec: str, env, train_cfg: Any, checkpoint: Path | None = None) -> tuple[Policy, dict]:

@@ -644,7 +644,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--checkpoint", type=int, default=None, help="checkpoint iteration (default: the latest)")
     p.add_argument("--experiment_name", default=None, help="log folder under logs/ (default: the task's)")
     p.add_argument("--policy", default=None,
-                   help="exported policy (.onnx / .pt), 'zero' (hold home posture), 'init' (fresh actor) or "
+                   help="exported policy (.onnx / .pt), 'zero' (zero actions: home posture, or the plan in residual mode), 'init' (fresh actor) or "
                         "'reference' (open-loop replay of the plan's joint angles); "
                         "default: the run's checkpoint")
     p.add_argument("--reference", default=None, help="a JumpReference .npz instead of the run's / task's")
