@@ -100,6 +100,9 @@ class JumpMetrics:
         return {
             "distance_mean": float(self.distance.mean()),
             "distance_min": float(self.distance.min()),
+            "distance_p10": float(np.percentile(self.distance, 10)),
+            "distance_median": float(np.median(self.distance)),
+            "landed_distance_min": float(self.distance[self.survived].min()) if self.survived.any() else float("nan"),
             "lateral_mean": float(self.lateral.mean()),
             "landing_error_mean": float(self.landing_error.mean()),
             "peak_torque_max": float(self.peak_torque.max()),
