@@ -84,13 +84,59 @@ def plot_curves(scalars: dict[str, np.ndarray], out: Path, title: str = "") -> P
     return out
 
 
+def plot_play_sweep(summaries: list[Path], out: Path, title: str = "") -> Path:
+    """Deterministic-policy jump numbers against the checkpoint's iteration, from ``play.py --json`` files: the
+    learning curve that counts (the training scalars mix in exploration noise and started-on-the-plan episodes)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    rows = []
+    for path in summaries:
+        d = json.loads(Path(path).read_text())
+        name = Path(d.get("checkpoint", "")).stem
+        if not name.startswith("model_"):
+            raise ValueError(f"{path}: no checkpoint name model_<it>.pt in its 'checkpoint' field")
+        rows.append((int(name.split("_")[1]), d))
+    rows.sort(key=lambda r: r[0])
+    it = [r[0] for r in rows]
+    fig, (a, b) = plt.subplots(2, 1, figsize=(7, 4.5), sharex=True)
+    a.plot(it, [100 * r[1]["survival_rate"] for r in rows], "o-")
+    a.set_ylabel("landed without trunk contact [%]", fontsize=8)
+    b.plot(it, [r[1]["distance_mean"] for r in rows], "o-", label="mean")
+    if all("distance_p10" in r[1] for r in rows):
+        b.plot(it, [r[1]["distance_p10"] for r in rows], "s--", label="10th percentile")
+    b.plot(it, [r[1]["distance_min"] for r in rows], "v:", label="min")
+    b.set_ylabel("forward jump [m]", fontsize=8)
+    b.legend(fontsize=7)
+    b.set_xlabel(f"iteration (checkpoint; {rows[0][1]['num_trials']} robots each)")
+    for ax in (a, b):
+        ax.grid(alpha=0.3)
+    if title:
+        a.set_title(title)
+    fig.tight_layout()
+    out.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(out, dpi=110)
+    plt.close(fig)
+    return out
+
+
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__)
-    p.add_argument("runs", nargs="+", type=Path, help="run folders (in order, for resumed runs)")
+    p.add_argument("runs", nargs="*", type=Path, help="run folders (in order, for resumed runs)")
+    p.add_argument("--play", nargs="+", type=Path, default=None,
+                   help="instead of runs: play.py --json files of several checkpoints, plotted against iteration")
     p.add_argument("--out", type=Path, required=True, help="PNG file")
     p.add_argument("--json", type=Path, default=None, help="also dump the scalars as JSON")
     p.add_argument("--title", default="")
     args = p.parse_args()
+    if args.play:
+        plot_play_sweep(args.play, args.out, args.title)
+        print(f"wrote {args.out}")
+        return
+    if not args.runs:
+        p.error("give run folders, or --play JSON files")
     scalars = read_scalars(args.runs)
     plot_curves(scalars, args.out, args.title)
     if args.json:
