@@ -5,7 +5,7 @@ Each differs from its parent in a handful of fields; that is the whole point of 
 ``JumpTaskCfg`` (envs/base) reads as the paper: actions around the homing posture, no help. ``A1JumpCfg`` adds
 the training aids that make the jump learnable on a CPU budget (see docs/training.md for the runs behind each):
 actions as residuals around the plan with the plan's torques and joint speeds fed through the PD target, half
-of the episodes started on the planned motion, an end to episodes 0.25 m off the plan, and legged_gym's wider
+of the episodes started on the planned motion, an end to episodes 0.25 m off the plan or tilted over 1 rad, and legged_gym's wider
 tracking kernel. ``A1JumpPaperFlatCfg`` is the baseline with none of them, for comparison.
 """
 
@@ -30,6 +30,8 @@ class A1JumpCfg(JumpTaskCfg):
     class termination(JumpTaskCfg.termination):
         # 0.25 m: at 0.5 m (or none) the policy learnt to land by jumping shorter (0.86 -> 0.50 m in 100 iterations)
         max_base_pos_error = 0.25
+        # 1 rad: without it 93 % of the robots of the first policy that 'landed' ended on their side (trunk clear)
+        max_tilt = 1.0
 
 
 class A1JumpFlatCfg(A1JumpCfg):

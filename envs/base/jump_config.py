@@ -131,6 +131,9 @@ class JumpTaskCfg(BaseConfig):
         # End the episode once the trunk is this far (m) from the planned trunk position after the trigger
         # (0 = never; not in the paper). Without it, standing still is a strong local optimum of tracking.
         max_base_pos_error = 0.0
+        # End the episode once |roll| or |pitch| exceeds this (rad; 0 = never; not in the paper). Trunk contact alone
+        # lets a robot lie on its side on its hips and thighs without "colliding", which PPO finds (measured).
+        max_tilt = 0.0
 
     class domain_rand:
         randomize_friction = True  # False: the env never changes a world's model variant (evaluation sets its own)

@@ -23,7 +23,7 @@ from tensordict import TensorDict
 from envs.base.jump_config import JumpTaskCfg
 from legged_jump.sim import MujocoBackend, SimBackend, Terrain, build_model, friction_bank
 from legged_jump.utils.config import class_to_dict, validate_config
-from legged_jump.utils.math import quat_error, quat_rotate_inverse
+from legged_jump.utils.math import quat_error, quat_rotate_inverse, quat_to_euler_xyz
 
 if TYPE_CHECKING:
     from legged_jump.planning import JumpReference
@@ -277,8 +277,16 @@ class JumpEnv(VecEnv):
         if max_err > 0:
             err = torch.linalg.norm(self.ref_base_pos[self.ref_step] + self.env_origins - st.base_pos, dim=-1)
             self.reset_buf |= (err > max_err) & (self.episode_length_buf > self.trigger_step)
+        if self.cfg.termination.max_tilt > 0:
+            self.reset_buf |= self.tilted()
         if not self.cfg.env.send_timeouts:
             self.time_out_buf.zero_()
+
+    def tilted(self, limit: float | None = None) -> torch.Tensor:
+        """Worlds whose |roll| or |pitch| exceeds ``limit`` (default: ``termination.max_tilt``)."""
+        limit = self.cfg.termination.max_tilt if limit is None else limit
+        euler = quat_to_euler_xyz(self.state.base_quat)
+        return (euler[:, :2].abs() > limit).any(dim=-1)
 
     def _compute_reward(self) -> None:
         self.rew_buf.zero_()

@@ -93,7 +93,8 @@ class JumpMetrics:
     lateral: np.ndarray
     landing_error: np.ndarray  # final trunk xy distance to the planned landing (m)
     peak_torque: np.ndarray  # max |tau| over the episode (N m)
-    survived: np.ndarray  # no base collision, finite state
+    survived: np.ndarray  # landed: no episode end (base collision, tilt, NaN) and upright at the end
+    trunk_clear: np.ndarray | None = None  # only: no episode end (the trunk never touched; may lie on its side)
     frames: list = field(default_factory=list)
 
     def summary(self) -> dict[str, float]:
@@ -107,13 +108,23 @@ class JumpMetrics:
             "landing_error_mean": float(self.landing_error.mean()),
             "peak_torque_max": float(self.peak_torque.max()),
             "survival_rate": float(self.survived.mean()),
+            "trunk_clear_rate": float(self.trunk_clear.mean()) if self.trunk_clear is not None else float("nan"),
             "num_trials": int(self.survived.size),
         }
+
+
+#: A robot counts as landed if, at the end of its episode, |roll| and |pitch| are below this (rad) ...
+UPRIGHT_TILT = 0.5
+#: ... and its trunk is this far above its start ground (m; standing: 0.27, lying on the side: ~0.14).
+UPRIGHT_HEIGHT = 0.18
 
 
 def rollout_jump(env: Any, policy: Callable[[Any], torch.Tensor], num_steps: int | None = None,
                  on_step: Callable[[Any], None] | None = None) -> JumpMetrics:
     """One episode on every robot of ``env`` from a fresh reset; robots that end early are frozen in the record.
+
+    A robot has landed if its episode did not end early (no base collision, tilt or NaN) and it stands upright at
+    the end: no trunk contact alone is not enough, a robot lying on its side on its hips has none.
 
     ``policy`` takes the env's observation TensorDict (wrap an exported policy as ``lambda o: f(o["policy"])``).
     """
@@ -139,7 +150,10 @@ def rollout_jump(env: Any, policy: Callable[[Any], torch.Tensor], num_steps: int
     planned = origins + env.ref_base_pos[-1]
     disp = final_pos - origins
     err = torch.linalg.norm((final_pos - planned)[:, :2], dim=-1)
-    return JumpMetrics(disp[:, 0].numpy(), disp[:, 1].numpy(), err.numpy(), peak.numpy(), alive.numpy())
+    upright = ~env.tilted(UPRIGHT_TILT) & (env.state.base_pos[:, 2] - origins[:, 2] > UPRIGHT_HEIGHT)
+    landed = alive & upright
+    return JumpMetrics(disp[:, 0].numpy(), disp[:, 1].numpy(), err.numpy(), peak.numpy(), landed.numpy(),
+                       trunk_clear=alive.numpy())
 
 
 class VideoRecorder:
