@@ -101,3 +101,21 @@ def test_video_recorder_writes_an_mp4(tmp_path):
     assert recorder.frames[0].std() > 0  # not a blank image
     path = recorder.save(tmp_path / "jump.mp4", fps=50)
     assert path.is_file() and path.stat().st_size > 1000
+
+
+def test_fields_newer_than_a_run_take_the_base_value_not_the_tasks(tmp_path):
+    """A run saved before a training aid existed replays without it, not with today's task default."""
+    import yaml
+
+    from legged_jump.rl.playback import read_run_dir
+    from legged_jump.utils.config import class_to_dict
+
+    env_cfg, train_cfg = task_registry.get_cfgs(TASK)
+    saved = class_to_dict(env_cfg)
+    del saved["termination"]["max_tilt"], saved["control"]["feedforward"]
+    (tmp_path / "env_cfg.yaml").write_text(yaml.safe_dump(saved))
+    (tmp_path / "train_cfg.yaml").write_text(yaml.safe_dump(class_to_dict(train_cfg)))
+    loaded, _, _ = read_run_dir(TASK, tmp_path)
+    assert env_cfg.termination.max_tilt > 0 and env_cfg.control.feedforward  # today's task defaults
+    assert loaded.termination.max_tilt == 0.0 and loaded.control.feedforward is False
+    assert loaded.termination.max_base_pos_error == env_cfg.termination.max_base_pos_error  # saved fields kept

@@ -18,7 +18,7 @@ import torch
 import yaml
 
 from legged_jump import logs_dir
-from legged_jump.utils.config import update_from_dict
+from legged_jump.utils.config import class_to_dict, update_from_dict
 from legged_jump.utils.helpers import get_load_path
 
 Policy = Callable[[torch.Tensor], torch.Tensor]
@@ -54,15 +54,34 @@ def read_run_dir(task: str, run_dir: Path) -> tuple[Any, Any, Any]:
     from legged_jump.planning import JumpReference
     from legged_jump.utils.task_registry import task_registry
 
+    from envs.base.jump_config import JumpTaskCfg, JumpTrainCfg
+
     env_cfg, train_cfg = task_registry.get_cfgs(task)
-    for cfg, name in ((env_cfg, "env_cfg.yaml"), (train_cfg, "train_cfg.yaml")):
+    for cfg, base, name in ((env_cfg, JumpTaskCfg(), "env_cfg.yaml"), (train_cfg, JumpTrainCfg(), "train_cfg.yaml")):
         path = Path(run_dir) / name
         if path.is_file():  # what the run was trained with (network sizes included), not today's default
             with open(path) as f:
-                _warn_skipped(path, update_from_dict(cfg, yaml.safe_load(f), strict=False))
+                saved = yaml.safe_load(f)
+            # a field newer than the run takes the base class's value, which is the behaviour before it existed
+            # (every training aid is off there), not the task's current default
+            update_from_dict(cfg, _missing(class_to_dict(base), saved), strict=False)
+            _warn_skipped(path, update_from_dict(cfg, saved, strict=False))
     ref_file = Path(run_dir) / "reference.npz"
     reference = JumpReference.load(ref_file) if ref_file.is_file() else task_registry.get(task).reference_loader(env_cfg)
     return env_cfg, train_cfg, reference
+
+
+def _missing(full: dict, saved: dict) -> dict:
+    """The entries of ``full`` whose keys ``saved`` lacks (nested)."""
+    out = {}
+    for key, value in full.items():
+        if key not in saved:
+            out[key] = value
+        elif isinstance(value, dict) and isinstance(saved[key], dict):
+            sub = _missing(value, saved[key])
+            if sub:
+                out[key] = sub
+    return out
 
 
 def _warn_skipped(path: Path, skipped: list[str]) -> None:
