@@ -51,10 +51,9 @@ def load_run(task: str, load_run: str | None = None, checkpoint: int | None = No
 def read_run_dir(task: str, run_dir: Path) -> tuple[Any, Any, Any]:
     """(env_cfg, train_cfg, reference) of a run folder: the task's configs updated from the run's YAML files,
     and the run's ``reference.npz`` (the task's reference loader where the run has none)."""
+    from envs.base.jump_config import JumpTaskCfg, JumpTrainCfg
     from legged_jump.planning import JumpReference
     from legged_jump.utils.task_registry import task_registry
-
-    from envs.base.jump_config import JumpTaskCfg, JumpTrainCfg
 
     env_cfg, train_cfg = task_registry.get_cfgs(task)
     for cfg, base, name in ((env_cfg, JumpTaskCfg(), "env_cfg.yaml"), (train_cfg, JumpTrainCfg(), "train_cfg.yaml")):
