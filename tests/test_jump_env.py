@@ -251,3 +251,13 @@ def test_the_plan_lands_upright_from_its_own_flight_state():
         max_pitch = max(max_pitch, abs(math.asin(2 * (w * y - z * x))))
     assert max_pitch < 0.6
     assert (env.state.base_pos[0, 2] - env.env_origins[0, 2]).item() > 0.18  # standing, not lying
+
+
+def test_tracking_termination_stops_after_its_window_past_touchdown():
+    env = _env(n=2, termination__max_base_pos_error=0.3, termination__tracking_window_after_touchdown=0.2)
+    window = env.touchdown_step + round(0.2 / env.step_dt)
+    env.trigger_step[:] = 5
+    env.ref_step[:] = torch.tensor([window, window + 1])  # both robots standing at the start, 0.8 m short
+    env.episode_length_buf[:] = env.trigger_step + env.ref_step
+    env._check_termination()
+    assert env.reset_buf.tolist() == [True, False]

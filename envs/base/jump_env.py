@@ -276,7 +276,9 @@ class JumpEnv(VecEnv):
         max_err = self.cfg.termination.max_base_pos_error
         if max_err > 0:
             err = torch.linalg.norm(self.ref_base_pos[self.ref_step] + self.env_origins - st.base_pos, dim=-1)
-            self.reset_buf |= (err > max_err) & (self.episode_length_buf > self.trigger_step)
+            window = self.touchdown_step + int(round(self.cfg.termination.tracking_window_after_touchdown / self.step_dt))
+            in_window = (self.episode_length_buf > self.trigger_step) & (self.ref_step <= window)
+            self.reset_buf |= (err > max_err) & in_window
         if self.cfg.termination.max_tilt > 0:
             self.reset_buf |= self.tilted()
         if not self.cfg.env.send_timeouts:
