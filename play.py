@@ -35,7 +35,7 @@ def play(args) -> dict:
     if not args.headless and os.environ.get("DISPLAY") and args.viewer:
         _view(env, policy)
     metrics = rollout_jump(env, policy, on_step=recorder)
-    summary = metrics.summary()
+    summary = metrics.summary(args.min_distance)
     summary["checkpoint"] = str(run.checkpoint)
     print(json.dumps(summary, indent=2))
     if args.json:
@@ -69,4 +69,6 @@ if __name__ == "__main__":
         {"name": "--no_video", "action": "store_true", "help": "skip the MP4"},
         {"name": "--viewer", "action": "store_true", "help": "open the MuJoCo viewer (needs a display)"},
         {"name": "--json", "default": "", "help": "also write the jump numbers to this JSON file"},
+        {"name": "--min_distance", "type": float, "default": 0.6,
+         "help": "landed_beyond_rate counts robots that landed upright at least this far forward (m)"},
     ]))

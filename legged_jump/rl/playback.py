@@ -115,8 +115,11 @@ class JumpMetrics:
     trunk_clear: np.ndarray | None = None  # only: no episode end (the trunk never touched; may lie on its side)
     frames: list = field(default_factory=list)
 
-    def summary(self) -> dict[str, float]:
+    def summary(self, min_distance: float = 0.6) -> dict[str, float]:
+        """Aggregates; ``landed_beyond_rate``: landed and jumped at least ``min_distance`` forward (m)."""
         return {
+            "landed_beyond_rate": float((self.survived & (self.distance >= min_distance)).mean()),
+            "min_distance": float(min_distance),
             "distance_mean": float(self.distance.mean()),
             "distance_min": float(self.distance.min()),
             "distance_p10": float(np.percentile(self.distance, 10)),

@@ -80,6 +80,8 @@ sim:
 termination:
   base_collision: true
   max_base_pos_error: 0.25
+  max_tilt: 1.0
+  tracking_window_after_touchdown: 0.2
 terrain:
   kind: flat
   max_height: 0.1

@@ -44,6 +44,6 @@ runner:
     critic:
     - policy
     - privileged
-  run_name: resE_ff_term025
+  run_name: tilt_window_from_E3_150
   save_interval: 50
 seed: 1
