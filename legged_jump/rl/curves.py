@@ -102,8 +102,14 @@ def plot_play_sweep(summaries: list[Path], out: Path, title: str = "") -> Path:
     rows.sort(key=lambda r: r[0])
     it = [r[0] for r in rows]
     fig, (a, b) = plt.subplots(2, 1, figsize=(7, 4.5), sharex=True)
-    a.plot(it, [100 * r[1]["survival_rate"] for r in rows], "o-")
-    a.set_ylabel("landed without trunk contact [%]", fontsize=8)
+    a.plot(it, [100 * r[1]["survival_rate"] for r in rows], "o-", label="landed upright")
+    if all("landed_beyond_rate" in r[1] for r in rows):
+        a.plot(it, [100 * r[1]["landed_beyond_rate"] for r in rows], "s--",
+               label=f"landed upright, >= {rows[0][1]['min_distance']:.2f} m")
+    if all("trunk_clear_rate" in r[1] for r in rows):
+        a.plot(it, [100 * r[1]["trunk_clear_rate"] for r in rows], "v:", label="no early end (trunk contact, or tilt where the run ends on it)")
+    a.set_ylabel("robots [%]", fontsize=8)
+    a.legend(fontsize=7)
     b.plot(it, [r[1]["distance_mean"] for r in rows], "o-", label="mean")
     if all("distance_p10" in r[1] for r in rows):
         b.plot(it, [r[1]["distance_p10"] for r in rows], "s--", label="10th percentile")
