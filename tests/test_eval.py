@@ -406,3 +406,11 @@ def test_cli_on_a_trained_run_checkpoint_export_and_sim_to_sim(tmp_path, monkeyp
     cmp = main(["--compare", f"{tmp_path / 'ckpt'},{tmp_path / 'onnx'}", "--labels", "dt5ms,dt1ms",
                 "--out", str(tmp_path / "cmp"), "--no_figures"])
     assert "dt1ms" in cmp["markdown"].read_text()
+
+
+def test_eval_env_records_falls_instead_of_resetting(task):
+    """Every episode-ending switch of training is off in evaluation: a reset mid-trial would read as divergence."""
+    env_cfg, _, _ = task
+    ecfg = eval_env_cfg(env_cfg, 2, 10)
+    assert not ecfg.termination.base_collision
+    assert ecfg.termination.max_base_pos_error == 0.0 and ecfg.termination.max_tilt == 0.0

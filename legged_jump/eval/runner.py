@@ -109,6 +109,8 @@ def eval_env_cfg(env_cfg: Any, num_envs: int, num_steps: int, sim_dt: float | No
     # training aids that would end or shortcut a trial (absent from older run configs)
     if hasattr(cfg.termination, "max_base_pos_error"):
         cfg.termination.max_base_pos_error = 0.0
+    if hasattr(cfg.termination, "max_tilt"):
+        cfg.termination.max_tilt = 0.0  # a tilted robot is scored, not reset (a reset would read as diverged)
     if hasattr(cfg.init_state, "reference_init_prob"):
         cfg.init_state.reference_init_prob = 0.0
     return cfg
