@@ -32,6 +32,8 @@ class A1JumpCfg(JumpTaskCfg):
         max_base_pos_error = 0.25
         # 1 rad: without it 93 % of the robots of the first policy that 'landed' ended on their side (trunk clear)
         max_tilt = 1.0
+        # ... and the tracking termination only until 0.2 s after the planned touch-down (H3/H4 in the training doc)
+        tracking_window_after_touchdown = 0.2
 
 
 class A1JumpFlatCfg(A1JumpCfg):

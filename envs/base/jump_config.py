@@ -133,7 +133,7 @@ class JumpTaskCfg(BaseConfig):
         max_base_pos_error = 0.0
         # ... checked only until this long after the planned touch-down (s): it is there to end jumps that fall short,
         # not to end a robot that landed 0.3 m long and stands (which would never let it practise standing).
-        tracking_window_after_touchdown = 0.2
+        tracking_window_after_touchdown = 100.0  # (longer than any episode = the whole episode)
         # End the episode once |roll| or |pitch| exceeds this (rad; 0 = never; not in the paper). Trunk contact alone
         # lets a robot lie on its side on its hips and thighs without "colliding", which PPO finds (measured).
         max_tilt = 0.0
