@@ -35,10 +35,10 @@ def play(args) -> dict:
     if not args.headless and os.environ.get("DISPLAY") and args.viewer:
         _view(env, policy)
     metrics = rollout_jump(env, policy, on_step=recorder)
-    summary = metrics.summary(args.min_distance)
+    summary = metrics.summary(getattr(args, "min_distance", 0.6))
     summary["checkpoint"] = str(run.checkpoint)
     print(json.dumps(summary, indent=2))
-    if args.json:
+    if getattr(args, "json", ""):
         tmp = f"{args.json}.tmp"
         with open(tmp, "w") as f:
             json.dump(summary, f, indent=2)

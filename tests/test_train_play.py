@@ -19,7 +19,8 @@ TASK = "a1_jump_flat"
 
 def _args(**kw) -> argparse.Namespace:
     base = dict(task=TASK, num_envs=8, max_iterations=2, seed=3, headless=True, resume=False, load_run=None,
-                checkpoint=None, experiment_name=None, run_name="test", device="cpu", no_video=True, viewer=False)
+                checkpoint=None, experiment_name=None, run_name="test", device="cpu", no_video=True, viewer=False,
+                json="", min_distance=0.6)
     base.update(kw)
     return argparse.Namespace(**base)
 
