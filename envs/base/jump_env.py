@@ -116,6 +116,8 @@ class JumpEnv(VecEnv):
         self.touchdown_step = int(round(reference.t_touchdown / self.step_dt))
         self.takeoff_step = int(round(reference.t_takeoff / self.step_dt))
         self.ref_joint_tau = as_t(self._plan_torques(ref))
+        window = self.cfg.termination.tracking_window_after_touchdown
+        self.tracking_window_step = self.touchdown_step + int(round(window / self.step_dt))  # last checked step
 
     def _plan_torques(self, ref: JumpReference) -> np.ndarray:
         """Quasi-static joint torques -J(q*)^T f* of the plan per sample; after touch-down the standing forces."""
@@ -276,8 +278,7 @@ class JumpEnv(VecEnv):
         max_err = self.cfg.termination.max_base_pos_error
         if max_err > 0:
             err = torch.linalg.norm(self.ref_base_pos[self.ref_step] + self.env_origins - st.base_pos, dim=-1)
-            window = self.touchdown_step + int(round(self.cfg.termination.tracking_window_after_touchdown / self.step_dt))
-            in_window = (self.episode_length_buf > self.trigger_step) & (self.ref_step <= window)
+            in_window = (self.episode_length_buf > self.trigger_step) & (self.ref_step <= self.tracking_window_step)
             self.reset_buf |= (err > max_err) & in_window
         if self.cfg.termination.max_tilt > 0:
             self.reset_buf |= self.tilted()
