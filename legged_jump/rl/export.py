@@ -7,6 +7,7 @@ Both files are written to a temporary name first and moved into place, so a fail
 
 from __future__ import annotations
 
+import inspect
 import os
 import tempfile
 from pathlib import Path
@@ -20,6 +21,14 @@ def _atomic_target(path: Path) -> Path:
     return Path(tmp)
 
 
+def _onnx_module(actor: torch.nn.Module) -> torch.nn.Module:
+    """The actor's ONNX-ready copy. rsl-rl-lib 5.5.0/5.5.1 take a required ``verbose`` flag, 5.5.2 takes none,
+    so pass it only where the installed version declares it."""
+    if "verbose" in inspect.signature(actor.as_onnx).parameters:
+        return actor.as_onnx(verbose=False)
+    return actor.as_onnx()
+
+
 def export_policy(actor: torch.nn.Module, obs_dim: int, out_dir: str | Path) -> dict[str, Path]:
     """Write ``policy.pt`` (TorchScript) and ``policy.onnx`` for rsl-rl's ``MLPModel`` actor.
 
@@ -31,7 +40,7 @@ def export_policy(actor: torch.nn.Module, obs_dim: int, out_dir: str | Path) -> 
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     jit_module = actor.as_jit().to("cpu").eval()
-    onnx_module = actor.as_onnx(verbose=False).to("cpu").eval()
+    onnx_module = _onnx_module(actor).to("cpu").eval()
 
     jit_path = out_dir / "policy.pt"
     tmp = _atomic_target(jit_path)
