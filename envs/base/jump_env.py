@@ -271,7 +271,7 @@ class JumpEnv(VecEnv):
     def _check_termination(self) -> None:
         st = self.state
         finite = torch.isfinite(st.qpos).all(dim=-1) & torch.isfinite(st.qvel).all(dim=-1)
-        self.nan_buf[:] = ~finite
+        self.nan_buf[:] = ~finite | st.diverged  # NaN, or MuJoCo's own reset of a blown-up world
         collided = st.trunk_contact.bool() if self.cfg.termination.base_collision else torch.zeros_like(self.reset_buf)
         self.time_out_buf[:] = self.episode_length_buf >= self.max_episode_length
         self.reset_buf[:] = collided | self.time_out_buf | self.nan_buf
@@ -364,7 +364,7 @@ class JumpEnv(VecEnv):
         dist = self.state.base_pos[env_ids, 0] - self.env_origins[env_ids, 0]
         ep["jump_distance"] = torch.mean(dist)
         ep["base_collision_rate"] = torch.mean(self.state.trunk_contact[env_ids].float())
-        ep["nan_resets"] = torch.sum(self.nan_buf[env_ids].float())
+        ep["nan_resets"] = torch.sum(self.nan_buf[env_ids].float())  # diverged worlds (NaN or MuJoCo's auto-reset)
         self.extras["episode"] = ep
 
     # --------------------------------------------------------------- rewards

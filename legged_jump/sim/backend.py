@@ -61,6 +61,7 @@ class SimState:
     qvel: torch.Tensor  # (N, nv)
     substep_joint_torque: torch.Tensor  # (N, decimation, 12)
     substep_joint_vel: torch.Tensor  # (N, decimation, 12)
+    diverged: torch.Tensor  # (N,) bool: the physics blew up during the last step (the task must reset the world)
 
     @staticmethod
     def shapes(num_worlds: int, nq: int, nv: int, nu: int, decimation: int) -> dict[str, tuple[int, ...]]:
@@ -71,11 +72,11 @@ class SimState:
             "joint_pos": (n, nu), "joint_vel": (n, nu), "joint_torque": (n, nu), "foot_pos": (n, 4, 3),
             "foot_contact": (n, 4), "foot_force": (n, 4, 3), "trunk_contact": (n,), "leg_contact": (n, 8),
             "qpos": (n, nq), "qvel": (n, nv), "substep_joint_torque": (n, decimation, nu),
-            "substep_joint_vel": (n, decimation, nu),
+            "substep_joint_vel": (n, decimation, nu), "diverged": (n,),
         }
 
 
-_FLAGS = ("foot_contact", "trunk_contact", "leg_contact")
+_FLAGS = ("foot_contact", "trunk_contact", "leg_contact", "diverged")
 
 
 def _allocate_state(shapes: dict[str, tuple[int, ...]], dtype: torch.dtype,
@@ -166,6 +167,7 @@ class MujocoBackend(SimBackend):
         self._scratch = mujoco.MjData(m)  # for resets (mj_forward on the reset worlds only)
         self.generator = torch.Generator().manual_seed(seed)
         self.rng = np.random.default_rng(seed)
+        self.diverged_count = 0  # worlds found blown up since construction (each reset by MuJoCo, then by the task)
 
         self.model_index = np.zeros(self.num_worlds, dtype=np.int64)
         self._world_models = [m] * self.num_worlds
@@ -201,8 +203,24 @@ class MujocoBackend(SimBackend):
         self._pool.rollout(self._world_models, self._datas, self._state0, control, control_spec=spec,
                            skip_checks=True, nstep=self.decimation, state=self._state_out,
                            sensordata=self._sens_out)
+        self._detect_divergence()
         self._state0[:] = self._state_out[:, -1]
         self._publish(None, self._state_out, self._sens_out)
+
+    def _detect_divergence(self) -> None:
+        """Flag worlds whose physics blew up during this step.
+
+        When an acceleration, velocity or position exceeds MuJoCo's bounds (the "huge value in QACC" warning),
+        ``mj_step`` silently resets that world's data to ``qpos0``, which also sets its clock back to 0. The rollout's
+        per-thread data cannot tell which world it was, but the clock can: every world must end the step exactly
+        ``decimation`` timesteps after it began. A NaN/inf that slipped through is flagged as well.
+        """
+        expected = self._state0[:, 0] + self.decimation * self.dt
+        end = self._state_out[:, -1]
+        bad = np.abs(end[:, 0] - expected) > 0.5 * self.dt
+        bad |= ~np.isfinite(end).all(axis=1)
+        self._host["diverged"][:] = bad
+        self.diverged_count += int(bad.sum())
 
     # ------------------------------------------------------------------ resets and settings
     def reset(self, env_ids: torch.Tensor, qpos: torch.Tensor, qvel: torch.Tensor) -> None:
@@ -221,6 +239,7 @@ class MujocoBackend(SimBackend):
         sub_state = np.repeat(self._state0[ids][:, None, :], self.decimation, axis=1)
         sub_sens = np.repeat(sens[:, None, :], self.decimation, axis=1)
         sub_sens[..., self._layout.torque] = 0.0  # no torque has acted since the reset
+        self._host["diverged"][ids] = False
         self._publish(ids, sub_state, sub_sens)
 
     def set_model_index(self, env_ids: torch.Tensor, idx: torch.Tensor) -> None:
