@@ -20,7 +20,7 @@ def test_latest_run_and_checkpoint(tmp_path):
     for run in ["Dec01_10-00-00", "Dec02_10-00-00"]:
         (tmp_path / run).mkdir()
         for it in [0, 50, 100]:
-            (tmp_path / run / f"model_{it}.pt").write_bytes(b"")
+            torch.save({"iter": it}, tmp_path / run / f"model_{it}.pt")
     assert get_load_path(tmp_path) == tmp_path / "Dec02_10-00-00" / "model_100.pt"
     assert get_load_path(tmp_path, "Dec01_10-00-00", 50) == tmp_path / "Dec01_10-00-00" / "model_50.pt"
     with pytest.raises(FileNotFoundError, match="iterations saved there: 0, 50, 100"):

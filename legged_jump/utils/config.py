@@ -13,6 +13,7 @@ it derives from and refuses unknown names and wrong types at start-up, before an
 from __future__ import annotations
 
 import inspect
+import math
 from typing import Any
 
 
@@ -74,8 +75,14 @@ def update_from_dict(obj: Any, values: dict[str, Any], path: str = "", strict: b
         if _is_section(current) and isinstance(value, dict):
             skipped += update_from_dict(current, value, where, strict)
         else:
+            if _is_int(current) and isinstance(value, float) and value.is_integer():
+                value = int(value)  # 4.0 for a count is 4; 4.5 stays and is refused by validate_config
             setattr(obj, key, value)
     return skipped
+
+
+def _is_int(value: Any) -> bool:
+    return isinstance(value, int) and not isinstance(value, bool)
 
 
 def _type_ok(value: Any, reference: Any) -> bool:
@@ -83,7 +90,9 @@ def _type_ok(value: Any, reference: Any) -> bool:
         return True
     if isinstance(reference, bool):
         return isinstance(value, bool)
-    if isinstance(reference, (int, float)):
+    if _is_int(reference):
+        return _is_int(value)
+    if isinstance(reference, float):
         return isinstance(value, (int, float)) and not isinstance(value, bool)
     if isinstance(reference, (list, tuple)):
         return isinstance(value, (list, tuple))
@@ -109,6 +118,9 @@ def _collect_errors(cfg: Any, schema: Any, path: str, open_sections: tuple[str, 
     cfg_fields, schema_fields = _fields(cfg), _fields(schema)
     for key, value in cfg_fields.items():
         where = f"{path}.{key}" if path else key
+        if _has_non_finite(value):
+            errors.append(f"'{where}' is {value!r}: numbers must be finite")
+            continue
         if path in open_sections:
             if not _is_section(value) and not isinstance(value, (int, float)):
                 errors.append(f"'{where}' must be a number, got {type(value).__name__}")
@@ -124,4 +136,13 @@ def _collect_errors(cfg: Any, schema: Any, path: str, open_sections: tuple[str, 
             else:
                 _collect_errors(value, reference, where, open_sections, errors)
         elif not _type_ok(value, reference):
-            errors.append(f"'{where}' has type {type(value).__name__}, expected {type(reference).__name__}")
+            expected = "an integer" if _is_int(reference) else type(reference).__name__
+            errors.append(f"'{where}' is {value!r} ({type(value).__name__}), expected {expected}")
+
+
+def _has_non_finite(value: Any) -> bool:
+    if isinstance(value, float):
+        return not math.isfinite(value)
+    if isinstance(value, (list, tuple)):
+        return any(_has_non_finite(v) for v in value)
+    return False

@@ -4,20 +4,34 @@ from __future__ import annotations
 
 import argparse
 import os
+import math
 import random
 import re
+import warnings
+import zipfile
 from pathlib import Path
 
 import numpy as np
 import torch
 
 
+def positive_int(text: str) -> int:
+    """argparse type for counts that must be at least 1 (worlds, iterations): 0 would silently mean "default"."""
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a positive integer, got '{text}'") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"must be at least 1, got {value}")
+    return value
+
+
 def get_args(description: str = "legged_jump", extra: list[dict] | None = None) -> argparse.Namespace:
     """Parse legged_gym-style flags: --task, --num_envs, --max_iterations, --seed, --resume, ..."""
     p = argparse.ArgumentParser(description=description)
     p.add_argument("--task", type=str, default="a1_jump_rough", help="registered task name")
-    p.add_argument("--num_envs", type=int, default=None, help="number of parallel worlds")
-    p.add_argument("--max_iterations", type=int, default=None, help="PPO iterations")
+    p.add_argument("--num_envs", type=positive_int, default=None, help="number of parallel worlds")
+    p.add_argument("--max_iterations", type=positive_int, default=None, help="PPO iterations")
     p.add_argument("--seed", type=int, default=None, help="random seed")
     p.add_argument("--headless", action="store_true", help="no viewer (always true without a display)")
     p.add_argument("--resume", action="store_true", help="resume training from a checkpoint")
@@ -48,11 +62,36 @@ def _iteration(name: str) -> int:
     return int(m.group(1)) if m else -1
 
 
+def checkpoint_problem(path: str | Path) -> str | None:
+    """Why ``path`` is not a readable torch checkpoint (None if it is): a cheap structural check, no unpickling.
+
+    ``torch.save`` writes a zip archive whose directory sits at the end, so a truncated file (disk full, a kill
+    mid-write) or a file of another kind fails here, and a flipped byte fails the archive's CRC check.
+    """
+    path = Path(path)
+    try:
+        if path.stat().st_size == 0:
+            return "the file is empty"
+        with zipfile.ZipFile(path) as z:
+            bad = z.testzip()
+        if bad is not None:
+            return f"its entry {bad} is corrupt"
+    except zipfile.BadZipFile:
+        return "not a torch checkpoint (truncated, or not written by torch.save)"
+    except OSError as exc:
+        return f"cannot be read ({exc.strerror or exc})"
+    return None
+
+
 def get_load_path(root: str | Path, load_run: str | None = None, checkpoint: int | None = None) -> Path:
-    """The checkpoint file of a run: the latest run and latest checkpoint unless named.
+    """The checkpoint file of a run: the latest run and its latest *readable* checkpoint unless named.
+
+    A truncated or corrupt checkpoint is never picked as the latest: it is skipped with a warning naming it.
+    A checkpoint named with ``checkpoint`` that is unreadable is an error naming the file.
 
     Raises:
         FileNotFoundError: saying where it looked and what it found there.
+        ValueError: the named checkpoint, or every checkpoint of the run, is unreadable.
     """
     root = Path(root)
     if load_run is not None and Path(load_run).is_dir():
@@ -73,17 +112,29 @@ def get_load_path(root: str | Path, load_run: str | None = None, checkpoint: int
     ckpts = sorted((f for f in run_dir.iterdir() if _iteration(f.name) >= 0), key=lambda f: _iteration(f.name))
     if not ckpts:
         raise FileNotFoundError(f"no checkpoints (model_<it>.pt) in {run_dir}")
-    if checkpoint in (None, -1):
-        return ckpts[-1]
-    path = run_dir / f"model_{checkpoint}.pt"
-    if not path.is_file():
-        have = ", ".join(str(_iteration(f.name)) for f in ckpts)
-        raise FileNotFoundError(f"checkpoint {path} does not exist; iterations saved there: {have}")
-    return path
+    if checkpoint not in (None, -1):
+        path = run_dir / f"model_{checkpoint}.pt"
+        if not path.is_file():
+            have = ", ".join(str(_iteration(f.name)) for f in ckpts)
+            raise FileNotFoundError(f"checkpoint {path} does not exist; iterations saved there: {have}")
+        problem = checkpoint_problem(path)
+        if problem:
+            raise ValueError(f"checkpoint {path} is unusable: {problem}; pick another with --checkpoint")
+        return path
+    for path in reversed(ckpts):
+        problem = checkpoint_problem(path)
+        if problem is None:
+            return path
+        warnings.warn(f"skipping checkpoint {path}: {problem}", stacklevel=2)
+    raise ValueError(f"no readable checkpoint in {run_dir}: every model_<it>.pt there is truncated or corrupt")
 
 
 def parse_overrides(items: list[str]) -> dict:
-    """``["rewards.scales.base_pos=3", ...]`` -> nested dict; values are parsed as YAML (numbers, lists, bools)."""
+    """``["rewards.scales.base_pos=3", ...]`` -> nested dict; values are parsed as YAML (numbers, lists, bools).
+
+    YAML 1.1 reads ``3e-4`` (no dot) as a string; such a value is taken as the number it spells. NaN and inf are
+    refused: a NaN reward weight silently zeroes its term, an inf learning rate passes every type check.
+    """
     import yaml
 
     out: dict = {}
@@ -91,12 +142,48 @@ def parse_overrides(items: list[str]) -> dict:
         if "=" not in item:
             raise ValueError(f"--set expects SECTION.FIELD=VALUE, got '{item}'")
         key, raw = item.split("=", 1)
+        key = key.strip()
+        if not key or any(not part for part in key.split(".")):
+            raise ValueError(f"--set expects SECTION.FIELD=VALUE, got '{item}'")
+        try:
+            value = _numeric(yaml.safe_load(raw))
+        except yaml.YAMLError as exc:
+            raise ValueError(f"--set {key}: cannot parse '{raw}' ({exc.problem or exc})") from None
+        bad = _non_finite(value)
+        if bad is not None:
+            raise ValueError(f"--set {key}={raw}: {bad} is not a finite number")
         node = out
-        *path, last = key.strip().split(".")
+        *path, last = key.split(".")
         for part in path:
             node = node.setdefault(part, {})
-        node[last] = yaml.safe_load(raw)
+            if not isinstance(node, dict):
+                raise ValueError(f"--set {key}: '{part}' is set to a value and used as a section")
+        node[last] = value
     return out
+
+
+def _numeric(value):
+    """A string that spells a number (``3e-4``, ``1E5``) as that number; lists element-wise."""
+    if isinstance(value, list):
+        return [_numeric(v) for v in value]
+    if isinstance(value, str):
+        try:
+            return int(value) if re.fullmatch(r"[+-]?\d+", value.strip()) else float(value)
+        except ValueError:
+            return value
+    return value
+
+
+def _non_finite(value):
+    """The first NaN/inf inside ``value`` (a number or a nested list), else None."""
+    if isinstance(value, float) and not math.isfinite(value):
+        return value
+    if isinstance(value, (list, tuple)):
+        for v in value:
+            bad = _non_finite(v)
+            if bad is not None:
+                return bad
+    return None
 
 
 def run_cli(main, args) -> None:
