@@ -1,7 +1,8 @@
 """Install legged_jump (the library) and envs (the legged_gym-style task package).
 
 torch is listed as a plain range: install the CPU wheel first (``pip install torch==2.13.0``)
-so that pip does not pull a multi-GB CUDA build to satisfy it.
+so that pip does not pull a multi-GB CUDA build to satisfy it. ``constraints.txt`` pins the exact set the
+test suite passed with (README's install line uses it); the ranges here are what the library supports.
 """
 
 from setuptools import find_packages, setup
@@ -22,12 +23,12 @@ setup(
     packages=find_packages(include=["legged_jump", "legged_jump.*", "envs", "envs.*"]),
     package_data={"": ["*.xml", "*.npz", "*.yaml"]},
     install_requires=[
-        "torch>=2.3",
-        "rsl-rl-lib>=5.5,<6",
-        "mujoco>=3.3",
-        "casadi>=3.6",
-        "numpy>=1.24",
-        "pyyaml>=6.0",
+        "torch>=2.3,<3",
+        "rsl-rl-lib>=5.5,<5.6",  # the 5.5 API (MLPModel, obs_groups); 5.5.0-5.5.2 tested, 6.x changed it
+        "mujoco>=4.0,<5",  # MjSpec, rollout with control_spec; tested with 4.0.1
+        "casadi>=3.6,<4",
+        "numpy>=1.24,<3",
+        "pyyaml>=6.0,<7",
         "tensorboard>=2.14",
         "tensordict>=0.5",
     ],
