@@ -1,0 +1,500 @@
+"""``SimBackend`` on MuJoCo Warp: all worlds stepped by GPU kernels (or warp's CPU device), state kept on the device.
+
+Why a second backend: the rollout backend is bound by CPU cores (docs/benchmarks.md); the paper's schedule needs a
+GPU. This one takes the *same* compiled ``MjModel`` (``build_model``: MJCF, heightfield, boxes, PD actuators,
+sensors) and the same friction bank, and fills the same :class:`~legged_jump.sim.backend.SimState`, so the task,
+its configs and its rewards do not change.
+
+How state meets torch: every ``SimState`` field is ``warp.to_torch`` of a warp array this backend owns, so the
+tensors live on the simulation device and are written in place by warp kernels; nothing is copied to the host on
+``step``. One ``step`` is a fixed sequence of kernels (``decimation`` × ``mujoco_warp.step``, a per-substep record
+of torques and joint speeds, forward kinematics of the post-step ``qpos`` for the feet, one publish kernel); on a
+CUDA device it is captured once in a CUDA graph and replayed. The reset of a subset of worlds is a mask-driven
+graph as well: ``mujoco_warp.reset_data`` on the masked worlds, the requested state loaded, one ``forward`` (for
+contacts and sensors at the reset state, as the rollout backend reports them), and a publish of the masked worlds.
+
+Where each field comes from matches :class:`~legged_jump.sim.backend.MujocoBackend`: pose and velocities from the
+post-step state; contacts, contact forces and actuator torques from the sensordata of the last substep; foot
+positions from forward kinematics of the post-step ``qpos``.
+
+Differences worth knowing (measured against the rollout backend in tests/test_warp_backend.py):
+
+* float32 physics (the rollout backend is float64): trajectories agree to ~1e-4 m over a second of standing.
+* MuJoCo (C) resets a world whose state blows up; warp does not. Here a world whose qpos/qvel is non-finite or
+  beyond ``max_abs_state`` is *published as NaN* and flagged in :attr:`WarpBackend.diverged`, so the task's own
+  NaN check ends that episode and the reset clears it.
+* Contact and constraint buffers are fixed-size (``nconmax``, ``njmax`` per world). An overflow drops contacts,
+  so it is checked every ``check_interval`` steps (one tiny device read) and raises with the size to raise.
+* Per-world friction: ``geom_friction`` is a per-world model field (``put_model(batch_sizes=...)``);
+  ``set_model_index`` writes the chosen bank entry's friction into it. Bank entries must differ only there.
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Sequence
+
+import mujoco
+import numpy as np
+import torch
+
+from legged_jump.sim.backend import LEGS, SimBackend, SimState, _check_models, _SensorLayout
+
+__all__ = ["WarpBackend", "warp_available", "warp_device"]
+
+# Overflows that mean contacts or constraints were dropped (solver iteration limits are not errors).
+_BUFFER_OVERFLOWS = ("NEFC", "NJMAX_NNZ", "BROADPHASE", "NARROWPHASE", "CCD", "HFIELD")
+_MAX_ABS_STATE = 1e10  # MuJoCo's mjMAXVAL: beyond this C MuJoCo declares the state unstable
+
+
+def warp_available() -> str | None:
+    """None when ``warp`` and ``mujoco_warp`` import and warp has a CPU device, else the reason they cannot run."""
+    try:
+        import mujoco_warp  # noqa: F401
+        import warp as wp
+    except ImportError as exc:
+        return f"mujoco-warp is not installed ({exc}); pip install -e '.[warp]'"
+    _quiet_init(wp)
+    if wp.get_cuda_device_count() == 0 and not wp.is_cpu_available():
+        return "warp has no CPU device on this machine (and no CUDA device)"
+    return None
+
+
+def warp_device(device: str | torch.device) -> str:
+    """The warp device string for a torch device: ``cpu`` -> ``cpu``, ``cuda`` / ``cuda:1`` -> ``cuda:0`` / ``cuda:1``."""
+    dev = torch.device(device)
+    if dev.type == "cpu":
+        return "cpu"
+    if dev.type == "cuda":
+        return f"cuda:{dev.index if dev.index is not None else torch.cuda.current_device()}"
+    raise ValueError(f"the warp backend runs on 'cpu' or 'cuda[:N]', not {str(device)!r}")
+
+
+def _quiet_init(wp) -> None:
+    """Initialise warp without its per-module load lines (hundreds of them on the first step)."""
+    if not os.environ.get("LEGGED_JUMP_WARP_VERBOSE"):
+        wp.config.quiet = True
+        wp.config.log_level = max(wp.config.log_level, wp.LOG_WARNING)
+    wp.init()
+
+
+def _kernels():
+    """The backend's own warp kernels, defined on first use so that importing this module never needs warp."""
+    import warp as wp
+
+    @wp.kernel(enable_backward=False)
+    def record_substep(k: int, qvel: wp.array2d(dtype=float), sensordata: wp.array2d(dtype=float),
+                       torque_adr: int, vel_adr: int,
+                       sub_tau: wp.array3d(dtype=float), sub_vel: wp.array3d(dtype=float)):
+        w, j = wp.tid()
+        sub_tau[w, k, j] = sensordata[w, torque_adr + j]
+        sub_vel[w, k, j] = qvel[w, vel_adr + j]
+
+    @wp.kernel(enable_backward=False)
+    def load_state(mask: wp.array(dtype=wp.bool), qpos_in: wp.array2d(dtype=float), qvel_in: wp.array2d(dtype=float),
+                   nq: int, nv: int, nu: int,
+                   qpos: wp.array2d(dtype=float), qvel: wp.array2d(dtype=float), ctrl: wp.array2d(dtype=float)):
+        w = wp.tid()
+        if not mask[w]:
+            return
+        for i in range(nq):
+            qpos[w, i] = qpos_in[w, i]
+        for i in range(nv):
+            qvel[w, i] = qvel_in[w, i]
+        for i in range(nu):  # hold the current pose: contact forces at reset are those of a zero PD error
+            ctrl[w, i] = qpos_in[w, nq - nu + i]
+
+    @wp.kernel(enable_backward=False)
+    def publish(use_mask: int, mask: wp.array(dtype=wp.bool), is_reset: int, max_abs: float,
+                qpos: wp.array2d(dtype=float), qvel: wp.array2d(dtype=float),
+                sensordata: wp.array2d(dtype=float), site_xpos: wp.array2d(dtype=wp.vec3),
+                foot_site: wp.array(dtype=int), foot_found: wp.array(dtype=int), foot_force: wp.array(dtype=int),
+                trunk_col: int, leg_cols: wp.array(dtype=int), torque_adr: int, nu: int, decimation: int,
+                out_qpos: wp.array2d(dtype=float), out_qvel: wp.array2d(dtype=float),
+                base_pos: wp.array2d(dtype=float), base_quat: wp.array2d(dtype=float),
+                base_lin_vel: wp.array2d(dtype=float), base_ang_vel: wp.array2d(dtype=float),
+                joint_pos: wp.array2d(dtype=float), joint_vel: wp.array2d(dtype=float),
+                joint_torque: wp.array2d(dtype=float), foot_pos: wp.array3d(dtype=float),
+                foot_contact: wp.array2d(dtype=wp.bool), foot_frc: wp.array3d(dtype=float),
+                trunk_contact: wp.array(dtype=wp.bool), leg_contact: wp.array2d(dtype=wp.bool),
+                sub_tau: wp.array3d(dtype=float), sub_vel: wp.array3d(dtype=float),
+                diverged: wp.array(dtype=wp.bool)):
+        w = wp.tid()
+        if use_mask != 0:
+            if not mask[w]:
+                return
+        nq = qpos.shape[1]
+        nv = qvel.shape[1]
+        bad = int(0)
+        for i in range(nq):
+            x = qpos[w, i]
+            if not wp.isfinite(x) or wp.abs(x) > max_abs:
+                bad = 1
+        for i in range(nv):
+            x = qvel[w, i]
+            if not wp.isfinite(x) or wp.abs(x) > max_abs:
+                bad = 1
+        diverged[w] = bad != 0
+        nan = wp.nan
+        for i in range(nq):
+            x = qpos[w, i]
+            if bad != 0:
+                x = nan
+            out_qpos[w, i] = x
+        for i in range(nv):
+            x = qvel[w, i]
+            if bad != 0:
+                x = nan
+            out_qvel[w, i] = x
+        for i in range(3):
+            base_pos[w, i] = out_qpos[w, i]
+            base_lin_vel[w, i] = out_qvel[w, i]
+            base_ang_vel[w, i] = out_qvel[w, 3 + i]
+        for i in range(4):
+            base_quat[w, i] = out_qpos[w, 3 + i]
+        for j in range(nu):
+            joint_pos[w, j] = out_qpos[w, nq - nu + j]
+            joint_vel[w, j] = out_qvel[w, nv - nu + j]
+            tau = sensordata[w, torque_adr + j]
+            if is_reset != 0:
+                tau = 0.0  # no torque has acted since the reset
+            joint_torque[w, j] = tau
+            if is_reset != 0:
+                for k in range(decimation):
+                    sub_tau[w, k, j] = 0.0
+                    sub_vel[w, k, j] = out_qvel[w, nv - nu + j]
+        for f in range(4):
+            p = site_xpos[w, foot_site[f]]
+            for i in range(3):
+                foot_pos[w, f, i] = p[i]
+                # contact sensors report the force the foot exerts on the ground: negate for the force on it
+                foot_frc[w, f, i] = -sensordata[w, foot_force[f] + i]
+            foot_contact[w, f] = sensordata[w, foot_found[f]] > 0.0
+        trunk_contact[w] = sensordata[w, trunk_col] > 0.0
+        for c in range(8):
+            leg_contact[w, c] = sensordata[w, leg_cols[c]] > 0.0
+
+    return record_substep, load_state, publish
+
+
+class WarpBackend(SimBackend):
+    """``SimBackend`` on ``mujoco_warp``: ``num_worlds`` worlds in one warp ``Data``, state as device tensors.
+
+    Args:
+        models: one compiled model, or a friction bank of it (``friction_bank``): variants that differ only in
+            ``geom_friction``. World i starts on variant 0; ``set_model_index`` moves it.
+        num_worlds, decimation: as :class:`~legged_jump.sim.backend.MujocoBackend`.
+        device: torch device of the state tensors, which is also where the physics runs: ``cuda[:N]`` or ``cpu``
+            (warp's CPU device: slow, single-threaded kernels, for tests and laptops without a GPU).
+        seed: seeds ``self.generator`` for callers that want backend-owned randomness (the physics draws none).
+        nconmax, njmax: contact / constraint rows allocated per world (default: MuJoCo Warp's heuristic for the
+            model). An overflow raises at the next check with the field to raise.
+        graph: capture ``step`` and ``reset`` in CUDA graphs (default: on CUDA devices with a warp memory pool).
+        check_interval: policy steps between overflow checks (each is one small device-to-host read).
+        max_abs_state: |qpos| or |qvel| beyond this counts as diverged (MuJoCo's own limit by default).
+    """
+
+    def __init__(self, models: mujoco.MjModel | Sequence[mujoco.MjModel], num_worlds: int, decimation: int = 4,
+                 device: str | torch.device = "cpu", seed: int = 0, dtype: torch.dtype = torch.float32,
+                 nconmax: int | None = None, njmax: int | None = None, graph: bool | None = None,
+                 check_interval: int = 50, max_abs_state: float = _MAX_ABS_STATE) -> None:
+        reason = warp_available()
+        if reason is not None:
+            raise RuntimeError(f"sim.backend='warp' cannot run: {reason}")
+        import mujoco_warp as mjw
+        import warp as wp
+
+        self.models = [models] if isinstance(models, mujoco.MjModel) else list(models)
+        _check_models(self.models)
+        if not isinstance(num_worlds, (int, np.integer)) or num_worlds < 1:
+            raise ValueError(f"num_worlds must be a positive integer, got {num_worlds}")
+        if not isinstance(decimation, (int, np.integer)) or decimation < 1:
+            raise ValueError(f"decimation must be a positive integer, got {decimation}")
+        if dtype != torch.float32:
+            raise ValueError(f"the warp backend computes in float32; dtype {dtype} is not supported")
+        if check_interval < 1:
+            raise ValueError(f"check_interval must be at least 1, got {check_interval}")
+        m = self.models[0]
+        if m.nq - 7 != m.nu or m.nv - 6 != m.nu:
+            raise ValueError(f"expected a floating base plus one actuated hinge per joint, got nq {m.nq}, "
+                             f"nv {m.nv}, nu {m.nu}")
+        self._wp, self._mjw = wp, mjw
+        self.num_worlds, self.decimation = int(num_worlds), int(decimation)
+        self.device = torch.device(device)
+        if self.device.type == "cuda" and self.device.index is None:
+            self.device = torch.device("cuda", torch.cuda.current_device())
+        self.dtype = dtype
+        self.wp_device = wp.get_device(warp_device(self.device))
+        self.generator = torch.Generator().manual_seed(seed)
+        self.check_interval, self.max_abs_state = int(check_interval), float(max_abs_state)
+        self._friction_bank = _friction_table(self.models)  # (B, ngeom, 3)
+        self._layout = _SensorLayout(m)
+        self._record_substep, self._load_state, self._publish_kernel = _kernels()
+
+        with wp.ScopedDevice(self.wp_device):
+            self._m = mjw.put_model(m, batch_sizes={"geom_friction": self.num_worlds})
+            self._d = mjw.make_data(m, nworld=self.num_worlds, nconmax=nconmax, njmax=njmax)
+            self.nconmax, self.njmax = int(self._d.naconmax // self.num_worlds), int(self._d.njmax)
+            self._alloc()
+        self.model_index = torch.zeros(self.num_worlds, dtype=torch.long, device=self.device)
+        self._friction_t = wp.to_torch(self._m.geom_friction)  # (N, ngeom, 3), per world
+        self._bank_t = torch.as_tensor(self._friction_bank, dtype=torch.float32, device=self.device)
+        self._friction_t[:] = self._bank_t[0]
+
+        self._stream = None
+        if self.device.type == "cuda":
+            # run on torch's current stream so that torch writes (targets, reset rows) and the kernels are ordered
+            self._stream = wp.stream_from_torch(torch.cuda.current_stream(self.device))
+        use_graph = (self.device.type == "cuda" and wp.is_mempool_enabled(self.wp_device)) if graph is None else graph
+        if use_graph and self.device.type != "cuda":
+            raise ValueError("graph=True needs a CUDA device (CUDA graphs)")
+        self.uses_graph = bool(use_graph)
+        self._step_graph = self._reset_graph = None
+        self._steps_since_check = 0
+        self._reset_all_to_home(m)
+
+    # ------------------------------------------------------------------ properties
+    @property
+    def model(self) -> mujoco.MjModel:
+        """The first host model (for name look-ups and rendering)."""
+        return self.models[0]
+
+    @property
+    def dt(self) -> float:
+        return float(self.models[0].opt.timestep)
+
+    @property
+    def diverged(self) -> torch.Tensor:
+        """(N,) bool: worlds whose last published state was non-finite or beyond ``max_abs_state``."""
+        return self._diverged_t
+
+    # ------------------------------------------------------------------ hot path
+    def step(self, targets: torch.Tensor) -> None:
+        t = self._check_rows(targets, self.model.nu, "targets")
+        if self.device.type == "cpu" and not torch.isfinite(t).all():
+            raise ValueError("targets contain NaN or inf")
+        self._ctrl_t.copy_(t)
+        self._run("step")
+        self._steps_since_check += 1
+        if self._steps_since_check >= self.check_interval:
+            self.check_overflow()
+
+    # ------------------------------------------------------------------ resets and settings
+    def reset(self, env_ids: torch.Tensor, qpos: torch.Tensor, qvel: torch.Tensor) -> None:
+        m = self.model
+        ids = self._check_ids(env_ids)
+        k = int(ids.numel())
+        q = self._check_rows(qpos, m.nq, "qpos", k)
+        v = self._check_rows(qvel, m.nv, "qvel", k)
+        if not (torch.isfinite(q).all() and torch.isfinite(v).all()):
+            raise ValueError("reset state contains NaN or inf")
+        if k == 0:
+            return
+        self._mask_t.zero_()
+        self._mask_t[ids] = True
+        self._qpos_in_t[ids] = q
+        self._qvel_in_t[ids] = v
+        self._run("reset")
+
+    def set_model_index(self, env_ids: torch.Tensor, idx: torch.Tensor) -> None:
+        ids = self._check_ids(env_ids)
+        idx_t = torch.as_tensor(idx).to(self.device)
+        if idx_t.shape != (ids.numel(),):
+            raise ValueError(f"idx must have shape ({ids.numel()},), got {tuple(idx_t.shape)}")
+        idx_t = idx_t.long()
+        if idx_t.numel() and (int(idx_t.min()) < 0 or int(idx_t.max()) >= len(self.models)):
+            raise ValueError(f"model index must lie in [0, {len(self.models)}), got range "
+                             f"[{int(idx_t.min())}, {int(idx_t.max())}]")
+        self.model_index[ids] = idx_t
+        self._friction_t[ids] = self._bank_t[idx_t]
+
+    def set_external_wrench(self, body_name: str, wrench: torch.Tensor) -> None:
+        body = mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_BODY, body_name)
+        if body < 0:
+            raise ValueError(f"unknown body {body_name!r}")
+        w = self._check_rows(wrench, 6, "wrench")
+        self._xfrc_t[:, body] = w  # copied into the warp data at the start of every step (resets clear it there)
+
+    def check_overflow(self) -> None:
+        """Raise if any world overflowed its contact or constraint buffers since the last check."""
+        from mujoco_warp._src.types import OverflowType
+
+        self._steps_since_check = 0
+        flags = self._overflow_t
+        bits = 0
+        for name in _BUFFER_OVERFLOWS:
+            bits |= int(getattr(OverflowType, name, 0))
+        hit = (flags & bits) != 0
+        if bool(hit.any()):
+            worlds = torch.nonzero(hit).flatten()
+            mask = int(flags[worlds[0]])
+            names = [n for n in _BUFFER_OVERFLOWS if mask & int(getattr(OverflowType, n, 0))]
+            flags.zero_()
+            raise RuntimeError(f"MuJoCo Warp buffer overflow in {len(worlds)} world(s) (first: world "
+                               f"{int(worlds[0])}: {', '.join(names)}); contacts or constraints were dropped. "
+                               f"Raise nconmax (now {self.nconmax}) / njmax (now {self.njmax}) of WarpBackend")
+        flags.zero_()
+
+    def synchronize(self) -> None:
+        """Wait for the device (for timing)."""
+        self._wp.synchronize_device(self.wp_device)
+
+    def close(self) -> None:
+        """Drop the captured graphs (device memory is freed with the arrays)."""
+        self._step_graph = self._reset_graph = None
+
+    # ------------------------------------------------------------------ internals
+    def _alloc(self) -> None:
+        wp, m, n, dec = self._wp, self.model, self.num_worlds, self.decimation
+        shapes = SimState.shapes(n, m.nq, m.nv, m.nu, dec)
+        flags = {"foot_contact", "trunk_contact", "leg_contact"}
+        self._out = {k: wp.zeros(s, dtype=wp.bool if k in flags else wp.float32) for k, s in shapes.items()}
+        with torch.inference_mode(False):  # writable inside and outside rsl-rl's inference mode
+            self.state = SimState(**{k: wp.to_torch(a) for k, a in self._out.items()})
+        lay = self._layout
+        cols = lay.sens_cols
+        base = lay.n_state_cols
+
+        def group(s: slice | int) -> np.ndarray:
+            return cols[s - base] if isinstance(s, int) else cols[s.start - base:s.stop - base]
+
+        found, force = group(lay.p_foot_found), group(lay.p_foot_force)
+        self._foot_found = wp.array(found.astype(np.int32), dtype=int)
+        self._foot_force = wp.array(force[0::3].astype(np.int32), dtype=int)
+        if not np.array_equal(force.reshape(4, 3), force[0::3, None] + np.arange(3)):
+            raise ValueError("foot contact-force sensor columns must be contiguous")
+        self._trunk_col = int(group(lay.p_trunk))
+        self._leg_cols = wp.array(group(lay.p_legs).astype(np.int32), dtype=int)
+        self._torque_adr = int(lay.torque.start)
+        sites = [mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SITE, f"{leg}_foot") for leg in LEGS]
+        if min(sites) < 0:
+            raise ValueError("model lacks the foot sites FR_foot ... RL_foot")
+        self._foot_site = wp.array(np.array(sites, dtype=np.int32), dtype=int)
+        self._mask = wp.zeros(n, dtype=wp.bool)
+        self._qpos_in = wp.zeros((n, m.nq), dtype=wp.float32)
+        self._qvel_in = wp.zeros((n, m.nv), dtype=wp.float32)
+        self._xfrc = wp.zeros((n, m.nbody), dtype=wp.spatial_vector)
+        self._diverged = wp.zeros(n, dtype=wp.bool)
+        with torch.inference_mode(False):
+            self._mask_t = wp.to_torch(self._mask)
+            self._qpos_in_t = wp.to_torch(self._qpos_in)
+            self._qvel_in_t = wp.to_torch(self._qvel_in)
+            self._xfrc_t = wp.to_torch(self._xfrc)  # (N, nbody, 6): force then torque, as MuJoCo's xfrc_applied
+            self._ctrl_t = wp.to_torch(self._d.ctrl)
+            self._overflow_t = wp.to_torch(self._d.overflow)
+            self._diverged_t = wp.to_torch(self._diverged)
+
+    def _publish(self, masked: bool, is_reset: bool) -> None:
+        o, d = self._out, self._d
+        self._wp.launch(
+            self._publish_kernel, dim=self.num_worlds,
+            inputs=[int(masked), self._mask, int(is_reset), self.max_abs_state, d.qpos, d.qvel, d.sensordata,
+                    d.site_xpos, self._foot_site, self._foot_found, self._foot_force, self._trunk_col,
+                    self._leg_cols, self._torque_adr, self.model.nu, self.decimation],
+            outputs=[o["qpos"], o["qvel"], o["base_pos"], o["base_quat"], o["base_lin_vel"], o["base_ang_vel"],
+                     o["joint_pos"], o["joint_vel"], o["joint_torque"], o["foot_pos"], o["foot_contact"],
+                     o["foot_force"], o["trunk_contact"], o["leg_contact"], o["substep_joint_torque"],
+                     o["substep_joint_vel"], self._diverged],
+        )
+
+    def _step_kernels(self) -> None:
+        wp, mjw, m, d, o = self._wp, self._mjw, self._m, self._d, self._out
+        wp.copy(d.xfrc_applied, self._xfrc)
+        for k in range(self.decimation):
+            mjw.step(m, d)
+            wp.launch(self._record_substep, dim=(self.num_worlds, self.model.nu),
+                      inputs=[k, d.qvel, d.sensordata, self._torque_adr, self.model.nv - self.model.nu],
+                      outputs=[o["substep_joint_torque"], o["substep_joint_vel"]])
+        mjw.kinematics(m, d)  # site positions of the post-step qpos (the step's own are pre-integration)
+        self._publish(masked=False, is_reset=False)
+
+    def _reset_kernels(self) -> None:
+        wp, mjw, m, d, mm = self._wp, self._mjw, self._m, self._d, self.model
+        mjw.reset_data(m, d, self._mask)
+        wp.launch(self._load_state, dim=self.num_worlds,
+                  inputs=[self._mask, self._qpos_in, self._qvel_in, mm.nq, mm.nv, mm.nu],
+                  outputs=[d.qpos, d.qvel, d.ctrl])
+        # forward runs on every world; only inputs of the next step (qpos, qvel, ctrl, warm start) matter there, and
+        # forward changes none of them, so the unmasked worlds' physics and published state are unaffected
+        mjw.forward(m, d)
+        self._publish(masked=True, is_reset=True)
+
+    def _run(self, which: str) -> None:
+        """Run the step or reset sequence: replay its CUDA graph (captured on first use), or launch the kernels."""
+        wp = self._wp
+        fn = self._step_kernels if which == "step" else self._reset_kernels
+        with wp.ScopedDevice(self.wp_device):
+            if self._stream is not None:
+                self._stream = wp.stream_from_torch(torch.cuda.current_stream(self.device))
+            if not self.uses_graph:
+                with wp.ScopedStream(self._stream) if self._stream is not None else _nullcontext():
+                    fn()
+                return
+            graph = self._step_graph if which == "step" else self._reset_graph
+            if graph is None:
+                with wp.ScopedStream(self._stream):
+                    fn()  # the first run loads every module and shows the sequence works outside a capture
+                with wp.ScopedCapture(device=self.wp_device, force_module_load=False) as capture:
+                    fn()  # captured on a side stream, then replayed on torch's stream (also replays this run)
+                graph = capture.graph
+                if which == "step":
+                    self._step_graph = graph
+                else:
+                    self._reset_graph = graph
+                return
+            wp.capture_launch(graph, stream=self._stream)
+
+    def _reset_all_to_home(self, m: mujoco.MjModel) -> None:
+        """Start every world in the ``home`` keyframe (qpos0 if the model has none), through the reset path."""
+        key = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_KEY, "home")
+        qpos = m.key_qpos[key].copy() if key >= 0 else m.qpos0.copy()
+        n = self.num_worlds
+        q = torch.as_tensor(np.tile(qpos, (n, 1)), dtype=torch.float32, device=self.device)
+        self.reset(torch.arange(n, device=self.device), q, torch.zeros(n, m.nv, device=self.device))
+
+    def _check_ids(self, env_ids: torch.Tensor) -> torch.Tensor:
+        ids = torch.as_tensor(env_ids)
+        if ids.dim() != 1:
+            raise ValueError(f"env_ids must have shape (k,), got {tuple(ids.shape)}")
+        ids = ids.to(self.device).long()
+        if ids.numel():
+            lo, hi = int(ids.min()), int(ids.max())
+            if lo < 0 or hi >= self.num_worlds:
+                raise ValueError(f"env_ids must lie in [0, {self.num_worlds}), got range [{lo}, {hi}]")
+            if torch.unique(ids).numel() != ids.numel():
+                raise ValueError("env_ids contains duplicates")
+        return ids
+
+    def _check_rows(self, x: torch.Tensor | np.ndarray, width: int, name: str, rows: int | None = None) -> torch.Tensor:
+        t = torch.as_tensor(x)
+        shape = (self.num_worlds if rows is None else rows, width)
+        if tuple(t.shape) != shape:
+            raise ValueError(f"{name} must have shape {shape}, got {tuple(t.shape)}")
+        return t.to(device=self.device, dtype=torch.float32)
+
+
+class _nullcontext:
+    def __enter__(self) -> None:
+        return None
+
+    def __exit__(self, *exc: object) -> None:
+        return None
+
+
+def _friction_table(models: list[mujoco.MjModel]) -> np.ndarray:
+    """(B, ngeom, 3) friction of each bank entry, after checking the entries differ in nothing else.
+
+    Why the check: the warp model is built from ``models[0]`` with only ``geom_friction`` per world, so a variant
+    that differed in anything else (box positions, gains) would silently run with model 0's values.
+    """
+    m0 = models[0]
+    fields = [name for name in dir(m0) if not name.startswith("_") and isinstance(getattr(m0, name, None), np.ndarray)]
+    for i, m in enumerate(models[1:], start=1):
+        for name in fields:
+            if name == "geom_friction":
+                continue
+            a, b = getattr(m0, name), getattr(m, name)
+            if a.shape != b.shape or not np.array_equal(a, b, equal_nan=a.dtype.kind == "f"):
+                raise ValueError(f"model {i} differs from model 0 in {name!r}: the warp backend's bank may vary "
+                                 "geom_friction only (build it with legged_jump.sim.friction_bank)")
+    return np.stack([m.geom_friction for m in models]).astype(np.float32)
