@@ -5,8 +5,10 @@
     python evaluate.py --task=a1_jump_rough --policy logs/a1_jump_rough/<run>/exported/policy.onnx --sim_dt 0.001
     python evaluate.py --task=a1_jump_rough --policy zero --scenarios front,FR/RL --heights 0.05 --trials 4
     python evaluate.py --compare DIR_A,DIR_B --labels proposed,ablation --out logs/eval/compare
+    python evaluate.py --rescore OLD_DIR --out NEW_DIR          # earlier results under today's scoring rules
 
-The protocol and every threshold: docs/evaluation.md.
+The protocol and every threshold: docs/evaluation.md. A user error (bad flag value, unloadable policy, taken or
+unwritable --out) exits with one line and status 1 before anything is simulated or written.
 """
 
 from __future__ import annotations
@@ -14,9 +16,7 @@ from __future__ import annotations
 import sys
 
 from legged_jump.eval.suite import main
+from legged_jump.utils.helpers import run_cli
 
 if __name__ == "__main__":
-    try:
-        main(sys.argv[1:])
-    except (ValueError, FileNotFoundError, KeyError) as exc:
-        sys.exit(f"evaluate.py: error: {exc}")
+    run_cli(main, sys.argv[1:])

@@ -20,6 +20,7 @@ from legged_jump import REFERENCES_DIR
 from legged_jump.eval import (
     FAIL,
     FEET,
+    MISSED,
     PAPER_SCENARIOS,
     SUCCESS,
     WEAK_SUCCESS,
@@ -200,24 +201,40 @@ def _synthetic(touch_at: float = 0.3, settle_at: float = 0.6, feet_z=None, feet_
                       substep_joint_vel=np.zeros((T * dec, 12)))
 
 
-def test_synthetic_outcomes_S_WS_F():
+def test_synthetic_outcomes_S_WS_M_F():
     th = Thresholds()
     plank = Box.on_ground(0.62, 0.0, 0.1, 0.2, 0.10)  # under both hind feet
     groups = (("RR", "RL"),)
     on_plank = np.where(np.arange(4) >= 2, 0.12, 0.02)  # hind feet rest on the 10 cm plank
-    res = score_trial(_synthetic(feet_z=on_plank), groups, [plank], th)
-    assert (res.outcome, res.score, res.reason) == (SUCCESS, 1.0, "ok")
+    res = score_trial(_synthetic(feet_z=on_plank), groups, [plank], th)  # lands on it and stays: S
+    assert (res.outcome, res.score, res.reason, res.missed_plank) == (SUCCESS, 1.0, "ok", False)
 
     hop = _synthetic(feet_z=on_plank)  # the hind feet land on the plank, then hop back off it to the ground
     late = hop.t > 0.5
     hop.foot_pos[late, 2:, 0] = 0.40
     hop.foot_pos[late, 2:, 2] = 0.02
     res = score_trial(hop, groups, [plank], th)
-    assert (res.outcome, res.score, res.reason) == (WEAK_SUCCESS, 0.8, "hopped_off")
+    assert (res.outcome, res.score, res.reason, res.missed_plank) == (WEAK_SUCCESS, 0.8, "hopped_off", False)
     assert res.feet_touched_plank == {"RR": True, "RL": True}
+    assert res.feet_on_plank_final == {"RR": False, "RL": False}
 
-    res = score_trial(_synthetic(), groups, [plank], th)  # landed in front of the plank: never on it
-    assert (res.outcome, res.reason) == (WEAK_SUCCESS, "missed_plank")
+    # landed short, in front of the plank, and stood there: the feet never touched it. Not WS (nothing hopped off):
+    # a miss, scored as a failure of the jump
+    res = score_trial(_synthetic(), groups, [plank], th)
+    assert (res.outcome, res.score, res.reason, res.missed_plank) == (MISSED, 0.0, "missed_plank", True)
+    assert res.feet_touched_plank == {"RR": False, "RL": False} and res.reasons == []
+
+    one = _synthetic(feet_z=np.where(np.arange(4) == 2, 0.12, 0.02))  # RR on the plank, RL beside it (x 0.40)
+    one.foot_pos[:, 3, 0] = 0.40
+    res = score_trial(one, groups, [plank], th)
+    assert (res.outcome, res.score, res.reason) == (MISSED, 0.0, "missed_some_feet")
+    assert res.feet_touched_plank == {"RR": True, "RL": False}
+
+    hover = _synthetic(feet_z=on_plank)  # RL held over the plank top after touch-down, never in contact: not S
+    hover.foot_contact[hover.t >= 0.3, 3] = False
+    res = score_trial(hover, groups, [plank], th)
+    assert (res.outcome, res.reason) == (MISSED, "missed_some_feet")
+    assert res.feet_on_plank_final == {"RR": True, "RL": True}
 
     slow = _synthetic(feet_z=on_plank, touch_at=0.3, settle_at=0.3 + th.settle_time + 0.1)
     res = score_trial(slow, groups, [plank], th)
@@ -235,6 +252,32 @@ def test_synthetic_outcomes_S_WS_F():
     stand = _synthetic()
     stand.foot_contact[:] = True  # never airborne: the jump did not happen
     assert score_trial(stand, (), [], th).reason == "no_takeoff"
+    missed_and_fell = _synthetic()  # beside the plank and fell: F (the fall decides), and it counts as a miss
+    missed_and_fell.trunk_contact[-3:] = True
+    res = score_trial(missed_and_fell, groups, [plank], th)
+    assert (res.outcome, res.reason, res.missed_plank) == (FAIL, "base_collision", True)
+    assert score_trial(_synthetic(), (), [], th).missed_plank is None  # flat ground: nothing to miss
+
+
+def test_cell_score_counts_misses_apart_and_reports_the_miss_rate():
+    """Two S, one WS, one M, one F that also missed: score (1 + 1 + 0.8 + 0 + 0) / 5, miss rate 2 / 5."""
+    from legged_jump.eval.scoring import cell_score
+
+    th = Thresholds()
+    plank = Box.on_ground(0.62, 0.0, 0.1, 0.2, 0.10)
+    groups = (("RR", "RL"),)
+    on_plank = np.where(np.arange(4) >= 2, 0.12, 0.02)
+    hop = _synthetic(feet_z=on_plank)
+    hop.foot_pos[hop.t > 0.5, 2:, 0] = 0.40
+    hop.foot_pos[hop.t > 0.5, 2:, 2] = 0.02
+    fell = _synthetic()
+    fell.trunk_contact[-3:] = True
+    traces = [_synthetic(feet_z=on_plank), _synthetic(feet_z=on_plank), hop, _synthetic(), fell]
+    c = cell_score([score_trial(tr, groups, [plank], th) for tr in traces])
+    assert c["counts"] == {"S": 2, "WS": 1, "M": 1, "F": 1}
+    assert c["success_rate"] == pytest.approx(2.8 / 5)
+    assert c["miss_rate"] == pytest.approx(2 / 5)
+    assert cell_score([score_trial(_synthetic(), (), [], th)])["miss_rate"] is None
 
 
 def test_landing_accuracy_against_the_plan():

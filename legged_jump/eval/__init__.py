@@ -3,7 +3,7 @@
     from legged_jump.eval import build_cells, evaluate, write_outputs, EvalCfg, Thresholds
 
 * :mod:`~legged_jump.eval.scenarios`: planks under the planned landing spots of chosen feet, trial perturbations;
-* :mod:`~legged_jump.eval.scoring`: S / WS / F with every threshold in :class:`Thresholds`;
+* :mod:`~legged_jump.eval.scoring`: S / WS / M (missed the plank) / F with every threshold in :class:`Thresholds`;
 * :mod:`~legged_jump.eval.energy`: per-leg joint energy at the physics rate;
 * :mod:`~legged_jump.eval.runner`: batched rollouts on the jump task, the elastic band, policy loading;
 * :mod:`~legged_jump.eval.suite`: suites, results (JSON, Markdown), figures, the ``evaluate.py`` CLI;
@@ -11,7 +11,14 @@
 """
 
 from legged_jump.eval.energy import cumulative_energy, energy_between, joint_power, leg_energy
-from legged_jump.eval.runner import BandCfg, PolicyMismatchError, elastic_band_force, load_policy, zero_policy
+from legged_jump.eval.runner import (
+    BandCfg,
+    PolicyFileError,
+    PolicyMismatchError,
+    elastic_band_force,
+    load_policy,
+    zero_policy,
+)
 from legged_jump.eval.scenarios import (
     FEET,
     PAPER_HEIGHTS,
@@ -29,22 +36,36 @@ from legged_jump.eval.scenarios import (
     planned_touchdown_feet,
     sample_trials,
 )
-from legged_jump.eval.scoring import FAIL, SUCCESS, WEAK_SUCCESS, Thresholds, TrialResult, TrialTrace, score_trial
+from legged_jump.eval.scoring import (
+    FAIL,
+    MISSED,
+    OUTCOMES,
+    SUCCESS,
+    WEAK_SUCCESS,
+    Thresholds,
+    TrialResult,
+    TrialTrace,
+    score_trial,
+)
 from legged_jump.eval.suite import (
     SUITES,
     EvalCfg,
     EvalRun,
+    OutputDirError,
     PolicySource,
     build_cells,
     compare_results,
     evaluate,
     main,
+    rescore,
     write_outputs,
 )
 
 __all__ = [
     "FAIL",
     "FEET",
+    "MISSED",
+    "OUTCOMES",
     "PAPER_HEIGHTS",
     "PAPER_SCENARIOS",
     "SCENARIOS",
@@ -55,7 +76,9 @@ __all__ = [
     "Cell",
     "EvalCfg",
     "EvalRun",
+    "OutputDirError",
     "PlankCfg",
+    "PolicyFileError",
     "PolicyMismatchError",
     "PolicySource",
     "RandomisationCfg",
@@ -80,6 +103,7 @@ __all__ = [
     "parse_scenarios",
     "planned_touchdown_feet",
     "sample_trials",
+    "rescore",
     "score_trial",
     "write_outputs",
     "zero_policy",

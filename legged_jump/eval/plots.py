@@ -68,11 +68,15 @@ def _shade(ax: plt.Axes, ph: Phases, t0: float, which: Sequence[str] = ("stance"
 
 
 def plot_success_polar(rates: Mapping[str, Mapping[tuple[str, float], float]], scenarios: Sequence[str],
-                       heights: Sequence[float], path: str | Path, title: str = "Landing success rate") -> Path:
+                       heights: Sequence[float], path: str | Path, title: str = "Landing score (solid) and miss rate (dashed)",
+                       miss_rates: Mapping[str, Mapping[tuple[str, float], float]] | None = None) -> Path:
     """Fig. 4: one polar panel per height; angle = scenario, radius = success rate (0..1), a line per policy.
 
     Args:
         rates: ``{policy label: {(scenario, height): success rate}}``; a missing cell is drawn as a gap.
+        miss_rates: the same for the miss rate (share of trials whose named feet never touched their plank), drawn
+            dashed in the policy's colour: a low score with a high miss rate says "jumped past or short of the
+            obstacle", not "could not cope with it".
     """
     if not scenarios or not heights:
         raise ValueError("need at least one scenario and one height to draw the polar plot")
@@ -81,11 +85,16 @@ def plot_success_polar(rates: Mapping[str, Mapping[tuple[str, float], float]], s
     fig, axes = plt.subplots(1, len(heights), subplot_kw={"projection": "polar"},
                              figsize=(3.2 * len(heights), 3.6), squeeze=False)
     for ax, h in zip(axes[0], heights, strict=True):
-        for label, cells in rates.items():
+        for k, (label, cells) in enumerate(rates.items()):
             r = np.array([cells.get((s, h), np.nan) for s in scenarios], dtype=float)
             closed_a, closed_r = np.append(angles, angles[0]), np.append(r, r[0])
-            ax.plot(closed_a, closed_r, marker="o", label=label)
-            ax.fill(closed_a, np.nan_to_num(closed_r), alpha=0.1)
+            ax.plot(closed_a, closed_r, marker="o", color=f"C{k}", label=f"{label}: score")
+            ax.fill(closed_a, np.nan_to_num(closed_r), color=f"C{k}", alpha=0.1)
+            miss = (miss_rates or {}).get(label)
+            if miss:
+                m = np.array([miss.get((s, h), np.nan) for s in scenarios], dtype=float)
+                ax.plot(closed_a, np.append(m, m[0]), ls="--", marker="x", color=f"C{k}", lw=1.0,
+                        label=f"{label}: miss rate")
         ax.set_xticks(angles)
         ax.set_xticklabels(list(scenarios), fontsize=8)
         ax.set_ylim(0, 1.0)

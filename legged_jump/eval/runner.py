@@ -30,6 +30,7 @@ from legged_jump.sim import Box, MujocoBackend, Terrain, build_model
 __all__ = [
     "BandCfg",
     "BatchTrace",
+    "PolicyFileError",
     "PolicyMismatchError",
     "ReferenceReplay",
     "actuator_torque_limit",
@@ -38,6 +39,7 @@ __all__ = [
     "eval_env_cfg",
     "load_policy",
     "make_eval_env",
+    "open_exported_policy",
     "rollout_batch",
     "zero_policy",
 ]
@@ -47,6 +49,10 @@ Policy = Callable[[Any], torch.Tensor]
 
 class PolicyMismatchError(ValueError):
     """The policy does not fit the task (observation or action size)."""
+
+
+class PolicyFileError(ValueError):
+    """An exported policy file that does not load (not TorchScript / ONNX, truncated, or a training checkpoint)."""
 
 
 @dataclass(frozen=True)
@@ -96,6 +102,8 @@ def eval_env_cfg(env_cfg: Any, num_envs: int, num_steps: int, sim_dt: float | No
     cfg = copy.deepcopy(env_cfg)
     policy_dt = cfg.sim.dt * cfg.sim.decimation
     if sim_dt is not None:
+        if not (math.isfinite(sim_dt) and sim_dt > 0):
+            raise ValueError(f"sim_dt must be a positive number of seconds (e.g. 0.001), got {sim_dt}")
         dec = int(round(policy_dt / sim_dt))
         if dec < 1 or abs(dec * sim_dt - policy_dt) > 1e-9:
             raise ValueError(f"sim_dt {sim_dt} does not divide the policy period {policy_dt} s")
@@ -343,10 +351,32 @@ def _checkpoint_policy(env, train_cfg: Any, checkpoint: Path | None) -> Policy:
     return policy
 
 
-def _exported_policy(path: str, num_obs: int) -> Policy:
+def open_exported_policy(path: str | Path) -> Callable[[torch.Tensor], torch.Tensor]:
+    """:func:`legged_jump.rl.export.load_exported_policy`, with a file that does not load refused by name.
+
+    The loaders fail in their own words (TorchScript: "PytorchStreamReader failed reading zip archive",
+    onnxruntime: "INVALID_PROTOBUF"), with tracebacks from C++; this says which file and what it should be.
+
+    Raises:
+        FileNotFoundError: no such file. ValueError: an unknown suffix. PolicyFileError: the file does not load.
+    """
     from legged_jump.rl.export import load_exported_policy
 
-    fn = load_exported_policy(path)
+    path = Path(path)
+    if path.is_file() and path.suffix in (".pt", ".onnx"):
+        try:
+            return load_exported_policy(path)
+        except Exception as exc:  # noqa: BLE001  (torch.jit / onnxruntime raise RuntimeError or their own types)
+            kind = "TorchScript (.pt from play.py's exported/)" if path.suffix == ".pt" else "ONNX"
+            hint = (" A training checkpoint (model_<it>.pt) is evaluated with --load_run RUN --checkpoint IT, not "
+                    "--policy." if path.suffix == ".pt" else "")
+            first = (str(exc).strip().splitlines() or [type(exc).__name__])[0].split(". ")[0][:160]
+            raise PolicyFileError(f"--policy {path}: not a loadable {kind} policy ({first}).{hint}") from None
+    return load_exported_policy(path)
+
+
+def _exported_policy(path: str, num_obs: int) -> Policy:
+    fn = open_exported_policy(path)
     want = getattr(fn, "obs_dim", None)
     if isinstance(want, int) and want != num_obs:
         raise PolicyMismatchError(f"policy {path} takes observations of size {want}, but the task gives {num_obs}")

@@ -1,10 +1,16 @@
-"""Scoring of one landing trial as in the paper: success (1), weak success (0.8), fail (0).
+"""Scoring of one landing trial as in the paper: success (1), weak success (0.8), fail (0), plus *missed* (0).
 
 The paper's words (Sec. III-B-2): *success* is "a stable landing and a final stop of the corresponding feet on
 the obstacles", *weak success* "the feet hopped off the obstacles and finally stabilized", *fail* "the robot
 either knocked its body, exceeded joint torque limits, or failed to stabilize itself within 1 second after
 touch-down". Those words need numbers before a simulator can apply them; every number is a field of
 :class:`Thresholds`, the one place they live, and docs/evaluation.md explains each.
+
+A fourth outcome, *missed* (``M``), is this project's: the robot landed and stabilised, but a foot the scenario
+put a plank under never touched that plank. The paper's trials did not have it (its feet reached the planks), and
+scoring it as WS would reward a jump that falls short of its obstacle: a policy that lands in front of every plank
+would score 0.8 without ever testing the terrain. So a miss scores like a failure of the jump (0 by default) and
+every table reports the miss rate next to the score.
 
 The scorer reads a :class:`TrialTrace` (plain numpy arrays of one robot), so it can be tested on synthetic
 trajectories as well as on physics, and it never touches the simulator.
@@ -23,17 +29,22 @@ from legged_jump.sim.terrain import Box
 
 __all__ = [
     "FAIL",
+    "MISSED",
+    "OUTCOMES",
     "SUCCESS",
     "WEAK_SUCCESS",
     "Thresholds",
     "TrialResult",
     "TrialTrace",
+    "cell_score",
+    "classify",
     "longest_run",
     "roll_pitch",
     "score_trial",
 ]
 
-SUCCESS, WEAK_SUCCESS, FAIL = "S", "WS", "F"
+SUCCESS, WEAK_SUCCESS, MISSED, FAIL = "S", "WS", "M", "F"
+OUTCOMES = (SUCCESS, WEAK_SUCCESS, MISSED, FAIL)  # the order of every count in tables and results.json
 
 
 @dataclass(frozen=True)
@@ -47,10 +58,12 @@ class Thresholds:
     standing still with its right feet on a 16 cm plank rolls atan(0.16 / 0.262) = 0.55 rad by geometry.
     """
 
-    # scores of the three categories (the paper's)
+    # scores of the paper's three categories, and of a miss (a stable landing off the plank: the jump did not
+    # reach its target, so it counts as a failure of the jump; see the module docstring)
     score_success: float = 1.0
     score_weak_success: float = 0.8
     score_fail: float = 0.0
+    score_missed: float = 0.0
     # fail: torque at the limit. |tau| >= limit - tolerance for longer than max_saturated_time (consecutive
     # physics steps: k = round(max_saturated_time / physics dt), 10 at dt 5 ms, 50 at dt 1 ms).
     torque_limit: float | None = None  # N m; None: the model's actuator forcerange (33.5 for the A1)
@@ -133,7 +146,7 @@ class TrialResult:
 
     outcome: str
     score: float
-    reason: str  # the first failing check, or for S / WS: "ok" / "hopped_off" / "missed_plank"
+    reason: str  # F: the first failing check; S "ok"; WS "hopped_off"; M "missed_plank" / "missed_some_feet"
     reasons: list[str]
     takeoff_time: float | None
     touchdown_time: float | None
@@ -144,6 +157,7 @@ class TrialResult:
     max_abs_pitch: float
     feet_on_plank_final: dict[str, bool]
     feet_touched_plank: dict[str, bool]
+    missed_plank: bool | None = None  # a named foot never touched its plank (whatever the outcome); None: no plank
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -227,7 +241,7 @@ def feet_on_planks(trace: TrialTrace, groups: Sequence[Sequence[str]], planks: S
 
 def score_trial(trace: TrialTrace, groups: Sequence[Sequence[str]] = (), planks: Sequence[Box] = (),
                 th: Thresholds = Thresholds(), torque_limit: float = 33.5) -> TrialResult:
-    """Classify one trial as S / WS / F (see the module docstring and :class:`Thresholds`).
+    """Classify one trial as S / WS / M / F (see the module docstring, :func:`classify` and :class:`Thresholds`).
 
     Args:
         groups: the scenario's foot groups, one per plank (empty on flat ground: then S needs stability only).
@@ -272,13 +286,9 @@ def score_trial(trace: TrialTrace, groups: Sequence[Sequence[str]] = (), planks:
     final = {f: bool(m[-1]) for f, m in on.items()}
     touched = {f: bool((m & contact[:, FEET.index(f)])[td:].any()) for f, m in on.items()}
 
-    if reasons:
-        outcome, score, reason = FAIL, th.score_fail, reasons[0]
-    elif all(final.values()):
-        outcome, score, reason = SUCCESS, th.score_success, "ok"
-    else:
-        outcome, score = WEAK_SUCCESS, th.score_weak_success
-        reason = "hopped_off" if any(touched[f] and not final[f] for f in final) else "missed_plank"
+    outcome, reason = classify(reasons, final, touched)
+    score = {SUCCESS: th.score_success, WEAK_SUCCESS: th.score_weak_success, MISSED: th.score_missed,
+             FAIL: th.score_fail}[outcome]
 
     after_trigger = trace.t >= trace.trigger_time
     rp = np.abs(roll_pitch(trace.base_quat[after_trigger])) if after_trigger.any() else np.zeros((1, 2))
@@ -289,15 +299,39 @@ def score_trial(trace: TrialTrace, groups: Sequence[Sequence[str]] = (), planks:
         max_saturated_time=float(run * trace.physics_dt), peak_torque=float(abs_tau.max(initial=0.0)),
         max_abs_roll=float(np.nan_to_num(rp[:, 0]).max()), max_abs_pitch=float(np.nan_to_num(rp[:, 1]).max()),
         feet_on_plank_final=final, feet_touched_plank=touched,
+        missed_plank=(not all(touched.values())) if touched else None,
     )
 
 
+def classify(reasons: Sequence[str], final: dict[str, bool], touched: dict[str, bool]) -> tuple[str, str]:
+    """(outcome, reason) from the failure checks and, per named foot, "finally on its plank" / "touched it".
+
+    F whenever a failure check fired (a fall is a fall, on the plank or beside it). Otherwise the plank decides:
+    every named foot touched its plank after touch-down (foot contact with the foot centre on the plank top) and
+    rests there at the end: S; every one touched it but some left it: WS (the paper's "hopped off"); some named
+    foot never touched its plank: M, ``missed_plank`` when none did, ``missed_some_feet`` when only some did. No
+    named feet (flat ground): S.
+    """
+    if reasons:
+        return FAIL, reasons[0]
+    if not all(touched.values()):
+        return MISSED, "missed_plank" if not any(touched.values()) else "missed_some_feet"
+    if all(final.values()):
+        return SUCCESS, "ok"
+    return WEAK_SUCCESS, "hopped_off"
+
+
 def cell_score(results: Sequence[TrialResult]) -> dict:
-    """Mean score (the paper's success rate) and the counts behind it."""
+    """Mean score (the paper's success rate; a miss scores ``score_missed``), the counts behind it and the miss
+    rate: the share of trials in which a named foot never touched its plank, failed trials included (None on flat
+    ground, where there is no plank to miss)."""
     n = len(results)
-    counts = {c: sum(r.outcome == c for r in results) for c in (SUCCESS, WEAK_SUCCESS, FAIL)}
+    counts = {c: sum(r.outcome == c for r in results) for c in OUTCOMES}
     reasons: dict[str, int] = {}
     for r in results:
         reasons[r.reason] = reasons.get(r.reason, 0) + 1
     mean = float(np.mean([r.score for r in results])) if n else math.nan
-    return {"success_rate": mean, "num_trials": n, "counts": counts, "reasons": dict(sorted(reasons.items()))}
+    with_plank = [r.missed_plank for r in results if r.missed_plank is not None]
+    miss_rate = float(np.mean(with_plank)) if with_plank else None
+    return {"success_rate": mean, "miss_rate": miss_rate, "num_trials": n, "counts": counts,
+            "reasons": dict(sorted(reasons.items()))}

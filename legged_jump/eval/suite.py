@@ -15,10 +15,14 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import os
+import shutil
 import subprocess
 import sys
+import tempfile
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
+from contextlib import contextmanager
 from dataclasses import asdict, dataclass, field
 from datetime import datetime
 from pathlib import Path
@@ -35,6 +39,7 @@ from legged_jump.eval.runner import (
     eval_env_cfg,
     load_policy,
     make_eval_env,
+    open_exported_policy,
     rollout_batch,
     trial_boxes,
 )
@@ -52,12 +57,21 @@ from legged_jump.eval.scenarios import (
     planned_touchdown_feet,
     sample_trials,
 )
-from legged_jump.eval.scoring import Thresholds, TrialResult, TrialTrace, cell_score, score_trial
+from legged_jump.eval.scoring import (
+    OUTCOMES,
+    Thresholds,
+    TrialResult,
+    TrialTrace,
+    cell_score,
+    classify,
+    score_trial,
+)
 
 __all__ = [
     "SUITES",
     "EvalCfg",
     "EvalRun",
+    "OutputDirError",
     "PolicySource",
     "build_cells",
     "build_parser",
@@ -65,6 +79,8 @@ __all__ = [
     "evaluate",
     "main",
     "parse_suites",
+    "rescore",
+    "staged_out_dir",
     "write_outputs",
 ]
 
@@ -89,6 +105,19 @@ class EvalCfg:
     slippery_height: float = 0.10
     energy_mode: str = "abs"
     keep_traces: int = 1  # trials per cell whose full trace is kept (figures, traces.npz)
+
+    def __post_init__(self) -> None:
+        """Refuse settings that would fail deep inside a rollout (or divide by zero) with a message naming them."""
+        if self.num_trials < 1:
+            raise ValueError(f"trials per cell (--trials) must be at least 1, got {self.num_trials}")
+        if self.max_envs < 1:
+            raise ValueError(f"worlds per batch (--max_envs) must be at least 1, got {self.max_envs}")
+        if self.nthread is not None and self.nthread < 1:
+            raise ValueError(f"rollout threads (--nthread) must be at least 1 (or unset: all cores), got {self.nthread}")
+        if self.sim_dt is not None and not (math.isfinite(self.sim_dt) and self.sim_dt > 0):
+            raise ValueError(f"sim_dt must be a positive number of seconds (e.g. 0.001), got {self.sim_dt}")
+        if self.keep_traces < 0:
+            raise ValueError(f"keep_traces must be non-negative, got {self.keep_traces}")
 
 
 def parse_suites(spec: str | Sequence[str]) -> list[str]:
@@ -216,6 +245,7 @@ def evaluate(policy: Policy | PolicySource, env_class: type, env_cfg: Any, refer
     cell_dicts = [_cell_record(c, [r for r, t in zip(per_trial, trials, strict=True) if t.cell_index == i])
                   for i, c in enumerate(cells)]
     run_meta = _run_meta(env_cfg, reference, cfg, step_dt, num_steps, info)
+    run_meta["scoring"] = SCORING
     run_meta["wall_time_s"] = round(time.time() - t_start, 2)
     run_meta.update(meta or {})
     return EvalRun(run_meta, cell_dicts, traces)
@@ -435,10 +465,109 @@ def load_traces(path: str | Path) -> dict[str, tuple[TrialTrace, dict]]:
     return out
 
 
+SCORING = "S/WS/M/F"  # meta["scoring"]: results without it were scored S/WS/F (a miss counted as WS)
+
+
+def rescore(res: dict) -> dict:
+    """Score a results dict again, in place, under this version's rules, from its stored per-trial records.
+
+    Every trial record keeps its failure checks (``reasons``) and, per named foot, ``feet_touched_plank`` and
+    ``feet_on_plank_final``, so the outcome can be derived again without simulating: results written before the
+    *missed* outcome existed (where a stable landing off the plank was WS, 0.8) become comparable with new ones.
+    The scores come from the results' own thresholds (``score_missed`` from today's default where they lack it).
+    """
+    th_fields = Thresholds.__dataclass_fields__
+    th = Thresholds(**{k: v for k, v in res["meta"].get("thresholds", {}).items() if k in th_fields})
+    scores = {"S": th.score_success, "WS": th.score_weak_success, "M": th.score_missed, "F": th.score_fail}
+    for cell in res["cells"]:
+        for t in cell["trials"]:
+            t["outcome"], t["reason"] = classify(t["reasons"], t["feet_on_plank_final"], t["feet_touched_plank"])
+            t["score"] = float(scores[t["outcome"]])
+            touched = t["feet_touched_plank"]
+            t["missed_plank"] = (not all(touched.values())) if touched else None
+        cell.update(cell_score([_as_result(t) for t in cell["trials"]]))
+    meta = res["meta"]
+    if meta.get("scoring") != SCORING:
+        meta["rescored_from"] = meta.get("scoring", "S/WS/F")
+    meta["scoring"] = SCORING
+    meta["thresholds"] = th.to_dict()
+    return res
+
+
+class OutputDirError(ValueError):
+    """The output folder cannot be used: it exists (and ``--overwrite`` was not given), or it is not writable."""
+
+
+_OUTPUT_NAMES = frozenset({"results.json", "results.md", "traces.npz", "figures", "comparison.md"})
+
+
+def check_out_dir(out: Path, overwrite: bool) -> None:
+    """Refuse an output folder before anything runs: a file, a folder with results (unless ``overwrite``), or a
+    folder holding anything else (never replaced: it might be a run folder with checkpoints)."""
+    if out.exists() and not out.is_dir():
+        raise OutputDirError(f"--out {out} is a file, not a folder")
+    if not out.is_dir():
+        return
+    entries = sorted(p.name for p in out.iterdir())
+    if not entries:
+        return
+    foreign = [e for e in entries if e not in _OUTPUT_NAMES]
+    if foreign:
+        raise OutputDirError(f"--out {out} already exists and holds other files than results "
+                             f"({', '.join(foreign[:4])}{', ...' if len(foreign) > 4 else ''}); give a new folder")
+    if not overwrite:
+        raise OutputDirError(f"--out {out} already holds results ({', '.join(entries)}); pass --overwrite to "
+                             f"replace them, or give another --out")
+
+
+@contextmanager
+def staged_out_dir(out: str | Path, overwrite: bool = False) -> Iterator[Path]:
+    """A fresh hidden folder next to ``out`` to write into; on success it replaces ``out`` in one rename.
+
+    Checked and created *before* the evaluation runs, so an unwritable or taken ``out`` fails in a second, not after
+    the whole suite; and a run that fails half-way (or is interrupted) leaves ``out`` as it was, never half-written.
+    """
+    out = Path(out)
+    check_out_dir(out, overwrite)
+    above = next(p for p in out.absolute().parents if p.exists())
+    if not above.is_dir():
+        raise OutputDirError(f"--out {out}: {above} is a file, so no folder can be made under it")
+    try:
+        out.parent.mkdir(parents=True, exist_ok=True)
+        stage = Path(tempfile.mkdtemp(prefix=f".{out.name}.tmp-", dir=out.parent))
+    except OSError as exc:
+        raise OutputDirError(f"--out {out}: cannot create it ({exc.strerror or exc})") from None
+    try:
+        yield stage
+        old = None
+        if out.exists():
+            old = out.with_name(f".{out.name}.old-{os.getpid()}")
+            out.rename(old)
+        stage.rename(out)
+        if old is not None:
+            shutil.rmtree(old, ignore_errors=True)
+    finally:
+        if stage.exists():
+            shutil.rmtree(stage, ignore_errors=True)
+
+
+def _moved(paths: dict[str, Path], stage: Path, out: Path) -> dict[str, Path]:
+    return {k: out / Path(p).relative_to(stage) for k, p in paths.items()}
+
+
 def _fmt_rate(c: dict) -> str:
+    """``score / miss rate (S/WS/M/F)``; the miss rate is ``–`` for a cell without planks."""
     n = c["counts"]
     rate = "–" if c["success_rate"] is None else f"{c['success_rate']:.2f}"
-    return f"{rate} ({n['S']}/{n['WS']}/{n['F']})"
+    miss = c.get("miss_rate")
+    miss_s = "–" if miss is None else f"{miss:.2f}"
+    return f"{rate} / {miss_s} ({'/'.join(str(n.get(k, 0)) for k in OUTCOMES)})"
+
+
+ENTRY_LEGEND = ("- entries: score / miss rate (S/WS/M/F counts). Score = mean over trials of S = 1, WS = 0.8 "
+                "(the named feet touched the plank, hopped off, the robot stabilised), M = 0 (stabilised, but a named "
+                "foot never touched its plank: the jump missed its obstacle), F = 0. Miss rate = share of trials in "
+                "which a named foot never touched its plank, failed ones included (– without planks)")
 
 
 def markdown_report(results: dict[str, dict]) -> str:
@@ -450,11 +579,11 @@ def markdown_report(results: dict[str, dict]) -> str:
                   f"- policy: `{json.dumps(m.get('policy', {}))}`; task: `{m.get('task', '?')}`",
                   f"- trials per cell: {m['num_trials']}, seed {m['seed']}; sim dt {m['sim_dt']} s, decimation "
                   f"{m['decimation']} (policy {1 / m['policy_dt']:.0f} Hz); Kp {m['kp']}, Kd {m['kd']}",
-                  "- entries: success rate = mean score (S = 1, WS = 0.8, F = 0), then (S/WS/F) counts", ""]
+                  ENTRY_LEGEND, ""]
         lines += _landing_table(res["cells"])
         other = [c for c in res["cells"] if c["suite"] != "landing"]
         if other:
-            lines += ["", "| suite | cell | success rate (S/WS/F) | fail / WS reasons | max roll | max pitch |",
+            lines += ["", "| suite | cell | score / miss (S/WS/M/F) | reasons | max roll | max pitch |",
                       "|---|---|---|---|---|---|"]
             for c in other:
                 lines.append(f"| {c['suite']} | {c['key']} | {_fmt_rate(c)} | {_reasons(c)} | "
@@ -487,15 +616,25 @@ def _landing_table(cells: list[dict]) -> list[str]:
         return []
     heights = sorted({c["height"] for c in land if c["groups"]})
     scen = list(dict.fromkeys(c["scenario"] for c in land))
-    lines = ["| scenario | " + " | ".join(f"{h * 100:.0f} cm" for h in heights) + " | mean |",
+    lines = ["| scenario | " + " | ".join(f"{h * 100:.0f} cm" for h in heights) + " | mean score / miss |",
              "|---" * (len(heights) + 2) + "|"]
     for s in scen:
         row = {c["height"]: c for c in land if c["scenario"] == s}
-        rates = [c["success_rate"] for c in row.values() if c["success_rate"] is not None]
         cols = [_fmt_rate(row[h]) if h in row else "" for h in heights]
-        mean = f"{np.mean(rates):.2f}" if rates else "–"
-        lines.append(f"| {s} | " + "".join(f"{c} | " for c in cols) + f"{mean} |")
+        lines.append(f"| {s} | " + "".join(f"{c} | " for c in cols) + f"{_mean_pair(list(row.values()))} |")
+    if len(scen) > 1:  # the paper's Fig. 4 in one line: per height, the mean over the scenarios
+        cols = [_mean_pair([c for c in land if c["height"] == h and c["groups"]]) for h in heights]
+        lines.append("| mean | " + "".join(f"{c} | " for c in cols) + f"{_mean_pair([c for c in land if c['groups']])} |")
     return lines
+
+
+def _mean_pair(cells: list[dict]) -> str:
+    """Mean score / mean miss rate of some cells (``–`` where none has a value)."""
+    def mean(key: str) -> str:
+        v = [c.get(key) for c in cells if c.get(key) is not None]
+        return f"{np.mean(v):.2f}" if v else "–"
+
+    return f"{mean('success_rate')} / {mean('miss_rate')}"
 
 
 def _reasons(c: dict) -> str:
@@ -532,10 +671,14 @@ def draw_figures(runs: dict[str, tuple[dict, dict]], fig_dir: str | Path, joint_
     if land:
         scen = list(dict.fromkeys(c["scenario"] for c in land))
         heights = sorted({c["height"] for c in land})
-        rates = {label: {(c["scenario"], c["height"]): c["success_rate"] for c in res["cells"]
-                         if c["suite"] == "landing" and c["success_rate"] is not None}
-                 for label, (res, _) in runs.items()}
-        paths["polar"] = plots.plot_success_polar(rates, scen, heights, fig_dir / "success_polar.png")
+        def per_cell(res: dict, key: str) -> dict:
+            return {(c["scenario"], c["height"]): c[key] for c in res["cells"]
+                    if c["suite"] == "landing" and c.get(key) is not None}
+
+        rates = {label: per_cell(res, "success_rate") for label, (res, _) in runs.items()}
+        misses = {label: per_cell(res, "miss_rate") for label, (res, _) in runs.items()}
+        paths["polar"] = plots.plot_success_polar(rates, scen, heights, fig_dir / "success_polar.png",
+                                                  miss_rates=misses)
     for label, (res, traces) in runs.items() if joint_tracking else ():
         tag = _slug(label) if len(runs) > 1 else ""
         seen: set[str] = set()
@@ -588,7 +731,10 @@ def compare_results(dirs: Sequence[str | Path], out_dir: str | Path, labels: Seq
         f = d / "results.json"
         if not f.is_file():
             raise FileNotFoundError(f"{f} does not exist (run evaluate.py --out {d} first)")
-        res = json.loads(f.read_text())
+        try:
+            res = rescore(json.loads(f.read_text()))
+        except (json.JSONDecodeError, KeyError, TypeError, AttributeError) as exc:
+            raise ValueError(f"{f} is not a results.json written by evaluate.py ({type(exc).__name__}: {exc})") from None
         label = labels[k] if k < len(labels) else res["meta"].get("label", d.name)
         if label in runs:
             label = f"{label} ({d.name})"
@@ -609,9 +755,9 @@ def comparison_table(results: dict[str, dict]) -> str:
     labels = list(results)
     keys = list(dict.fromkeys(c["key"] for r in results.values() for c in r["cells"]))
     by = {lab: {c["key"]: c for c in r["cells"]} for lab, r in results.items()}
-    head = "| cell | " + " | ".join(labels) + (" | Δ (2nd − 1st) |" if len(labels) == 2 else " |")
+    head = "| cell | " + " | ".join(labels) + (" | Δ score (2nd − 1st) |" if len(labels) == 2 else " |")
     lines = ["# Comparison", "", ", ".join(f"{lab}: sim dt {r['meta']['sim_dt']} s" for lab, r in results.items()),
-             "", head, "|---" * (len(labels) + 1 + (len(labels) == 2)) + "|"]
+             "", ENTRY_LEGEND, "", head, "|---" * (len(labels) + 1 + (len(labels) == 2)) + "|"]
     for k in keys:
         cols = [_fmt_rate(by[lab][k]) if k in by[lab] else "" for lab in labels]
         row = f"| {k} | " + " | ".join(cols)
@@ -619,6 +765,12 @@ def comparison_table(results: dict[str, dict]) -> str:
             a, b = (by[lab].get(k, {}).get("success_rate") for lab in labels)
             row += " | " + ("" if a is None or b is None else f"{b - a:+.2f}")
         lines.append(row + " |")
+    heights = sorted({c["height"] for r in results.values() for c in r["cells"]
+                      if c["suite"] == "landing" and c["groups"]})
+    for h in heights:  # the paper's Fig. 4 per height: mean over the landing scenarios
+        cols = [_mean_pair([c for c in results[lab]["cells"] if c["suite"] == "landing" and c["groups"]
+                            and c["height"] == h]) for lab in labels]
+        lines.append(f"| landing mean @ {h * 100:.0f} cm | " + " | ".join(cols) + (" | |" if len(labels) == 2 else " |"))
     lines += ["", "Means per cell: jump distance / landing error (m), max |roll| (rad), landing-recovery energy of all "
               "legs (J)", "", "| cell | " + " | ".join(labels) + " |", "|---" * (len(labels) + 1) + "|"]
     for k in keys:
@@ -665,7 +817,14 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--set", dest="overrides", action="append", default=[], metavar="SECTION.FIELD=VALUE",
                    help="override a task config field, e.g. --set control.kd=0.8 (repeatable)")
     p.add_argument("--label", default=None, help="policy name in tables and legends")
-    p.add_argument("--out", default=None, help="output folder (default: <run>/eval/<suite> or logs/eval/...)")
+    p.add_argument("--out", default=None,
+                   help="output folder, must not exist yet or be empty (default: <run>/eval/<suite> for a run "
+                        "under logs/, else logs/eval/<task>_<name>/<suite>)")
+    p.add_argument("--overwrite", action="store_true", help="replace the results in an existing --out folder")
+    p.add_argument("--device", default="cpu",
+                   help="torch device; the evaluation runs on the CPU (MuJoCo C backend), so only 'cpu'")
+    p.add_argument("--rescore", default=None, metavar="DIR",
+                   help="score an earlier result folder again under today's rules (no simulation) into --out")
     p.add_argument("--no_figures", action="store_true", help="skip the figures")
     p.add_argument("--compare", default=None,
                    help="comma-separated result folders to combine (no evaluation): tables and figures")
@@ -674,6 +833,9 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def _eval_cfg_from_args(args: argparse.Namespace) -> EvalCfg:
+    if args.sim_dt is not None and not (math.isfinite(args.sim_dt) and args.sim_dt > 0):
+        raise ValueError(f"--sim_dt must be a positive number of seconds (e.g. 0.001 for the PD at 1 kHz), "
+                         f"got {args.sim_dt:g}")
     cfg = EvalCfg(num_trials=args.trials, seed=args.seed, max_envs=args.max_envs, nthread=args.nthread,
                   sim_dt=args.sim_dt)
     if args.start_platform is not None:
@@ -736,6 +898,7 @@ def _exported_run_config(task: str, path: Path, env_cfg: Any, train_cfg: Any, me
     if not path.is_file():
         raise FileNotFoundError(f"--policy {path}: no such file (an exported .onnx / .pt, or one of "
                                 f"{', '.join(BUILTIN_POLICIES)})")
+    open_exported_policy(path)  # a file that does not load fails here, before any output folder or simulation
     run_dir = next((d for d in (path.parent, path.parent.parent) if (d / "env_cfg.yaml").is_file()), None)
     if run_dir is None:
         return env_cfg, train_cfg, None
@@ -759,9 +922,29 @@ def _default_out(args: argparse.Namespace, meta: dict) -> Path:
     from legged_jump import logs_dir
 
     tag = args.suite.replace(",", "+") + (f"_dt{args.sim_dt:g}" if args.sim_dt else "")
-    if "run_dir" in meta:
-        return Path(meta["run_dir"]) / "eval" / tag
-    return logs_dir() / "eval" / f"{args.task}_{Path(args.policy or 'policy').stem}" / tag
+    run_dir = Path(meta["run_dir"]).resolve() if "run_dir" in meta else None
+    if run_dir is not None and run_dir.is_relative_to(logs_dir().resolve()):
+        return run_dir / "eval" / tag  # a training run's own results, next to its checkpoints
+    # a shipped policy (resources/policies/...) or a file standing alone: results go under logs/, never next to it
+    name = run_dir.name if run_dir is not None else Path(args.policy or "policy").stem
+    return logs_dir() / "eval" / f"{args.task}_{name}" / tag
+
+
+def check_device(spec: str) -> None:
+    """Only the CPU is supported; say why a CUDA device is refused (a CPU-only torch, or this script's backend)."""
+    import torch
+
+    try:
+        dev = torch.device(spec)
+    except (RuntimeError, ValueError):
+        raise ValueError(f"--device {spec!r} is not a torch device; use --device cpu") from None
+    if dev.type == "cpu":
+        return
+    if dev.type == "cuda" and not torch.cuda.is_available():
+        raise ValueError(f"--device {spec}: this torch ({torch.__version__}) has no usable CUDA "
+                         f"(torch.cuda.is_available() is False); use --device cpu")
+    raise ValueError(f"--device {spec}: evaluate.py runs the policy and the MuJoCo C backend on the CPU; "
+                     f"use --device cpu")
 
 
 def _git_commit() -> str | None:
@@ -773,34 +956,74 @@ def _git_commit() -> str | None:
 
 
 def main(argv: Sequence[str] | None = None) -> dict[str, Path]:
-    """Run the CLI; returns the written paths (and prints where they are)."""
+    """Run the CLI; returns the written paths (and prints where they are).
+
+    Every user error (a bad flag value, an unknown scenario, a policy file that does not load or fit, a taken or
+    unwritable ``--out``) raises ``ValueError`` / ``FileNotFoundError`` / ``KeyError`` *before* any simulation;
+    ``evaluate.py`` turns them into one line through :func:`legged_jump.utils.helpers.run_cli`.
+    """
     argv = list(sys.argv[1:] if argv is None else argv)
     args = build_parser().parse_args(argv)
-    if args.compare:
-        from legged_jump import logs_dir
-
-        out = Path(args.out) if args.out else logs_dir() / "eval" / "compare"
-        labels = args.labels.split(",") if args.labels else None
-        paths = compare_results([d for d in args.compare.split(",") if d], out, labels, figures=not args.no_figures)
-        print(f"Comparison written to {out.resolve()}")
-        for k, v in paths.items():
-            print(f"  {k}: {v}")
-        return paths
-    if args.trials < 1:
-        raise ValueError(f"--trials must be at least 1, got {args.trials}")
+    if args.compare or args.rescore:
+        return _main_offline(args)
+    check_device(args.device)
     cfg = _eval_cfg_from_args(args)
     cells = build_cells(args.suite, args.scenarios, args.heights, cfg)  # bad names fail here, before any loading
     source, env_cfg, reference, meta = _resolve_policy(args)
+    if cfg.sim_dt is not None:  # the policy period must be a whole number of physics steps
+        eval_env_cfg(env_cfg, 1, 1, cfg.sim_dt)
     from legged_jump.utils.task_registry import task_registry
 
     env_class = task_registry.get(args.task).env_class
     meta.update(git_commit=_git_commit(), command="python evaluate.py " + " ".join(argv))
-    run = evaluate(source, env_class, env_cfg, reference, cells, cfg, meta=meta)
     out = Path(args.out) if args.out else _default_out(args, meta)
     label = args.label or (args.policy and Path(args.policy).stem) or Path(meta.get("run_dir", args.task)).name
-    paths = write_outputs(run, out, label=label, figures=not args.no_figures)
+    with staged_out_dir(out, args.overwrite) as stage:
+        run = evaluate(source, env_class, env_cfg, reference, cells, cfg, meta=meta)
+        paths = _moved(write_outputs(run, stage, label=label, figures=not args.no_figures), stage, out)
     print(markdown_report({label: run.to_dict()}).split("## Reasons")[0])
     print(f"Results written to {out.resolve()}")
+    for k, v in paths.items():
+        print(f"  {k}: {v}")
+    return paths
+
+
+def _main_offline(args: argparse.Namespace) -> dict[str, Path]:
+    """``--compare`` (several result folders in one table and figures) and ``--rescore`` (one folder scored again)."""
+    from legged_jump import logs_dir
+
+    if args.compare and args.rescore:
+        raise ValueError("--compare and --rescore do not go together: give one")
+    if args.compare:
+        out = Path(args.out) if args.out else logs_dir() / "eval" / "compare"
+        labels = args.labels.split(",") if args.labels else None
+        with staged_out_dir(out, args.overwrite) as stage:
+            paths = _moved(compare_results([d for d in args.compare.split(",") if d], stage, labels,
+                                           figures=not args.no_figures), stage, out)
+        print(f"Comparison written to {out.resolve()}")
+    else:
+        src = Path(args.rescore)
+        if not (src / "results.json").is_file():
+            raise FileNotFoundError(f"--rescore {src}: no results.json there")
+        if not args.out:
+            raise ValueError("--rescore needs --out (a new folder: the original results are kept as they are)")
+        out = Path(args.out)
+        if out.resolve() == src.resolve():
+            raise ValueError("--rescore: --out must differ from the folder being scored again")
+        try:
+            res = rescore(json.loads((src / "results.json").read_text()))
+        except (json.JSONDecodeError, KeyError, TypeError, AttributeError) as exc:
+            raise ValueError(f"{src / 'results.json'} is not a results.json written by evaluate.py "
+                             f"({type(exc).__name__}: {exc})") from None
+        label = args.label or res["meta"].get("label", src.name)
+        traces = load_traces(src / "traces.npz") if (src / "traces.npz").is_file() else {}
+        with staged_out_dir(out, args.overwrite) as stage:
+            run = EvalRun(res["meta"], res["cells"], traces)
+            paths = _moved(write_outputs(run, stage, label=label, figures=not args.no_figures and bool(traces)),
+                           stage, out)
+        print(markdown_report({label: run.to_dict()}).split("## Reasons")[0])
+        print(f"Results scored again ({res['meta'].get('rescored_from', SCORING)} -> {SCORING}) written to "
+              f"{out.resolve()}")
     for k, v in paths.items():
         print(f"  {k}: {v}")
     return paths

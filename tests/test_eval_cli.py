@@ -1,0 +1,198 @@
+"""evaluate.py on bad input: one line, no traceback, exit status 1, checked before anything is simulated or
+written; results never half-written and never written next to a shipped policy; earlier results scored again.
+
+The CLI runs in-process through ``main`` (fast) where the exception is what matters, and as a real subprocess
+where the user-facing line and exit status are.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+import torch
+
+from legged_jump import RESOURCES_DIR, ROOT_DIR
+from legged_jump.eval import OutputDirError, PolicyFileError
+from legged_jump.eval import suite as suite_mod
+from legged_jump.eval.suite import main, staged_out_dir
+
+SHIPPED = RESOURCES_DIR / "policies" / "a1_jump_flat"
+FAST = ["--task", "a1_jump_flat", "--policy", "zero", "--suite", "flat", "--trials", "1", "--nthread", "1",
+        "--no_figures"]
+
+
+@pytest.fixture
+def no_simulation(monkeypatch):
+    """Fail the test if the evaluation itself starts: the error must come before any rollout."""
+    def forbidden(*args, **kwargs):
+        raise AssertionError("the evaluation ran although the input was bad")
+
+    monkeypatch.setattr(suite_mod, "evaluate", forbidden)
+
+
+def _cli(args: list[str], tmp_path: Path) -> subprocess.CompletedProcess:
+    env = {"LEGGED_JUMP_LOGS": str(tmp_path / "logs"), "PATH": "/usr/bin:/bin", "PYTHONPATH": str(ROOT_DIR)}
+    return subprocess.run([sys.executable, str(ROOT_DIR / "evaluate.py"), *args], capture_output=True, text=True,
+                          cwd=tmp_path, env=env, timeout=300)
+
+
+# ------------------------------------------------------------------------------------------- --out
+def test_existing_out_is_refused_before_simulating_unless_overwrite(tmp_path, no_simulation):
+    out = tmp_path / "res"
+    out.mkdir()
+    (out / "results.json").write_text("{}")
+    with pytest.raises(OutputDirError, match="already holds results.*--overwrite"):
+        main(FAST + ["--out", str(out)])
+    assert (out / "results.json").read_text() == "{}"  # untouched
+    run_dir = tmp_path / "run"  # a folder with anything else (a run's checkpoints) is never replaced
+    run_dir.mkdir()
+    (run_dir / "model_10.pt").write_bytes(b"x")
+    with pytest.raises(OutputDirError, match="other files than results.*model_10.pt"):
+        main(FAST + ["--out", str(run_dir), "--overwrite"])
+    blocker = tmp_path / "a_file"
+    blocker.write_text("")
+    with pytest.raises(OutputDirError, match="is a file"):
+        main(FAST + ["--out", str(blocker)])
+    with pytest.raises(OutputDirError, match="is a file, so no folder"):  # unwritable: a file on the path
+        main(FAST + ["--out", str(blocker / "sub" / "res")])
+    assert not (blocker.parent / "sub").exists()
+
+
+def test_overwrite_replaces_old_results_whole(tmp_path, monkeypatch):
+    monkeypatch.setenv("LEGGED_JUMP_LOGS", str(tmp_path / "logs"))
+    out = tmp_path / "res"
+    (out / "figures").mkdir(parents=True)
+    (out / "figures" / "stale.png").write_bytes(b"old")
+    (out / "results.md").write_text("old")
+    paths = main(FAST + ["--out", str(out), "--overwrite"])
+    assert paths["json"] == out / "results.json" and paths["json"].is_file()
+    assert not (out / "figures").exists()  # a stale figure of the old run does not survive next to new results
+    assert (out / "results.md").read_text() != "old"
+    assert sorted(p.name for p in tmp_path.iterdir() if p.name.startswith(".")) == []  # no staging left over
+
+
+def test_a_run_that_fails_half_way_writes_nothing(tmp_path):
+    out = tmp_path / "res"
+    with pytest.raises(RuntimeError, match="interrupted"), staged_out_dir(out) as stage:
+        (stage / "results.json").write_text("{}")
+        raise RuntimeError("interrupted")
+    assert not out.exists() and list(tmp_path.iterdir()) == []
+    out.mkdir()
+    (out / "results.json").write_text("kept")
+    with pytest.raises(RuntimeError), staged_out_dir(out, overwrite=True) as stage:
+        (stage / "results.json").write_text("new")
+        raise RuntimeError("interrupted")
+    assert (out / "results.json").read_text() == "kept"  # the previous results stay whole
+
+
+# --------------------------------------------------------------------------------- flag values
+@pytest.mark.parametrize("dt, match", [("0", "must be a positive number"), ("-0.001", "must be a positive number"),
+                                       ("nan", "must be a positive number"), ("0.003", "does not divide")])
+def test_bad_sim_dt_is_refused_clearly(tmp_path, no_simulation, dt, match):
+    with pytest.raises(ValueError, match=match):
+        main(FAST + ["--sim_dt", dt, "--out", str(tmp_path / "res")])
+    assert not (tmp_path / "res").exists()
+
+
+@pytest.mark.parametrize("flag, value, match", [("--trials", "0", "--trials"), ("--max_envs", "0", "--max_envs"),
+                                                ("--nthread", "0", "--nthread")])
+def test_bad_counts_are_refused_clearly(tmp_path, no_simulation, flag, value, match):
+    with pytest.raises(ValueError, match=match):
+        main([*FAST, flag, value, "--out", str(tmp_path / "res")])
+
+
+@pytest.mark.skipif(torch.cuda.is_available(), reason="checks the message of a CPU-only torch")
+def test_cuda_device_on_a_cpu_only_torch_is_refused_clearly(tmp_path, no_simulation):
+    with pytest.raises(ValueError, match=r"--device cuda:0: this torch .* has no usable CUDA.*--device cpu"):
+        main(FAST + ["--device", "cuda:0", "--out", str(tmp_path / "res")])
+    with pytest.raises(ValueError, match="not a torch device"):
+        main(FAST + ["--device", "gpu", "--out", str(tmp_path / "res")])
+
+
+@pytest.mark.parametrize("name", ["garbage.onnx", "garbage.pt", "model_250.pt"])
+def test_unloadable_policy_file_is_refused_by_name(tmp_path, no_simulation, name):
+    """Garbage bytes, and a training checkpoint passed as an exported policy."""
+    path = tmp_path / name
+    path.write_bytes((SHIPPED / "model_250.pt").read_bytes() if name == "model_250.pt" else b"not a policy\n")
+    with pytest.raises(PolicyFileError, match=rf"--policy {path}: not a loadable") as exc:
+        main(["--task", "a1_jump_flat", "--policy", str(path), "--out", str(tmp_path / "res")])
+    if name.endswith(".pt"):
+        assert "--load_run" in str(exc.value)  # the way to evaluate a checkpoint
+    assert not (tmp_path / "res").exists()
+
+
+@pytest.mark.parametrize("extra, words", [
+    (["--sim_dt", "0"], "--sim_dt must be a positive number"),
+    (["--policy", "BAD"], "not a loadable ONNX policy"),
+])
+def test_script_prints_one_line_and_exits_1(tmp_path, extra, words):
+    if "BAD" in extra:
+        (tmp_path / "bad.onnx").write_bytes(b"\x00garbage")
+        extra = ["--policy", str(tmp_path / "bad.onnx")]
+    proc = _cli(FAST + extra + ["--out", str(tmp_path / "res")], tmp_path)
+    assert proc.returncode == 1, proc.stderr
+    assert "Traceback" not in proc.stderr
+    assert proc.stderr.strip().count("\n") == 0 and proc.stderr.startswith("error: ") and words in proc.stderr
+    assert not (tmp_path / "res").exists()
+
+
+# ------------------------------------------------------------------------------ shipped policy stays put
+def _digest(folder: Path) -> dict[str, str]:
+    return {str(p.relative_to(folder)): hashlib.sha256(p.read_bytes()).hexdigest()
+            for p in sorted(folder.rglob("*")) if p.is_file()}
+
+
+def test_evaluating_the_shipped_policy_writes_nothing_into_resources(tmp_path, monkeypatch, capsys):
+    """The default output of a policy under resources/ goes under logs/, and the shipped files stay byte-identical."""
+    monkeypatch.setenv("LEGGED_JUMP_LOGS", str(tmp_path / "logs"))
+    before = _digest(SHIPPED)
+    listing = sorted(str(p) for p in (RESOURCES_DIR / "policies").rglob("*"))
+    paths = main(["--task", "a1_jump_flat", "--load_run", str(SHIPPED), "--suite", "flat", "--trials", "1",
+                  "--nthread", "1", "--no_figures"])
+    out = tmp_path / "logs" / "eval" / "a1_jump_flat_a1_jump_flat" / "flat"
+    assert paths["json"] == out / "results.json" and paths["json"].is_file()
+    assert f"Results written to {out.resolve()}" in capsys.readouterr().out
+    assert _digest(SHIPPED) == before
+    assert sorted(str(p) for p in (RESOURCES_DIR / "policies").rglob("*")) == listing
+    res = json.loads(paths["json"].read_text())
+    assert res["meta"]["scoring"] == "S/WS/M/F" and res["cells"][0]["counts"]["S"] == 1  # it lands on flat ground
+
+
+# -------------------------------------------------------------------------------- scoring again
+def test_rescore_turns_an_old_missed_plank_ws_into_a_miss(tmp_path, monkeypatch):
+    """A results.json of the S/WS/F scheme (a stable landing beside the plank counted WS, 0.8): --rescore (and
+    --compare) score it again from its per-trial records, without simulating."""
+    monkeypatch.setenv("LEGGED_JUMP_LOGS", str(tmp_path / "logs"))
+    new = main(["--task", "a1_jump_flat", "--policy", "zero", "--suite", "landing", "--scenarios", "front",
+                "--heights", "0.05", "--trials", "1", "--nthread", "1", "--no_figures", "--out", str(tmp_path / "a")])
+    res = json.loads(new["json"].read_text())
+    cell, trial = res["cells"][0], res["cells"][0]["trials"][0]
+    assert trial["feet_touched_plank"] == {"FR": False, "FL": False}
+    # make it the old scheme's record of a stable landing in front of the plank
+    trial.update(outcome="WS", score=0.8, reason="missed_plank", reasons=[])
+    del trial["missed_plank"], cell["miss_rate"], res["meta"]["scoring"], res["meta"]["thresholds"]["score_missed"]
+    cell.update(success_rate=0.8, counts={"S": 0, "WS": 1, "F": 0}, reasons={"missed_plank": 1})
+    old = tmp_path / "old"
+    old.mkdir()
+    (old / "results.json").write_text(json.dumps(res))
+
+    monkeypatch.setattr(suite_mod, "evaluate", lambda *a, **k: pytest.fail("rescoring must not simulate"))
+    paths = main(["--rescore", str(old), "--out", str(tmp_path / "re"), "--no_figures"])
+    got = json.loads(paths["json"].read_text())
+    c = got["cells"][0]
+    assert (c["success_rate"], c["miss_rate"], c["counts"]) == (0.0, 1.0, {"S": 0, "WS": 0, "M": 1, "F": 0})
+    assert c["trials"][0]["reason"] == "missed_plank" and c["trials"][0]["outcome"] == "M"
+    assert got["meta"]["rescored_from"] == "S/WS/F" and got["meta"]["scoring"] == "S/WS/M/F"
+    assert "0.00 / 1.00 (0/0/1/0)" in paths["markdown"].read_text()
+    assert json.loads((old / "results.json").read_text())["cells"][0]["success_rate"] == 0.8  # source kept
+    cmp = main(["--compare", f"{old},{tmp_path / 'a'}", "--labels", "old,new", "--out", str(tmp_path / "cmp"),
+                "--no_figures"])
+    table = cmp["markdown"].read_text()
+    assert "| landing/front@0.05 | 0.00 / 1.00 (0/0/1/0) | 0.00 / 1.00 (0/0/0/1) | +0.00 |" in table
+    with pytest.raises(ValueError, match="needs --out"):
+        main(["--rescore", str(old)])
