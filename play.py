@@ -11,12 +11,15 @@ import os
 
 import envs  # noqa: F401  (registers the tasks)
 from legged_jump.rl.export import export_policy
-from legged_jump.rl.playback import VideoRecorder, load_run, policy_from_checkpoint, rollout_jump
+from legged_jump.rl.playback import VideoRecorder, load_run, output_dir, policy_from_checkpoint, rollout_jump
 from legged_jump.utils.helpers import get_args, run_cli
+from legged_jump.utils.io import atomic_write, check_writable
 from legged_jump.utils.task_registry import task_registry
 
 
 def play(args) -> dict:
+    if getattr(args, "json", ""):
+        check_writable(args.json)  # before the rollout, not after it
     run = load_run(args.task, args.load_run, args.checkpoint, args.experiment_name)
     cfg = run.env_cfg
     cfg.env.num_envs = args.num_envs or 16
@@ -25,7 +28,8 @@ def play(args) -> dict:
     cfg.termination.max_base_pos_error = 0.0
     env, _ = task_registry.make_env(args.task, args, env_cfg=cfg, reference=run.reference)
     policy, runner = policy_from_checkpoint(env, run.train_cfg, run.checkpoint)
-    paths = export_policy(runner.alg.get_policy(), env.num_obs, run.run_dir / "exported")
+    out = output_dir(run.run_dir)
+    paths = export_policy(runner.alg.get_policy(), env.num_obs, out / "exported")
     print(f"Loaded {run.checkpoint}\nExported {paths['torchscript']} and {paths['onnx']}")
 
     recorder = None
@@ -39,12 +43,10 @@ def play(args) -> dict:
     summary["checkpoint"] = str(run.checkpoint)
     print(json.dumps(summary, indent=2))
     if getattr(args, "json", ""):
-        tmp = f"{args.json}.tmp"
-        with open(tmp, "w") as f:
+        with atomic_write(args.json) as f:  # never a half-written file
             json.dump(summary, f, indent=2)
-        os.replace(tmp, args.json)  # never a half-written file
     if recorder is not None:
-        video = recorder.save(run.run_dir / "videos" / f"{run.checkpoint.stem}.mp4", fps=int(round(1 / env.step_dt)))
+        video = recorder.save(out / "videos" / f"{run.checkpoint.stem}.mp4", fps=int(round(1 / env.step_dt)))
         print(f"Video: {video}")
     return summary
 

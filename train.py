@@ -2,11 +2,17 @@
 
     python train.py --task=a1_jump_rough --num_envs=4096 --max_iterations=15000
     python train.py --task=a1_jump_rough --resume            # continue the latest run up to max_iterations
+
+Ctrl-C saves the last finished iteration and prints the command that resumes from it (exit code 130).
 """
 
 from __future__ import annotations
 
+import shlex
+import sys
+
 import envs  # noqa: F401  (registers the tasks)
+from legged_jump.rl.runner import TrainingInterrupted
 from legged_jump.utils.helpers import get_args, run_cli
 from legged_jump.utils.task_registry import task_registry
 
@@ -20,7 +26,30 @@ def train(args) -> None:
         print(f"Run already at iteration {runner.current_learning_iteration} >= max_iterations {total}; nothing to do.")
         return
     print(f"Training {args.task}: {env.num_envs} envs, iterations {runner.current_learning_iteration}..{total}, logs in {log_dir}")
-    runner.learn(num_learning_iterations=remaining, init_at_random_ep_len=False)
+    try:
+        runner.learn(num_learning_iterations=remaining, init_at_random_ep_len=False)
+    except TrainingInterrupted as stop:
+        if stop.checkpoint is None:
+            print(f"\nInterrupted before the first iteration finished; nothing saved in {log_dir}.", file=sys.stderr)
+        else:
+            print(f"\nInterrupted: saved iteration {stop.iteration} to {stop.checkpoint}\nResume with:\n  "
+                  + resume_command(args, log_dir, total), file=sys.stderr)
+        sys.exit(130)
+
+
+def resume_command(args, log_dir, total: int) -> str:
+    """The train.py command line that continues ``log_dir`` up to ``total`` iterations with the same flags."""
+    cmd = ["python", "train.py", f"--task={args.task}", "--resume", "--load_run", str(log_dir),
+           f"--max_iterations={total}"]
+    if args.num_envs:
+        cmd.append(f"--num_envs={args.num_envs}")
+    if args.seed is not None:
+        cmd.append(f"--seed={args.seed}")
+    if args.experiment_name:
+        cmd.append(f"--experiment_name={args.experiment_name}")
+    for item in getattr(args, "overrides", None) or []:
+        cmd += ["--set", item]
+    return shlex.join(cmd)
 
 
 if __name__ == "__main__":

@@ -17,6 +17,8 @@ from legged_jump.utils.config import BaseConfig
 class JumpTaskCfg(BaseConfig):
     """The environment side: robot, terrain, reference, observations, rewards."""
 
+    _open_sections = ("rewards.scales",)  # a new reward term is a new key there (validate_config)
+
     class env:
         num_envs = 4096
         episode_length_s = 3.0  # paper: 3 s episodes
@@ -44,6 +46,18 @@ class JumpTaskCfg(BaseConfig):
         # 30 N m and Kd 0.8 brakes a 21 rad/s joint with 17 N m; without this the policy must learn both first.
         # The policy still only sets PD targets (not in the paper, which leaves all of it to the policy).
         feedforward = False
+        # Which torques the feedforward carries. "quasi_static": the centroidal plan's -J^T f* at the foot centres
+        # (leaves out the rotors' armature x qdd, the legs' inertia and the contact point: the open-loop replay of
+        # the 0.8 m plan lifted off at 81 % of the planned speed). "inverse_dynamics": the reference's joint_tau,
+        # mj_inverse on the MJCF along the plan with its forces at the real contact points (docs/training.md).
+        feedforward_model = "quasi_static"
+        # How the plan reaches the PD, which runs at every physics substep. "end_sample": each 20 ms step holds the
+        # plan's sample at its end and a central-difference speed (starves the end of the push: 57 N fed in the last
+        # interval before lift-off against a 239 N mean). "interval_mean": per 20 ms step the feedforward's mean
+        # torque over the step (its impulse) and the step's mean speed. "physics_rate": every substep t_i gets
+        # q*(t_i), (q*(t_i + dt) - q*(t_i)) / dt and the mean torque over [t_i, t_i + dt]; the action is still held
+        # for the whole 20 ms step. The law a robot's 1 kHz loop runs is the last one at its own dt (docs/training.md).
+        reference_sampling = "end_sample"
         clip_actions = 10.0
 
     class init_state:

@@ -9,16 +9,11 @@ from __future__ import annotations
 
 import inspect
 import os
-import tempfile
 from pathlib import Path
 
 import torch
 
-
-def _atomic_target(path: Path) -> Path:
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.name + ".", suffix=".tmp")
-    os.close(fd)
-    return Path(tmp)
+from legged_jump.utils.io import atomic_target
 
 
 def _onnx_module(actor: torch.nn.Module) -> torch.nn.Module:
@@ -43,12 +38,12 @@ def export_policy(actor: torch.nn.Module, obs_dim: int, out_dir: str | Path) -> 
     onnx_module = _onnx_module(actor).to("cpu").eval()
 
     jit_path = out_dir / "policy.pt"
-    tmp = _atomic_target(jit_path)
+    tmp = atomic_target(jit_path)
     torch.jit.script(jit_module).save(str(tmp))
     os.replace(tmp, jit_path)
 
     onnx_path = out_dir / "policy.onnx"
-    tmp = _atomic_target(onnx_path)
+    tmp = atomic_target(onnx_path)
     dummy = torch.zeros(2, obs_dim)
     try:
         torch.onnx.export(

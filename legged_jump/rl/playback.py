@@ -7,7 +7,6 @@ the run folder's own ``env_cfg.yaml`` and ``reference.npz`` (what it was trained
 from __future__ import annotations
 
 import os
-import warnings
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -15,11 +14,10 @@ from typing import Any
 
 import numpy as np
 import torch
-import yaml
 
-from legged_jump import logs_dir
-from legged_jump.utils.config import class_to_dict, update_from_dict
+from legged_jump import RESOURCES_DIR, logs_dir
 from legged_jump.utils.helpers import get_load_path
+from legged_jump.utils.run_folder import RunFolder
 
 Policy = Callable[[torch.Tensor], torch.Tensor]
 
@@ -38,7 +36,10 @@ class LoadedRun:
 
 def load_run(task: str, load_run: str | None = None, checkpoint: int | None = None,
              experiment: str | None = None) -> LoadedRun:
-    """Find a run (latest by default) of ``task`` and rebuild its env config, train config and reference."""
+    """Find a run (latest by default) of ``task`` and rebuild its env config, train config and reference.
+
+    Raises ValueError naming the file when the run belongs to another task or its files are unreadable.
+    """
     from legged_jump.utils.task_registry import task_registry
 
     _, train_cfg = task_registry.get_cfgs(task)
@@ -51,41 +52,29 @@ def load_run(task: str, load_run: str | None = None, checkpoint: int | None = No
 def read_run_dir(task: str, run_dir: Path) -> tuple[Any, Any, Any]:
     """(env_cfg, train_cfg, reference) of a run folder: the task's configs updated from the run's YAML files,
     and the run's ``reference.npz`` (the task's reference loader where the run has none)."""
-    from envs.base.jump_config import JumpTaskCfg, JumpTrainCfg
-    from legged_jump.planning import JumpReference
     from legged_jump.utils.task_registry import task_registry
 
+    folder = RunFolder(Path(run_dir))
+    folder.check_task(task)
     env_cfg, train_cfg = task_registry.get_cfgs(task)
-    for cfg, base, name in ((env_cfg, JumpTaskCfg(), "env_cfg.yaml"), (train_cfg, JumpTrainCfg(), "train_cfg.yaml")):
-        path = Path(run_dir) / name
-        if path.is_file():  # what the run was trained with (network sizes included), not today's default
-            with open(path) as f:
-                saved = yaml.safe_load(f)
-            # a field newer than the run takes the base class's value, which is the behaviour before it existed
-            # (every training aid is off there), not the task's current default
-            update_from_dict(cfg, _missing(class_to_dict(base), saved), strict=False)
-            _warn_skipped(path, update_from_dict(cfg, saved, strict=False))
-    ref_file = Path(run_dir) / "reference.npz"
-    reference = JumpReference.load(ref_file) if ref_file.is_file() else task_registry.get(task).reference_loader(env_cfg)
+    folder.read_configs(env_cfg, train_cfg)
+    reference = folder.reference()
+    if reference is None:
+        reference = task_registry.get(task).reference_loader(env_cfg)
     return env_cfg, train_cfg, reference
 
 
-def _missing(full: dict, saved: dict) -> dict:
-    """The entries of ``full`` whose keys ``saved`` lacks (nested)."""
-    out = {}
-    for key, value in full.items():
-        if key not in saved:
-            out[key] = value
-        elif isinstance(value, dict) and isinstance(saved[key], dict):
-            sub = _missing(value, saved[key])
-            if sub:
-                out[key] = sub
-    return out
+def output_dir(run_dir: Path) -> Path:
+    """Where play and evaluation write for a run (exports, videos, results).
 
-
-def _warn_skipped(path: Path, skipped: list[str]) -> None:
-    if skipped:
-        warnings.warn(f"{path}: fields no longer in the config were ignored: {', '.join(skipped)}", stacklevel=3)
+    The run folder itself, as in legged_gym, except for a shipped policy (under ``resources/``) or a folder this
+    user cannot write: those go to ``logs/play/<folder name>`` so that shipped files stay byte-identical.
+    """
+    run_dir = Path(run_dir).resolve()
+    shipped = run_dir.is_relative_to(RESOURCES_DIR.resolve())
+    if shipped or not os.access(run_dir, os.W_OK):
+        return logs_dir() / "play" / run_dir.name
+    return run_dir
 
 
 def policy_from_checkpoint(env: Any, train_cfg: Any, checkpoint: Path) -> tuple[Policy, Any]:

@@ -35,6 +35,20 @@ def _init_member_classes(obj: Any) -> None:
             _init_member_classes(instance)
 
 
+def config_schema(cfg: Any) -> Any:
+    """A fresh instance of the root of ``cfg``'s config family (the class that derives from BaseConfig directly).
+
+    It is the schema a config is checked against, and its values are the "nothing switched on" baseline that a
+    run saved before a field existed is read with. Found from the class hierarchy, so the library needs no import
+    of the task package.
+    """
+    cls = type(cfg)
+    for klass in cls.__mro__:
+        if BaseConfig in klass.__bases__:
+            return klass()
+    raise TypeError(f"{cls.__name__} does not derive from BaseConfig")
+
+
 def _is_section(value: Any) -> bool:
     """A nested section is a (config) object that is neither a plain value nor a container."""
     return not isinstance(value, (int, float, str, bool, list, tuple, dict, type(None))) and not callable(value)
@@ -99,15 +113,18 @@ def _type_ok(value: Any, reference: Any) -> bool:
     return isinstance(value, type(reference))
 
 
-def validate_config(cfg: Any, schema: Any, path: str = "", open_sections: tuple[str, ...] = ()) -> None:
+def validate_config(cfg: Any, schema: Any, path: str = "", open_sections: tuple[str, ...] | None = None) -> None:
     """Check that ``cfg`` only uses field names that ``schema`` (the base config) defines, with matching types.
 
     ``open_sections`` lists dotted paths whose keys are free-form (e.g. ``rewards.scales``, where a new
-    reward term is a new key), those are only checked for numeric values.
+    reward term is a new key), those are only checked for numeric values. By default they are the schema's
+    ``_open_sections`` class attribute.
 
     Raises:
         ValueError: naming every offending field, so a typo fails at start-up, not mid-training.
     """
+    if open_sections is None:
+        open_sections = tuple(getattr(schema, "_open_sections", ()))
     errors: list[str] = []
     _collect_errors(cfg, schema, path, open_sections, errors)
     if errors:

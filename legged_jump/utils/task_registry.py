@@ -7,19 +7,17 @@
 from __future__ import annotations
 
 import argparse
-import os
-import shutil
+import warnings
 from collections.abc import Callable
 from dataclasses import dataclass
 from datetime import datetime
 from pathlib import Path
 from typing import Any
 
-import yaml
-
 from legged_jump import logs_dir
-from legged_jump.utils.config import class_to_dict, update_from_dict, validate_config
+from legged_jump.utils.config import update_from_dict, validate_config
 from legged_jump.utils.helpers import get_load_path, parse_overrides, set_seed
+from legged_jump.utils.run_folder import RunFolder
 
 
 def load_reference(cfg: Any):
@@ -87,7 +85,11 @@ class TaskRegistry:
 
     def make_runner(self, env: Any, name: str, args: argparse.Namespace | None = None, train_cfg: Any = None,
                     log_root: str | Path | None = None):
-        """Create rsl-rl's OnPolicyRunner with a fresh log folder; resume from a checkpoint if asked."""
+        """Create rsl-rl's OnPolicyRunner with a fresh log folder; resume from a checkpoint if asked.
+
+        A resume is checked before anything is written: the run must be of this task, its checkpoint must load
+        into this network; a config that differs from the run's is reported (the new folder records the new one).
+        """
         from legged_jump.rl.runner import make_runner, train_cfg_to_dict
 
         entry = self.get(name)
@@ -102,13 +104,24 @@ class TaskRegistry:
         resume_path = None
         if args is not None and getattr(args, "resume", False):
             resume_path = get_load_path(root, getattr(args, "load_run", None), getattr(args, "checkpoint", None))
+            previous = RunFolder(resume_path.parent)
+            previous.check_task(name)
+            changed = [f for f in previous.changed_fields(env.cfg, train_cfg) if f not in _RESUME_FREE]
+            if changed:
+                shown = ", ".join(changed[:10]) + (f" and {len(changed) - 10} more" if len(changed) > 10 else "")
+                warnings.warn(f"resuming {previous.path} with a changed config ({shown}); the new run folder "
+                              "records the new values", stacklevel=2)
         cfg_dict = train_cfg_to_dict(train_cfg)
         runner = make_runner(env, cfg_dict, log_dir=str(log_dir), device=train_cfg.device)
-        _write_run_files(log_dir, env, train_cfg)
         if resume_path is not None:
             print(f"Resuming from {resume_path}")
             runner.load(str(resume_path))
+        RunFolder(log_dir).write(name, env.cfg, train_cfg, env.reference)
         return runner, train_cfg, log_dir
+
+
+#: Fields a resume is expected to change (the new target length, the new folder's name).
+_RESUME_FREE = frozenset({"train.runner.max_iterations", "train.runner.run_name"})
 
 
 def _apply_train_args(train_cfg: Any, args: argparse.Namespace | None) -> None:
@@ -134,21 +147,6 @@ def split_overrides(items: list[str]) -> tuple[dict, dict]:
     e.g. ``--set train.actor.distribution_cfg.init_std=0.5``; everything else the task config."""
     overrides = parse_overrides(items)
     return {k: v for k, v in overrides.items() if k != "train"}, overrides.get("train", {})
-
-
-def _write_run_files(log_dir: Path, env: Any, train_cfg: Any) -> None:
-    """The resolved configs as YAML and the reference the run tracks, next to the checkpoints."""
-    os.makedirs(log_dir, exist_ok=True)
-    with open(log_dir / "env_cfg.yaml", "w") as f:
-        yaml.safe_dump(class_to_dict(env.cfg), f, sort_keys=False)
-    with open(log_dir / "train_cfg.yaml", "w") as f:
-        yaml.safe_dump(class_to_dict(train_cfg), f, sort_keys=False)
-    ref = env.reference
-    src = getattr(ref, "source_path", None)
-    if src and Path(src).exists():
-        shutil.copyfile(src, log_dir / "reference.npz")
-    else:
-        ref.save(log_dir / "reference.npz")
 
 
 task_registry = TaskRegistry()

@@ -1,0 +1,67 @@
+"""Files that are either whole or absent: write to a temporary name in the same folder, then rename.
+
+A crash, a full disk or Ctrl-C in the middle of a write must never leave a half-written checkpoint, config or
+result that a later command would read as valid. ``os.replace`` within one folder is atomic on POSIX and Windows.
+"""
+
+from __future__ import annotations
+
+import os
+import tempfile
+from collections.abc import Iterator
+from contextlib import contextmanager
+from pathlib import Path
+from typing import IO, Any
+
+
+@contextmanager
+def atomic_write(path: str | Path, mode: str = "w") -> Iterator[IO[Any]]:
+    """Open a temporary sibling of ``path`` for writing; on a clean exit it replaces ``path``, else it is removed.
+
+    ``mode`` is ``"w"`` (text) or ``"wb"`` (bytes). The parent folder is created if needed.
+    """
+    if mode not in ("w", "wb"):
+        raise ValueError(f"atomic_write mode must be 'w' or 'wb', got {mode!r}")
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, mode) as fh:
+            yield fh
+            fh.flush()
+            os.fsync(fh.fileno())
+        os.chmod(tmp, 0o666 & ~_umask())  # mkstemp creates 0600; give the file the usual permissions
+        os.replace(tmp, path)
+    finally:
+        Path(tmp).unlink(missing_ok=True)
+
+
+def atomic_target(path: str | Path) -> Path:
+    """A fresh temporary sibling of ``path`` for writers that need a file name (torch.save, onnx export); the
+    caller ``os.replace``-s it into place and unlinks it on failure."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    os.close(fd)
+    return Path(tmp)
+
+
+def check_writable(path: str | Path) -> None:
+    """Raise ValueError now if ``path`` could not be written later (a folder, a missing or read-only parent),
+    so a long computation never ends in a lost result."""
+    path = Path(path)
+    if path.is_dir():
+        raise ValueError(f"output {path} is a folder: give a file name")
+    parent = path.parent
+    while not parent.exists():
+        parent = parent.parent
+    if not parent.is_dir() or not os.access(parent, os.W_OK | os.X_OK):
+        raise ValueError(f"cannot write {path}: {parent} is not a writable folder")
+    if path.exists() and not os.access(path, os.W_OK):
+        raise ValueError(f"cannot write {path}: the file is read-only")
+
+
+def _umask() -> int:
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask

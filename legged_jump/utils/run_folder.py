@@ -1,0 +1,163 @@
+"""One run folder type, written by training and read by play, evaluation and resume.
+
+A run folder ``logs/<experiment>/<date_time>_<run_name>/`` describes itself:
+
+* ``run.yaml``: which task it trained (so a flat run is never evaluated or resumed as a rough one), when, how;
+* ``env_cfg.yaml`` / ``train_cfg.yaml``: the resolved configs (network sizes, gains, reward table);
+* ``reference.npz``: the plan it tracked;
+* ``model_<it>.pt``: checkpoints (rsl-rl's), found by :func:`legged_jump.utils.helpers.get_load_path`.
+
+Reading checks what can be checked and says which file and field is wrong: a YAML that does not parse or holds a
+value of the wrong type is an error; a missing ``env_cfg.yaml`` or ``run.yaml`` (runs older than these files) is a
+warning, and the task's current defaults fill in.
+"""
+
+from __future__ import annotations
+
+import shutil
+import sys
+import warnings
+from dataclasses import dataclass
+from datetime import datetime
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+from legged_jump.utils.config import class_to_dict, config_schema, update_from_dict, validate_config
+from legged_jump.utils.io import atomic_target, atomic_write
+
+RUN_FILE = "run.yaml"
+ENV_CFG_FILE = "env_cfg.yaml"
+TRAIN_CFG_FILE = "train_cfg.yaml"
+REFERENCE_FILE = "reference.npz"
+
+
+@dataclass(frozen=True)
+class RunFolder:
+    """A run folder on disk."""
+
+    path: Path
+
+    # ------------------------------------------------------------------ writing (train)
+    def write(self, task: str, env_cfg: Any, train_cfg: Any, reference: Any) -> None:
+        """Record the task, the resolved configs and the reference, each file atomically."""
+        self.path.mkdir(parents=True, exist_ok=True)
+        info = {"task": task, "created": datetime.now().isoformat(timespec="seconds"), "argv": list(sys.argv)}
+        for name, data in ((RUN_FILE, info), (ENV_CFG_FILE, class_to_dict(env_cfg)),
+                           (TRAIN_CFG_FILE, class_to_dict(train_cfg))):
+            with atomic_write(self.path / name) as f:
+                yaml.safe_dump(data, f, sort_keys=False)
+        src = getattr(reference, "source_path", None)
+        target = self.path / REFERENCE_FILE
+        if src and Path(src).is_file():
+            tmp = atomic_target(target)
+            try:
+                shutil.copyfile(src, tmp)
+                tmp.replace(target)
+            finally:
+                tmp.unlink(missing_ok=True)
+        else:
+            reference.save(target)
+
+    # ------------------------------------------------------------------ reading (play, evaluate, resume)
+    def info(self) -> dict:
+        """``run.yaml`` as a dict (empty for runs older than the file)."""
+        path = self.path / RUN_FILE
+        if not path.is_file():
+            return {}
+        data = _load_yaml(path)
+        if not isinstance(data, dict):
+            raise ValueError(f"{path}: expected a mapping with 'task', got {type(data).__name__}")
+        return data
+
+    def check_task(self, task: str) -> None:
+        """Refuse a run of another task: its scores or its continuation would carry the wrong name."""
+        recorded = self.info().get("task")
+        if recorded is None:
+            warnings.warn(f"{self.path} has no {RUN_FILE} (an older run): cannot check that it is a '{task}' run",
+                          stacklevel=2)
+        elif recorded != task:
+            raise ValueError(f"run {self.path} was trained as task '{recorded}', not '{task}': "
+                             f"pass --task {recorded} (or pick a run of '{task}')")
+
+    def read_configs(self, env_cfg: Any, train_cfg: Any) -> None:
+        """Overwrite ``env_cfg`` / ``train_cfg`` (the task's current configs) with what the run recorded.
+
+        A field newer than the run takes its config family's base value, which is the behaviour before the field
+        existed (every training aid is off there), not the task's current default. Fields the run has but the
+        config no longer knows are ignored with a warning.
+        """
+        for cfg, name in ((env_cfg, ENV_CFG_FILE), (train_cfg, TRAIN_CFG_FILE)):
+            path = self.path / name
+            if not path.is_file():
+                warnings.warn(f"{path} is missing: using the task's current {name[:-5]} instead", stacklevel=2)
+                continue
+            saved = _load_yaml(path)
+            if not isinstance(saved, dict):
+                raise ValueError(f"{path}: expected a mapping of config sections, got {type(saved).__name__}")
+            schema = config_schema(cfg)
+            update_from_dict(cfg, _missing(class_to_dict(schema), saved), strict=False)
+            skipped = update_from_dict(cfg, saved, strict=False)
+            if skipped:
+                warnings.warn(f"{path}: fields no longer in the config were ignored: {', '.join(skipped)}",
+                              stacklevel=2)
+            try:
+                validate_config(cfg, schema)
+            except ValueError as exc:
+                raise ValueError(f"{path}: {exc}") from None
+
+    def changed_fields(self, env_cfg: Any, train_cfg: Any) -> list[str]:
+        """Dotted names whose value in the given configs differs from the run's recorded ones."""
+        out: list[str] = []
+        for cfg, name, prefix in ((env_cfg, ENV_CFG_FILE, ""), (train_cfg, TRAIN_CFG_FILE, "train.")):
+            path = self.path / name
+            if path.is_file():
+                saved = _load_yaml(path)
+                if isinstance(saved, dict):
+                    out += [prefix + k for k in _diff(class_to_dict(cfg), saved)]
+        return out
+
+    def reference(self) -> Any:
+        """The run's plan, or None for a run without ``reference.npz``."""
+        from legged_jump.planning import JumpReference
+
+        path = self.path / REFERENCE_FILE
+        return JumpReference.load(path) if path.is_file() else None
+
+
+def _load_yaml(path: Path) -> Any:
+    try:
+        with open(path) as f:
+            return yaml.safe_load(f)
+    except yaml.YAMLError as exc:
+        mark = getattr(exc, "problem_mark", None)
+        where = f" (line {mark.line + 1})" if mark is not None else ""
+        raise ValueError(f"{path} is not valid YAML{where}: {getattr(exc, 'problem', None) or exc}") from None
+    except UnicodeDecodeError:
+        raise ValueError(f"{path} is not a text YAML file") from None
+
+
+def _missing(full: dict, saved: dict) -> dict:
+    """The entries of ``full`` whose keys ``saved`` lacks (nested)."""
+    out = {}
+    for key, value in full.items():
+        if key not in saved:
+            out[key] = value
+        elif isinstance(value, dict) and isinstance(saved[key], dict):
+            sub = _missing(value, saved[key])
+            if sub:
+                out[key] = sub
+    return out
+
+
+def _diff(now: dict, saved: dict, path: str = "") -> list[str]:
+    out = []
+    for key in sorted(set(now) | set(saved)):
+        where = f"{path}.{key}" if path else key
+        a, b = now.get(key), saved.get(key)
+        if isinstance(a, dict) and isinstance(b, dict):
+            out += _diff(a, b, where)
+        elif a != b and not (isinstance(a, (list, tuple)) and isinstance(b, (list, tuple)) and list(a) == list(b)):
+            out.append(where)
+    return out
