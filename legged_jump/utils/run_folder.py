@@ -105,7 +105,8 @@ class RunFolder:
             try:
                 validate_config(cfg, schema)
             except ValueError as exc:
-                raise ValueError(f"{path}: {exc}") from None
+                problems = "; ".join(line.strip() for line in str(exc).splitlines()[1:]) or str(exc)
+                raise ValueError(f"{path}: {problems}") from None
 
     def changed_fields(self, env_cfg: Any, train_cfg: Any) -> list[str]:
         """Dotted names whose value in the given configs differs from the run's recorded ones."""
