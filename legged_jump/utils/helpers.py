@@ -50,6 +50,19 @@ def get_args(description: str = "legged_jump", extra: list[dict] | None = None) 
     return p.parse_args()
 
 
+def check_torch_device(spec: str) -> None:
+    """Refuse a device this torch cannot use, in one line, before any world is built."""
+    try:
+        dev = torch.device(spec)
+    except (RuntimeError, ValueError):
+        raise ValueError(f"--device {spec!r} is not a torch device (e.g. cpu, cuda:0)") from None
+    if dev.type == "cuda" and not torch.cuda.is_available():
+        raise ValueError(f"--device {spec}: this torch ({torch.__version__}) has no usable CUDA "
+                         "(torch.cuda.is_available() is False); use --device cpu")
+    if dev.type == "cuda" and dev.index is not None and dev.index >= torch.cuda.device_count():
+        raise ValueError(f"--device {spec}: only {torch.cuda.device_count()} CUDA device(s) visible")
+
+
 def set_seed(seed: int) -> None:
     random.seed(seed)
     np.random.seed(seed)

@@ -16,7 +16,7 @@ from typing import Any
 
 from legged_jump import logs_dir
 from legged_jump.utils.config import update_from_dict, validate_config
-from legged_jump.utils.helpers import get_load_path, parse_overrides, set_seed
+from legged_jump.utils.helpers import check_torch_device, get_load_path, parse_overrides, set_seed
 from legged_jump.utils.run_folder import RunFolder
 
 
@@ -69,6 +69,8 @@ class TaskRegistry:
     def make_env(self, name: str, args: argparse.Namespace | None = None, env_cfg: Any = None, reference: Any = None):
         """Create the environment of a registered task; command-line overrides come from ``args``."""
         entry = self.get(name)
+        device = getattr(args, "device", None) or "cpu"
+        check_torch_device(device)  # before any planning or world building
         if env_cfg is None:
             env_cfg = entry.task_cfg()
         if args is not None and getattr(args, "num_envs", None):
@@ -79,7 +81,6 @@ class TaskRegistry:
         set_seed(seed)
         if reference is None:
             reference = entry.reference_loader(env_cfg)
-        device = getattr(args, "device", None) or "cpu"
         env = entry.env_class(env_cfg, reference, device=device, seed=seed)
         return env, env_cfg
 
