@@ -90,10 +90,16 @@ class JumpEnv(VecEnv):
 
     # ------------------------------------------------------------------ setup
     def _make_backend(self, seed: int) -> SimBackend:
-        if self.cfg.sim.backend != "mujoco":
-            raise ValueError(f"unknown sim.backend '{self.cfg.sim.backend}': the available backend is 'mujoco'")
+        if self.cfg.sim.backend not in ("mujoco", "warp"):
+            raise ValueError(f"unknown sim.backend '{self.cfg.sim.backend}': use 'mujoco' (CPU rollout) or 'warp' "
+                             "(MuJoCo Warp, GPU or warp's CPU device)")
         model = build_model(terrain=self.terrain, kp=self.cfg.control.kp, kd=self.cfg.control.kd, timestep=self.cfg.sim.dt)
         models = friction_bank(model, [float(f) for f in self.frictions])
+        if self.cfg.sim.backend == "warp":  # physics and state on the env's device (legged_jump.sim.warp_backend)
+            from legged_jump.sim.warp_backend import WarpBackend
+
+            return WarpBackend(models, num_worlds=self.num_envs, decimation=self.cfg.sim.decimation,
+                               device=str(self.device), seed=seed)
         nthread = self.cfg.sim.nthread or None
         return MujocoBackend(
             models, num_worlds=self.num_envs, decimation=self.cfg.sim.decimation, nthread=nthread,

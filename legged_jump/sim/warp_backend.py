@@ -38,6 +38,7 @@ import mujoco
 import numpy as np
 import torch
 
+from legged_jump.sim import backend as _cpu
 from legged_jump.sim.backend import LEGS, SimBackend, SimState, _check_models, _SensorLayout
 
 __all__ = ["WarpBackend", "warp_available", "warp_device"]
@@ -91,6 +92,11 @@ def _kernels():
         sub_vel[w, k, j] = qvel[w, vel_adr + j]
 
     @wp.kernel(enable_backward=False)
+    def set_ctrl(k: int, targets: wp.array3d(dtype=float), ctrl: wp.array2d(dtype=float)):
+        w, j = wp.tid()
+        ctrl[w, j] = targets[w, k, j]
+
+    @wp.kernel(enable_backward=False)
     def load_state(mask: wp.array(dtype=wp.bool), qpos_in: wp.array2d(dtype=float), qvel_in: wp.array2d(dtype=float),
                    nq: int, nv: int, nu: int,
                    qpos: wp.array2d(dtype=float), qvel: wp.array2d(dtype=float), ctrl: wp.array2d(dtype=float)):
@@ -125,7 +131,7 @@ def _kernels():
                 return
         nq = qpos.shape[1]
         nv = qvel.shape[1]
-        bad = int(0)
+        bad = int(0)  # noqa: UP018 (warp needs int(0): a dynamic variable the loop may change)
         for i in range(nq):
             x = qpos[w, i]
             if not wp.isfinite(x) or wp.abs(x) > max_abs:
@@ -174,7 +180,7 @@ def _kernels():
         for c in range(8):
             leg_contact[w, c] = sensordata[w, leg_cols[c]] > 0.0
 
-    return record_substep, load_state, publish
+    return set_ctrl, record_substep, load_state, publish
 
 
 class WarpBackend(SimBackend):
@@ -229,7 +235,7 @@ class WarpBackend(SimBackend):
         self.check_interval, self.max_abs_state = int(check_interval), float(max_abs_state)
         self._friction_bank = _friction_table(self.models)  # (B, ngeom, 3)
         self._layout = _SensorLayout(m)
-        self._record_substep, self._load_state, self._publish_kernel = _kernels()
+        self._set_ctrl, self._record_substep, self._load_state, self._publish_kernel = _kernels()
 
         with wp.ScopedDevice(self.wp_device):
             self._m = mjw.put_model(m, batch_sizes={"geom_friction": self.num_worlds})
@@ -270,10 +276,20 @@ class WarpBackend(SimBackend):
 
     # ------------------------------------------------------------------ hot path
     def step(self, targets: torch.Tensor) -> None:
-        t = self._check_rows(targets, self.model.nu, "targets")
-        if self.device.type == "cpu" and not torch.isfinite(t).all():
+        """Targets (N, 12) are held for all ``decimation`` substeps; (N, decimation, 12) gives each substep its own.
+
+        On the CPU non-finite targets raise; on a GPU that check would cost a device sync per step, so there a
+        non-finite target shows up as a diverged (NaN-published) world instead.
+        """
+        nu = self.model.nu
+        t = torch.as_tensor(targets)
+        if tuple(t.shape) == (self.num_worlds, self.decimation, nu):
+            self._ctrl_sub_t.copy_(t)
+        else:
+            t = self._check_rows(t, nu, "targets")
+            self._ctrl_sub_t.copy_(t.unsqueeze(1).expand(-1, self.decimation, -1))
+        if self.device.type == "cpu" and not torch.isfinite(self._ctrl_sub_t).all():
             raise ValueError("targets contain NaN or inf")
-        self._ctrl_t.copy_(t)
         self._run("step")
         self._steps_since_check += 1
         if self._steps_since_check >= self.check_interval:
@@ -347,7 +363,7 @@ class WarpBackend(SimBackend):
     def _alloc(self) -> None:
         wp, m, n, dec = self._wp, self.model, self.num_worlds, self.decimation
         shapes = SimState.shapes(n, m.nq, m.nv, m.nu, dec)
-        flags = {"foot_contact", "trunk_contact", "leg_contact"}
+        flags = set(getattr(_cpu, "_FLAGS", ())) | {"foot_contact", "trunk_contact", "leg_contact", "diverged"}
         self._out = {k: wp.zeros(s, dtype=wp.bool if k in flags else wp.float32) for k, s in shapes.items()}
         with torch.inference_mode(False):  # writable inside and outside rsl-rl's inference mode
             self.state = SimState(**{k: wp.to_torch(a) for k, a in self._out.items()})
@@ -374,13 +390,15 @@ class WarpBackend(SimBackend):
         self._qpos_in = wp.zeros((n, m.nq), dtype=wp.float32)
         self._qvel_in = wp.zeros((n, m.nv), dtype=wp.float32)
         self._xfrc = wp.zeros((n, m.nbody), dtype=wp.spatial_vector)
-        self._diverged = wp.zeros(n, dtype=wp.bool)
+        self._ctrl_sub = wp.zeros((n, dec, m.nu), dtype=wp.float32)  # PD targets of each substep
+        # the contract's own flag where SimState has one, else a backend attribute
+        self._diverged = self._out["diverged"] if "diverged" in self._out else wp.zeros(n, dtype=wp.bool)
         with torch.inference_mode(False):
             self._mask_t = wp.to_torch(self._mask)
             self._qpos_in_t = wp.to_torch(self._qpos_in)
             self._qvel_in_t = wp.to_torch(self._qvel_in)
             self._xfrc_t = wp.to_torch(self._xfrc)  # (N, nbody, 6): force then torque, as MuJoCo's xfrc_applied
-            self._ctrl_t = wp.to_torch(self._d.ctrl)
+            self._ctrl_sub_t = wp.to_torch(self._ctrl_sub)
             self._overflow_t = wp.to_torch(self._d.overflow)
             self._diverged_t = wp.to_torch(self._diverged)
 
@@ -401,6 +419,8 @@ class WarpBackend(SimBackend):
         wp, mjw, m, d, o = self._wp, self._mjw, self._m, self._d, self._out
         wp.copy(d.xfrc_applied, self._xfrc)
         for k in range(self.decimation):
+            wp.launch(self._set_ctrl, dim=(self.num_worlds, self.model.nu), inputs=[k, self._ctrl_sub],
+                      outputs=[d.ctrl])
             mjw.step(m, d)
             wp.launch(self._record_substep, dim=(self.num_worlds, self.model.nu),
                       inputs=[k, d.qvel, d.sensordata, self._torque_adr, self.model.nv - self.model.nu],
