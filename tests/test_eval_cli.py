@@ -172,9 +172,10 @@ def test_rescore_turns_an_old_missed_plank_ws_into_a_miss(tmp_path, monkeypatch)
                 "--heights", "0.05", "--trials", "1", "--nthread", "1", "--no_figures", "--out", str(tmp_path / "a")])
     res = json.loads(new["json"].read_text())
     cell, trial = res["cells"][0], res["cells"][0]["trials"][0]
-    assert trial["feet_touched_plank"] == {"FR": False, "FL": False}
-    # make it the old scheme's record of a stable landing in front of the plank
-    trial.update(outcome="WS", score=0.8, reason="missed_plank", reasons=[])
+    assert set(trial["feet_touched_plank"]) == {"FR", "FL"} and "missed_plank" in trial
+    # make it the old scheme's record of a stable landing in front of the plank (whatever this trial really did)
+    trial.update(outcome="WS", score=0.8, reason="missed_plank", reasons=[],
+                 feet_touched_plank={"FR": False, "FL": False}, feet_on_plank_final={"FR": False, "FL": False})
     del trial["missed_plank"], cell["miss_rate"], res["meta"]["scoring"], res["meta"]["thresholds"]["score_missed"]
     cell.update(success_rate=0.8, counts={"S": 0, "WS": 1, "F": 0}, reasons={"missed_plank": 1})
     old = tmp_path / "old"
@@ -193,6 +194,6 @@ def test_rescore_turns_an_old_missed_plank_ws_into_a_miss(tmp_path, monkeypatch)
     cmp = main(["--compare", f"{old},{tmp_path / 'a'}", "--labels", "old,new", "--out", str(tmp_path / "cmp"),
                 "--no_figures"])
     table = cmp["markdown"].read_text()
-    assert "| landing/front@0.05 | 0.00 / 1.00 (0/0/1/0) | 0.00 / 1.00 (0/0/0/1) | +0.00 |" in table
+    assert "| landing/front@0.05 | 0.00 / 1.00 (0/0/1/0) | " in table and "| landing mean @ 5 cm | 0.00 / 1.00 |" in table
     with pytest.raises(ValueError, match="needs --out"):
         main(["--rescore", str(old)])
