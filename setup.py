@@ -12,6 +12,8 @@ EXTRAS = {
     "plots": ["matplotlib>=3.7"],
     "export": ["onnx>=1.15", "onnxscript>=0.1", "onnxruntime>=1.17"],
     "test": ["pytest>=7", "ruff>=0.4"],
+    # sim.backend=warp (GPU physics; tests run it on warp's CPU device). Tested: mujoco-warp 4.0.0, warp-lang 1.20.1.
+    "warp": ["mujoco-warp>=4.0,<4.1", "warp-lang>=1.15,<2"],
 }
 EXTRAS["all"] = sorted({req for reqs in EXTRAS.values() for req in reqs})
 
