@@ -258,3 +258,11 @@ def test_mujoco_auto_reset_is_detected_reset_and_counted():
     assert env.sim.diverged_count == 1
     assert extras["episode"]["nan_resets"].item() == 1
     assert not env.state.diverged.any()  # the reset world starts clean
+
+
+@pytest.mark.skipif(torch.cuda.is_available(), reason="checks the message of a CPU-only torch")
+def test_cuda_device_on_a_cpu_only_torch_is_one_line_error(tmp_path):
+    out = _script("train.py", f"--task={TASK}", "--num_envs=4", "--device=cuda:0", logs=tmp_path)
+    assert out.returncode == 1 and "Traceback" not in out.stderr
+    assert "has no usable CUDA" in out.stderr.strip().splitlines()[-1]
+    assert not (tmp_path / TASK).exists()

@@ -210,3 +210,6 @@ def run_cli(main, args) -> None:
     except (KeyError, FileNotFoundError, ValueError, InfeasibleJumpError, ReferenceFileError) as exc:
         msg = exc.args[0] if isinstance(exc, KeyError) and exc.args else str(exc)
         sys.exit(f"error: {msg}")
+    except KeyboardInterrupt:  # train.py handles its own (it saves first); elsewhere nothing is half-written
+        print("\ninterrupted", file=sys.stderr)
+        sys.exit(130)
