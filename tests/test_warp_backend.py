@@ -272,3 +272,32 @@ def test_train_runs_two_iterations_on_warp_cpu(tmp_path) -> None:
     assert out.returncode == 0, out.stdout[-2000:] + out.stderr[-2000:]
     ckpts = list(tmp_path.rglob("model_*.pt"))
     assert ckpts, f"no checkpoint written under {tmp_path}: {out.stdout[-1500:]}"
+
+
+def test_sim_device_flag_resolution(monkeypatch) -> None:
+    """``--sim_device``: the warp backend puts the env where it simulates; the rollout backend only simulates on
+    the CPU; contradicting flags fail with one line."""
+    import sys
+
+    import envs  # noqa: F401
+    from legged_jump.planning import JumpReference
+    from legged_jump.sim.warp_backend import env_device
+    from legged_jump.utils.helpers import get_args
+    from legged_jump.utils.task_registry import task_registry
+
+    assert env_device("mujoco", "cpu", None) == "cpu" and env_device("mujoco", "cpu", "cpu") == "cpu"
+    assert env_device("warp", "cpu", None) == "cpu" and env_device("warp", "cpu", "cpu") == "cpu"
+    with pytest.raises(ValueError, match="simulates on the CPU"):
+        env_device("mujoco", "cuda:0", None)
+    with pytest.raises(ValueError, match="differ"):
+        env_device("warp", "cpu", "cuda:0")
+    if not torch.cuda.is_available():
+        with pytest.raises(ValueError, match="no CUDA device"):
+            env_device("warp", "cuda:0", None)
+    monkeypatch.setattr(sys, "argv", ["train.py", "--task=a1_jump_flat", "--sim_device", "cpu", "--num_envs", "2",
+                                      "--set", "sim.backend=warp"])
+    args = get_args()
+    assert args.sim_device == "cpu" and args.device is None
+    env, cfg = task_registry.make_env(args.task, args, reference=JumpReference.load(SHIPPED_REFERENCE))
+    assert type(env.sim).__name__ == "WarpBackend" and cfg.sim.backend == "warp"
+    assert args.device == "cpu" and env.state.base_pos.device.type == "cpu"

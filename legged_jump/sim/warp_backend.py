@@ -41,7 +41,7 @@ import torch
 from legged_jump.sim import backend as _cpu
 from legged_jump.sim.backend import LEGS, SimBackend, SimState, _check_models, _SensorLayout
 
-__all__ = ["WarpBackend", "warp_available", "warp_device"]
+__all__ = ["WarpBackend", "env_device", "warp_available", "warp_device"]
 
 # Overflows that mean contacts or constraints were dropped (solver iteration limits are not errors).
 _BUFFER_OVERFLOWS = ("NEFC", "NJMAX_NNZ", "BROADPHASE", "NARROWPHASE", "CCD", "HFIELD")
@@ -69,6 +69,29 @@ def warp_device(device: str | torch.device) -> str:
     if dev.type == "cuda":
         return f"cuda:{dev.index if dev.index is not None else torch.cuda.current_device()}"
     raise ValueError(f"the warp backend runs on 'cpu' or 'cuda[:N]', not {str(device)!r}")
+
+
+def env_device(backend: str, sim_device: str, device: str | None) -> str:
+    """The env's torch device for ``--sim_device`` (where the physics runs) and ``--device`` (None: not given).
+
+    The warp backend keeps the state tensors where it simulates, so there the env (and, when ``--device`` is not
+    given, the policy) lives on ``sim_device``; the rollout backend simulates on the CPU only. Conflicting flags
+    raise a one-line ValueError instead of silently copying every step.
+    """
+    sim = torch.device(sim_device)
+    if backend == "warp":
+        warp_device(sim)  # cpu or cuda only
+        if sim.type == "cuda" and not torch.cuda.is_available():
+            raise ValueError(f"--sim_device {sim_device}: this torch build sees no CUDA device "
+                             f"(torch {torch.__version__}); install a CUDA torch wheel or use --sim_device cpu")
+        if device is not None and torch.device(device) != sim:
+            raise ValueError(f"--device {device} and --sim_device {sim_device} differ: the warp backend keeps the env's "
+                             "tensors on its simulation device (give one of them)")
+        return str(sim)
+    if sim.type != "cpu":
+        raise ValueError(f"--sim_device {sim_device}: sim.backend={backend!r} simulates on the CPU; "
+                         "use --set sim.backend=warp for GPU physics")
+    return device or "cpu"
 
 
 def _quiet_init(wp) -> None:

@@ -40,6 +40,8 @@ def get_args(description: str = "legged_jump", extra: list[dict] | None = None) 
     p.add_argument("--experiment_name", type=str, default=None, help="log folder name under logs/")
     p.add_argument("--run_name", type=str, default=None, help="suffix of the run folder")
     p.add_argument("--device", type=str, default=None, help="torch device, e.g. cpu or cuda:0")
+    p.add_argument("--sim_device", type=str, default=None,
+                   help="where the physics runs: cpu, or cuda:N with --set sim.backend=warp (the env's tensors too)")
     p.add_argument("--set", dest="overrides", action="append", default=[], metavar="SECTION.FIELD=VALUE",
                    help="override a config field, e.g. --set rewards.tracking_form=legged_gym; a train. prefix addresses "
                         "the train config: --set train.algorithm.entropy_coef=0.005 (repeatable)")

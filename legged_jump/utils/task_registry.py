@@ -81,6 +81,10 @@ class TaskRegistry:
         set_seed(seed)
         if reference is None:
             reference = entry.reference_loader(env_cfg)
+        if getattr(args, "sim_device", None):  # where the physics runs; for sim.backend=warp also the env's device
+            from legged_jump.sim.warp_backend import env_device
+
+            device = args.device = env_device(env_cfg.sim.backend, args.sim_device, getattr(args, "device", None))
         env = entry.env_class(env_cfg, reference, device=device, seed=seed)
         return env, env_cfg
 
