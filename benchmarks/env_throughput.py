@@ -11,6 +11,9 @@ physics steps, PD targets held):
   (c) the peer a user would otherwise write: one ``MjData`` per world stepped from Python as Gymnasium's MuJoCo
       environments do (``ctrl``, ``mj_step(nstep=frame_skip)``, ``mj_rnePostConstraint``), then the observation
       arrays (qpos, qvel, sensordata) gathered into one batch.
+  (w) ``WarpBackend.step`` (MuJoCo Warp) on ``--warp_device``, state left on that device, timed to a device
+      synchronisation. On by default where CUDA is available; ``--warp_device cpu`` runs it on warp's CPU device
+      (single-threaded kernels: use few worlds there).
 
 All start from the same settled states with the same targets, and are called round-robin (one call each in turn)
 so that other processes sharing the CPU slow them alike. The backend's rollout call is also timed inside its
@@ -20,6 +23,7 @@ per second (one world advanced by one policy step; multiply by ``decimation`` fo
 
     python benchmarks/env_throughput.py            # 1024 and 4096 worlds, flat and rough
     python benchmarks/env_throughput.py --quick    # shorter timing windows
+    python benchmarks/env_throughput.py --warp_device cpu --worlds 16 --terrain flat   # (w) on warp's CPU device
 """
 
 from __future__ import annotations
@@ -35,7 +39,7 @@ import numpy as np
 import torch
 from mujoco import rollout as mj_rollout
 
-from legged_jump.sim import MujocoBackend, Terrain, build_model
+from legged_jump.sim import MujocoBackend, Terrain, WarpBackend, build_model
 
 STATE_SPEC = mujoco.mjtState.mjSTATE_FULLPHYSICS.value
 
@@ -161,12 +165,35 @@ def bench_cell(terrain_name: str, n: int, args: argparse.Namespace) -> dict[str,
         in_step[0] += time.perf_counter() - start
         return n
 
-    rates = measure({"a": lambda: raw(dec), "a1": lambda: raw1(dec), "b": step_backend, "c": gym}, args.seconds)
+    methods = {"a": lambda: raw(dec), "a1": lambda: raw1(dec), "b": step_backend, "c": gym}
+    if args.warp_device:
+        methods["w"] = warp_stepper(m, settled, ctrl, dec, args.warp_device)
+    rates = measure(methods, args.seconds)
     rates["physics_share"] = timed.seconds / in_step[0]  # of the backend's step time, inside the rollout call
     backend.close()
     raw.pool.close()
     raw1.pool.close()
     return rates
+
+
+def warp_stepper(m: mujoco.MjModel, qpos: np.ndarray, ctrl: np.ndarray, decimation: int,
+                 device: str) -> Callable[[], int]:
+    """(w): ``WarpBackend.step`` from the same settled states; one warm-up step compiles and captures the graph."""
+    n = len(qpos)
+    sim = WarpBackend(m, num_worlds=n, decimation=decimation, device=device)
+    sim.reset(torch.arange(n, device=sim.device), torch.tensor(qpos, dtype=torch.float32, device=sim.device),
+              torch.zeros(n, m.nv, device=sim.device))
+    targets = torch.tensor(ctrl, dtype=torch.float32, device=sim.device).repeat(n, 1)
+    sim.step(targets)
+    sim.synchronize()
+
+    def step() -> int:
+        with torch.inference_mode():
+            sim.step(targets)
+        sim.synchronize()
+        return n
+
+    return step
 
 
 def machine_line(nthread: int) -> str:
@@ -194,23 +221,33 @@ def main() -> None:
     parser.add_argument("--warmup", type=int, default=25, help="policy steps to settle before timing")
     parser.add_argument("--chunk", type=int, default=10, help="policy steps per raw-rollout call in (a)")
     parser.add_argument("--quick", action="store_true", help="short budgets (1 s per method, 10 warmup steps)")
+    parser.add_argument("--warp_device", default="cuda" if torch.cuda.is_available() else None,
+                        help="device of column (w), WarpBackend: cuda[:N] or cpu; 'none' leaves it out "
+                             "(default: cuda where available, else none)")
     args = parser.parse_args()
     if args.quick:
         args.seconds, args.warmup, args.chunk = 1.0, 10, 4
     nthread = args.nthread or (len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else 1)
     args.nthread = nthread
+    if args.warp_device in ("none", ""):
+        args.warp_device = None
     print(f"machine: {machine_line(nthread)}")
+    if args.warp_device:
+        import mujoco_warp
+        import warp
+
+        print(f"(w): mujoco-warp {mujoco_warp.__version__}, warp-lang {warp.__version__} on {args.warp_device}")
     print(f"decimation {args.decimation}, dt 0.005, kp {args.kp}, kd {args.kd}; world-steps/s (x{args.decimation} "
           "for physics steps/s)\n")
     print("| terrain | worlds | (a) raw rollout | (a1) raw, 1 thread | (b) backend step | (c) per-world mj_step "
-          "| b/a | b/c | physics share of b | load |")
-    print("|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|")
+          "| b/a | b/c | physics share of b | load |" + (f" (w) warp on {args.warp_device} |" if args.warp_device else ""))
+    print("|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|" + ("---:|" if args.warp_device else ""))
     for terrain_name in args.terrain:
         for n in args.worlds:
             r = bench_cell(terrain_name, n, args)
             print(f"| {terrain_name} | {n} | {r['a']:,.0f} | {r['a1']:,.0f} | {r['b']:,.0f} | {r['c']:,.0f} | "
                   f"{r['b'] / r['a']:.2f} | {r['b'] / r['c']:.1f} | {r['physics_share']:.3f} | "
-                  f"{os.getloadavg()[0]:.1f} |", flush=True)
+                  f"{os.getloadavg()[0]:.1f} |" + (f" {r['w']:,.0f} |" if "w" in r else ""), flush=True)
 
 
 if __name__ == "__main__":
