@@ -65,6 +65,10 @@ def test_device_mapping_and_bad_inputs(model: mujoco.MjModel) -> None:
         sim.set_external_wrench("tail", torch.zeros(2, 6))
     with pytest.raises(ValueError, match="float32"):
         WarpBackend(model, num_worlds=1, dtype=torch.float64)
+    with pytest.raises(ValueError, match="CUDA graphs"):
+        WarpBackend(model, num_worlds=1, graph=True)
+    with pytest.raises(ValueError, match="on_overflow"):
+        WarpBackend(model, num_worlds=1, on_overflow="ignore")
     other = build_model(kp=30.0, kd=0.8)
     with pytest.raises(ValueError, match="differs from model 0 in 'actuator_(bias|gain)prm'"):
         WarpBackend([model, other], num_worlds=1)
@@ -222,6 +226,22 @@ def test_external_wrench_lifts_one_world_and_survives_resets(model: mujoco.MjMod
     for _ in range(10):
         sim.step(ctrl)
     torch.testing.assert_close(sim.state.qpos[0], sim.state.qpos[1])
+
+
+def test_contact_buffer_overflow_is_reported(model: mujoco.MjModel) -> None:
+    """Room for one contact per world while four feet stand: the check names the overflow, warns or raises."""
+    sim = WarpBackend(model, num_worlds=2, nconmax=1, check_interval=1000)
+    _, _, ctrl = _home(model, 2)
+    sim.step(ctrl)
+    with pytest.raises(RuntimeError, match="overflow in 2 world.*Raise nconmax"):
+        sim.check_overflow(raise_error=True)
+    assert sim.check_overflow() == 0  # the check clears the flags
+    sim.step(ctrl)
+    with pytest.warns(RuntimeWarning, match="overflow"):
+        assert sim.check_overflow() == 2
+    assert sim.overflow_count == 4
+    roomy = WarpBackend(model, num_worlds=1)  # defaults: 48 contacts, 4 rows each plus 2 per dof
+    assert (roomy.nconmax, roomy.njmax) == (48, 48 * 4 + 2 * model.nv)
 
 
 def test_divergence_is_flagged_and_cleared_by_reset(model: mujoco.MjModel) -> None:

@@ -24,7 +24,8 @@ Differences worth knowing (measured against the rollout backend in tests/test_wa
   beyond ``max_abs_state`` is *published as NaN* and flagged in :attr:`WarpBackend.diverged`, so the task's own
   NaN check ends that episode and the reset clears it.
 * Contact and constraint buffers are fixed-size (``nconmax``, ``njmax`` per world). An overflow drops contacts,
-  so it is checked every ``check_interval`` steps (one tiny device read) and raises with the size to raise.
+  so it is checked every ``check_interval`` steps (one tiny device read): a warning by default (a long run goes
+  on; the worlds concerned are mostly fallen robots about to be reset), an error with ``on_overflow="raise"``.
 * Per-world friction: ``geom_friction`` is a per-world model field (``put_model(batch_sizes=...)``);
   ``set_model_index`` writes the chosen bank entry's friction into it. Bank entries must differ only there.
 """
@@ -32,6 +33,7 @@ Differences worth knowing (measured against the rollout backend in tests/test_wa
 from __future__ import annotations
 
 import os
+import warnings
 from collections.abc import Sequence
 
 import mujoco
@@ -216,8 +218,11 @@ class WarpBackend(SimBackend):
         device: torch device of the state tensors, which is also where the physics runs: ``cuda[:N]`` or ``cpu``
             (warp's CPU device: slow, single-threaded kernels, for tests and laptops without a GPU).
         seed: seeds ``self.generator`` for callers that want backend-owned randomness (the physics draws none).
-        nconmax, njmax: contact / constraint rows allocated per world (default: MuJoCo Warp's heuristic for the
-            model). An overflow raises at the next check with the field to raise.
+        nconmax, njmax: contacts / constraint rows allocated per world. Defaults: MuJoCo Warp's heuristic for
+            ``nconmax`` (48 on flat ground, 128 with a heightfield) and room for every one of those contacts
+            plus friction-loss and limit rows for ``njmax`` (its own heuristic, 64 on flat ground, is overrun by
+            a robot lying on the floor: 12 friction-loss rows plus 4 per contact).
+        on_overflow: "warn" or "raise" when a check finds dropped contacts or constraints.
         graph: capture ``step`` and ``reset`` in CUDA graphs (default: on CUDA devices with a warp memory pool).
         check_interval: policy steps between overflow checks (each is one small device-to-host read).
         max_abs_state: |qpos| or |qvel| beyond this counts as diverged (MuJoCo's own limit by default).
@@ -226,7 +231,7 @@ class WarpBackend(SimBackend):
     def __init__(self, models: mujoco.MjModel | Sequence[mujoco.MjModel], num_worlds: int, decimation: int = 4,
                  device: str | torch.device = "cpu", seed: int = 0, dtype: torch.dtype = torch.float32,
                  nconmax: int | None = None, njmax: int | None = None, graph: bool | None = None,
-                 check_interval: int = 50, max_abs_state: float = _MAX_ABS_STATE) -> None:
+                 check_interval: int = 50, max_abs_state: float = _MAX_ABS_STATE, on_overflow: str = "warn") -> None:
         reason = warp_available()
         if reason is not None:
             raise RuntimeError(f"sim.backend='warp' cannot run: {reason}")
@@ -243,6 +248,9 @@ class WarpBackend(SimBackend):
             raise ValueError(f"the warp backend computes in float32; dtype {dtype} is not supported")
         if check_interval < 1:
             raise ValueError(f"check_interval must be at least 1, got {check_interval}")
+        if on_overflow not in ("warn", "raise"):
+            raise ValueError(f"on_overflow must be 'warn' or 'raise', got {on_overflow!r}")
+        self.on_overflow = on_overflow
         m = self.models[0]
         if m.nq - 7 != m.nu or m.nv - 6 != m.nu:
             raise ValueError(f"expected a floating base plus one actuated hinge per joint, got nq {m.nq}, "
@@ -262,6 +270,12 @@ class WarpBackend(SimBackend):
 
         with wp.ScopedDevice(self.wp_device):
             self._m = mjw.put_model(m, batch_sizes={"geom_friction": self.num_worlds})
+            if nconmax is None:
+                from mujoco_warp._src.io import _default_nconmax
+
+                nconmax = _default_nconmax(m)
+            if njmax is None:
+                njmax = _default_njmax(m, nconmax)
             self._d = mjw.make_data(m, nworld=self.num_worlds, nconmax=nconmax, njmax=njmax)
             self.nconmax, self.njmax = int(self._d.naconmax // self.num_worlds), int(self._d.njmax)
             self._alloc()
@@ -270,16 +284,15 @@ class WarpBackend(SimBackend):
         self._bank_t = torch.as_tensor(self._friction_bank, dtype=torch.float32, device=self.device)
         self._friction_t[:] = self._bank_t[0]
 
-        self._stream = None
-        if self.device.type == "cuda":
-            # run on torch's current stream so that torch writes (targets, reset rows) and the kernels are ordered
-            self._stream = wp.stream_from_torch(torch.cuda.current_stream(self.device))
+        # kernels run on torch's current stream, so torch's writes (targets, reset rows) and reads are ordered
+        self._stream, self._wp_stream_key = None, None
         use_graph = (self.device.type == "cuda" and wp.is_mempool_enabled(self.wp_device)) if graph is None else graph
         if use_graph and self.device.type != "cuda":
             raise ValueError("graph=True needs a CUDA device (CUDA graphs)")
         self.uses_graph = bool(use_graph)
         self._step_graph = self._reset_graph = None
         self._steps_since_check = 0
+        self.overflow_count = 0  # worlds found overflowing since construction
         self._reset_all_to_home(m)
 
     # ------------------------------------------------------------------ properties
@@ -354,8 +367,9 @@ class WarpBackend(SimBackend):
         w = self._check_rows(wrench, 6, "wrench")
         self._xfrc_t[:, body] = w  # copied into the warp data at the start of every step (resets clear it there)
 
-    def check_overflow(self) -> None:
-        """Raise if any world overflowed its contact or constraint buffers since the last check."""
+    def check_overflow(self, raise_error: bool | None = None) -> int:
+        """Warn or raise (``on_overflow``, or ``raise_error`` when given) if any world overflowed its contact or
+        constraint buffers since the last check; returns how many worlds did."""
         from mujoco_warp._src.types import OverflowType
 
         self._steps_since_check = 0
@@ -369,10 +383,16 @@ class WarpBackend(SimBackend):
             mask = int(flags[worlds[0]])
             names = [n for n in _BUFFER_OVERFLOWS if mask & int(getattr(OverflowType, n, 0))]
             flags.zero_()
-            raise RuntimeError(f"MuJoCo Warp buffer overflow in {len(worlds)} world(s) (first: world "
-                               f"{int(worlds[0])}: {', '.join(names)}); contacts or constraints were dropped. "
-                               f"Raise nconmax (now {self.nconmax}) / njmax (now {self.njmax}) of WarpBackend")
+            msg = (f"MuJoCo Warp buffer overflow in {len(worlds)} world(s) (first: world {int(worlds[0])}: "
+                   f"{', '.join(names)}); contacts or constraints were dropped. Raise nconmax (now {self.nconmax}) "
+                   f"/ njmax (now {self.njmax}) of WarpBackend")
+            self.overflow_count += len(worlds)
+            if raise_error or (raise_error is None and self.on_overflow == "raise"):
+                raise RuntimeError(msg)
+            warnings.warn(msg, RuntimeWarning, stacklevel=2)
+            return len(worlds)
         flags.zero_()
+        return 0
 
     def synchronize(self) -> None:
         """Wait for the device (for timing)."""
@@ -463,29 +483,47 @@ class WarpBackend(SimBackend):
         self._publish(masked=True, is_reset=True)
 
     def _run(self, which: str) -> None:
-        """Run the step or reset sequence: replay its CUDA graph (captured on first use), or launch the kernels."""
+        """Run the step or reset sequence on torch's current stream: replay its CUDA graph, or launch the kernels.
+
+        With graphs, the first call runs the kernels eagerly (that call's real work, and every module loaded), then
+        records the same sequence into a graph without running it; later calls replay the graph. A capture that
+        fails (an old driver, say) falls back to eager launches with one warning.
+        """
         wp = self._wp
         fn = self._step_kernels if which == "step" else self._reset_kernels
         with wp.ScopedDevice(self.wp_device):
-            if self._stream is not None:
-                self._stream = wp.stream_from_torch(torch.cuda.current_stream(self.device))
-            if not self.uses_graph:
-                with wp.ScopedStream(self._stream) if self._stream is not None else _nullcontext():
-                    fn()
-                return
+            stream = self._torch_stream()
             graph = self._step_graph if which == "step" else self._reset_graph
-            if graph is None:
-                with wp.ScopedStream(self._stream):
-                    fn()  # the first run loads every module and shows the sequence works outside a capture
-                with wp.ScopedCapture(device=self.wp_device, force_module_load=False) as capture:
-                    fn()  # captured on a side stream, then replayed on torch's stream (also replays this run)
-                graph = capture.graph
-                if which == "step":
-                    self._step_graph = graph
-                else:
-                    self._reset_graph = graph
+            if graph is not None:
+                wp.capture_launch(graph, stream=stream)
                 return
-            wp.capture_launch(graph, stream=self._stream)
+            with wp.ScopedStream(stream) if stream is not None else _nullcontext():
+                fn()
+            if not self.uses_graph:
+                return
+            try:
+                with wp.ScopedCapture(device=self.wp_device, force_module_load=False) as capture:
+                    fn()  # recorded only: the eager run above did this call's work
+            except Exception as exc:  # noqa: BLE001 - any capture failure means: run eagerly from now on
+                self.uses_graph = False
+                self._step_graph = self._reset_graph = None
+                warnings.warn(f"WarpBackend: CUDA graph capture failed ({exc}); launching kernels eagerly",
+                              RuntimeWarning, stacklevel=3)
+                return
+            if which == "step":
+                self._step_graph = capture.graph
+            else:
+                self._reset_graph = capture.graph
+
+    def _torch_stream(self):
+        """Warp's handle of torch's current CUDA stream (None on the CPU), rebuilt only when torch's changes."""
+        if self.device.type != "cuda":
+            return None
+        current = torch.cuda.current_stream(self.device)
+        if self._wp_stream_key != current.cuda_stream:
+            self._stream = self._wp.stream_from_torch(current)
+            self._wp_stream_key = current.cuda_stream
+        return self._stream
 
     def _reset_all_to_home(self, m: mujoco.MjModel) -> None:
         """Start every world in the ``home`` keyframe (qpos0 if the model has none), through the reset path."""
@@ -522,6 +560,14 @@ class _nullcontext:
 
     def __exit__(self, *exc: object) -> None:
         return None
+
+
+def _default_njmax(m: mujoco.MjModel, nconmax: int) -> int:
+    """Constraint rows for ``nconmax`` contacts of the model's widest contact plus one friction-loss and one limit
+    row per dof: ``nconmax * rows + 2 nv`` (pyramidal cones take 2 (condim - 1) rows, elliptic condim)."""
+    condim = int(m.geom_condim.max()) if m.ngeom else 3
+    rows = condim if m.opt.cone == mujoco.mjtCone.mjCONE_ELLIPTIC else max(1, 2 * (condim - 1))
+    return int(nconmax * rows + 2 * m.nv)
 
 
 def _friction_table(models: list[mujoco.MjModel]) -> np.ndarray:
