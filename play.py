@@ -33,12 +33,24 @@ def play(args) -> dict:
     print(f"Loaded {run.checkpoint}\nExported {paths['torchscript']} and {paths['onnx']}")
 
     recorder = None
+    callbacks = []
     if not args.no_video:
+        from legged_jump.sim.render import RenderCfg
+
         os.environ.setdefault("MUJOCO_GL", "egl")
-        recorder = VideoRecorder(env.sim.model)
+        overlays = not getattr(args, "no_overlays", False)
+        recorder = VideoRecorder(env.sim.model, cfg=RenderCfg(
+            camera=getattr(args, "camera", "side"), footholds=overlays, plan_path=overlays, ghost=overlays))
+        callbacks.append(recorder)
+    trial = None
+    if getattr(args, "plot", False):
+        from legged_jump.rl.trial_plot import TrialRecorder
+
+        trial = TrialRecorder(0)
+        callbacks.append(trial)
     if not args.headless and os.environ.get("DISPLAY") and args.viewer:
         _view(env, policy)
-    metrics = rollout_jump(env, policy, on_step=recorder)
+    metrics = rollout_jump(env, policy, on_step=(lambda e: [cb(e) for cb in callbacks]) if callbacks else None)
     summary = metrics.summary(getattr(args, "min_distance", 0.6))
     summary["checkpoint"] = str(run.checkpoint)
     print(json.dumps(summary, indent=2))
@@ -46,8 +58,15 @@ def play(args) -> dict:
         with atomic_write(args.json) as f:  # never a half-written file
             json.dump(summary, f, indent=2)
     if recorder is not None:
-        video = recorder.save(out / "videos" / f"{run.checkpoint.stem}.mp4", fps=int(round(1 / env.step_dt)))
+        ext = getattr(args, "video_format", "mp4")
+        video = recorder.save(out / "videos" / f"{run.checkpoint.stem}.{ext}", fps=int(round(1 / env.step_dt)))
         print(f"Video: {video}")
+    if trial is not None:
+        from legged_jump.rl.trial_plot import plot_trial_vs_plan
+
+        plot = plot_trial_vs_plan(trial.series(), out / "plots" / f"{run.checkpoint.stem}_vs_plan.png",
+                                  title=f"{args.task}: {run.checkpoint.parent.name}/{run.checkpoint.name}, robot 0")
+        print(f"Trial vs plan: {plot}")
     return summary
 
 
@@ -69,6 +88,14 @@ def _view(env, policy) -> None:
 if __name__ == "__main__":
     run_cli(play, get_args("Replay a trained legged_jump policy", extra=[
         {"name": "--no_video", "action": "store_true", "help": "skip the MP4"},
+        {"name": "--camera", "default": "side", "choices": ["side", "track", "follow"],
+         "help": "video camera: side (fixed, frames the whole planned jump), track (side view sliding with the "
+                 "trunk), follow (close, trunk-centred)"},
+        {"name": "--no_overlays", "action": "store_true",
+         "help": "video without the plan's footholds, trunk path and ghost"},
+        {"name": "--video_format", "default": "mp4", "choices": ["mp4", "gif"], "help": "video file type"},
+        {"name": "--plot", "action": "store_true",
+         "help": "also plot robot 0 against the plan (trunk x/z, pitch, joint angles, torques) as PNG"},
         {"name": "--viewer", "action": "store_true", "help": "open the MuJoCo viewer (needs a display)"},
         {"name": "--json", "default": "", "help": "also write the jump numbers to this JSON file"},
         {"name": "--min_distance", "type": float, "default": 0.6,

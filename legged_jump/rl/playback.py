@@ -167,33 +167,46 @@ def rollout_jump(env: Any, policy: Callable[[Any], torch.Tensor], num_steps: int
 
 
 class VideoRecorder:
-    """Off-screen frames of world 0 through MuJoCo's renderer (EGL when headless), tracking the trunk."""
+    """Off-screen frames of world 0 while a rollout runs (``on_step`` of :func:`rollout_jump`), EGL when headless.
 
-    def __init__(self, model: Any, width: int = 480, height: int = 320) -> None:
-        import mujoco
+    A thin user of :class:`legged_jump.sim.render.JumpRenderer`: by default a side camera over the whole planned
+    jump with the plan's footholds, trunk path and ghost drawn in (``cfg``: :class:`~legged_jump.sim.render.RenderCfg`).
+    The overlay is built from the env's own plan and world-0 origin on the first frame, so callers only pass the
+    model. ``every`` keeps one frame in ``every`` policy steps (2: 25 fps from the 50 Hz policy).
+    """
 
-        os.environ.setdefault("MUJOCO_GL", "egl")
-        self._mj = mujoco
+    def __init__(self, model: Any, width: int = 480, height: int = 320, cfg: Any = None, every: int = 1) -> None:
+        from legged_jump.sim.render import RenderCfg
+
         self.model = model
-        self.data = mujoco.MjData(model)
-        self.renderer = mujoco.Renderer(model, height=height, width=width)
-        self.camera = mujoco.MjvCamera()
-        self.camera.distance, self.camera.elevation, self.camera.azimuth = 1.6, -15.0, 120.0
+        self.cfg = cfg or RenderCfg(width=width, height=height)
+        self.every = max(1, int(every))
+        self.renderer = None  # built on the first frame, once the plan and the origin are known
         self.frames: list[np.ndarray] = []
+        self._calls = 0
+
+    def _make_renderer(self, env: Any) -> None:
+        from legged_jump.sim.render import JumpOverlay, JumpRenderer
+
+        overlay = None
+        if getattr(env, "reference", None) is not None:
+            terrain = getattr(env, "terrain", None)
+            ground = None if terrain is None or terrain.is_flat else terrain.height_at
+            overlay = JumpOverlay.from_reference(env.reference, env.env_origins[0].cpu().numpy(), ground=ground,
+                                                 dt=float(env.step_dt))
+        self.renderer = JumpRenderer(self.model, self.cfg, overlay)
 
     def __call__(self, env: Any) -> None:
-        self.data.qpos[:] = env.state.qpos[0].numpy()
-        self._mj.mj_forward(self.model, self.data)
-        self.camera.lookat[:] = self.data.qpos[:3]
-        self.renderer.update_scene(self.data, self.camera)
-        self.frames.append(self.renderer.render().copy())
+        self._calls += 1
+        if (self._calls - 1) % self.every:
+            return
+        if self.renderer is None:
+            self._make_renderer(env)
+        step = int(env.ref_step[0]) if hasattr(env, "ref_step") else None
+        self.frames.append(self.renderer.frame(env.state.qpos[0].cpu().numpy(), step))
 
-    def save(self, path: str | Path, fps: int) -> Path:
-        import imageio.v2 as imageio
+    def save(self, path: str | Path, fps: float) -> Path:
+        """Write the frames as ``.mp4`` or ``.gif`` (by the suffix), whole or not at all."""
+        from legged_jump.sim.render import save_frames
 
-        path = Path(path)
-        path.parent.mkdir(parents=True, exist_ok=True)
-        tmp = path.with_suffix(".tmp.mp4")
-        imageio.mimwrite(str(tmp), self.frames, fps=fps, macro_block_size=1)
-        os.replace(tmp, path)
-        return path
+        return save_frames(self.frames, path, fps=fps)

@@ -53,23 +53,29 @@ def build_model(
     timestep: float = 0.005,
     friction: float = 1.0,
     xml_path: str | Path = A1_XML,
+    visuals: bool = True,
 ) -> mujoco.MjModel:
     """Compile the A1 on ``terrain`` (flat by default) with ``boxes`` and PD gains ``kp``/``kd`` (scalar or 12).
 
     The PD law lives in MuJoCo's actuators (tau = clip(kp (q* - q) - kd qdot, forcerange)) so it runs at every
     physics substep inside the threaded rollout, with no Python in the loop. Actuator-force sensors are appended
     so the backend can report the applied torque of each substep from sensordata.
+
+    ``visuals`` adds render-only assets (checker floor, skybox, shadow-casting sun, plank colour, off-screen buffer
+    size); they never enter the physics (``tests/test_render.py`` checks a rollout is bit-identical without them).
     """
     _check_friction(friction)
     if not timestep > 0:
         raise ValueError(f"timestep must be positive, got {timestep}")
     spec = load_robot_spec(xml_path)
     spec.option.timestep = timestep
-    _add_terrain(spec, terrain if terrain is not None else Terrain.flat(), friction)
+    if visuals:
+        _add_visual_assets(spec)
+    _add_terrain(spec, terrain if terrain is not None else Terrain.flat(), friction, visuals)
     for i, box in enumerate(boxes):
-        _add_box(spec, f"box_{i}", box, friction)
+        _add_box(spec, f"box_{i}", box, friction, visuals)
     _add_actuator_force_sensors(spec)
-    _add_light(spec)
+    _add_light(spec, visuals)
     model = spec.compile()
     set_pd_gains(model, kp, kd)
     return model
@@ -136,7 +142,7 @@ def _env_geom_defaults(geom: mujoco.MjsGeom, friction: float) -> None:
     geom.friction = [friction, 0.005, 0.0001]
 
 
-def _add_terrain(spec: mujoco.MjSpec, terrain: Terrain, friction: float) -> None:
+def _add_terrain(spec: mujoco.MjSpec, terrain: Terrain, friction: float, visuals: bool = True) -> None:
     if terrain.is_flat:
         geom = spec.worldbody.add_geom(name=TERRAIN_GEOM, type=mujoco.mjtGeom.mjGEOM_PLANE, size=[0, 0, 0.05],
                                        rgba=[0.55, 0.6, 0.65, 1])
@@ -149,12 +155,15 @@ def _add_terrain(spec: mujoco.MjSpec, terrain: Terrain, friction: float) -> None
                         userdata=(terrain.heights / scale).astype(np.float32).ravel().tolist())
         geom = spec.worldbody.add_geom(name=TERRAIN_GEOM, type=mujoco.mjtGeom.mjGEOM_HFIELD,
                                        hfieldname=TERRAIN_GEOM, rgba=[0.55, 0.6, 0.65, 1])
+    if visuals:
+        geom.material = FLOOR_MATERIAL
+        geom.rgba = [1, 1, 1, 1]  # the material's checker shows as drawn
     _env_geom_defaults(geom, friction)
 
 
-def _add_box(spec: mujoco.MjSpec, name: str, box: Box, friction: float) -> None:
+def _add_box(spec: mujoco.MjSpec, name: str, box: Box, friction: float, visuals: bool = True) -> None:
     geom = spec.worldbody.add_geom(name=name, type=mujoco.mjtGeom.mjGEOM_BOX, pos=list(box.pos),
-                                   size=list(box.size), rgba=[0.7, 0.5, 0.3, 1])
+                                   size=list(box.size), rgba=list(PLANK_RGBA) if visuals else [0.7, 0.5, 0.3, 1])
     _env_geom_defaults(geom, friction)
 
 
@@ -164,5 +173,37 @@ def _add_actuator_force_sensors(spec: mujoco.MjSpec) -> None:
                         objtype=mujoco.mjtObj.mjOBJ_ACTUATOR, objname=actuator.name)
 
 
-def _add_light(spec: mujoco.MjSpec) -> None:
-    spec.worldbody.add_light(name="sun", pos=[0, 0, 5], dir=[0, 0, -1], castshadow=False)
+def _add_light(spec: mujoco.MjSpec, visuals: bool = True) -> None:
+    if not visuals:
+        spec.worldbody.add_light(name="sun", pos=[0, 0, 5], dir=[0, 0, -1], castshadow=False)
+        return
+    # a directional sun from the front-left and above: shadows fall behind-right of the robot, so the gap between
+    # a foot and its shadow shows how high it is; the headlight is dimmed so that the shadows keep their contrast
+    spec.worldbody.add_light(name="sun", pos=[0.5, 1.5, 4.0], dir=[-0.1, -0.35, -1.0], castshadow=True,
+                             type=mujoco.mjtLightType.mjLIGHT_DIRECTIONAL, mode=mujoco.mjtCamLight.mjCAMLIGHT_TRACKCOM, diffuse=[0.75, 0.75, 0.72],
+                             specular=[0.15, 0.15, 0.15])
+    spec.visual.headlight.ambient = [0.35, 0.35, 0.35]
+    spec.visual.headlight.diffuse = [0.3, 0.3, 0.3]
+    spec.visual.headlight.specular = [0.0, 0.0, 0.0]
+
+
+#: Planks and the start platform: a saturated orange that the grey checker floor never shows.
+PLANK_RGBA = (0.95, 0.55, 0.1, 1.0)
+FLOOR_MATERIAL = "floor_checker"
+
+
+def _add_visual_assets(spec: mujoco.MjSpec) -> None:
+    """Render-only assets: a 0.2 m checker floor (distances can be counted in squares), a sky gradient with a
+    horizon, shadow map settings and an off-screen buffer large enough for 1280x960 video. No physics field."""
+    spec.add_texture(name="skybox", type=mujoco.mjtTexture.mjTEXTURE_SKYBOX, builtin=mujoco.mjtBuiltin.mjBUILTIN_GRADIENT,
+                     rgb1=[0.55, 0.72, 0.9], rgb2=[0.95, 0.97, 1.0], width=256, height=1536)
+    spec.add_texture(name=FLOOR_MATERIAL, type=mujoco.mjtTexture.mjTEXTURE_2D,
+                     builtin=mujoco.mjtBuiltin.mjBUILTIN_CHECKER, rgb1=[0.78, 0.8, 0.82], rgb2=[0.58, 0.61, 0.65],
+                     mark=mujoco.mjtMark.mjMARK_EDGE, markrgb=[0.35, 0.37, 0.4], width=256, height=256)
+    mat = spec.add_material(name=FLOOR_MATERIAL, texuniform=True, texrepeat=[5, 5], reflectance=0.0)
+    mat.textures[mujoco.mjtTextureRole.mjTEXROLE_RGB] = FLOOR_MATERIAL
+    spec.visual.quality.shadowsize = 2048
+    spec.visual.map.shadowclip = 0.5  # a tight shadow box around the robot (the light tracks it): no far-field acne
+    spec.visual.quality.offsamples = 0  # multisampling costs 2-3x per frame in software GL (EGL on llvmpipe)
+    spec.visual.global_.offwidth = 1280
+    spec.visual.global_.offheight = 960
