@@ -334,14 +334,14 @@ class WarpBackend(SimBackend):
     # ------------------------------------------------------------------ resets and settings
     def reset(self, env_ids: torch.Tensor, qpos: torch.Tensor, qvel: torch.Tensor) -> None:
         m = self.model
-        ids = self._check_ids(env_ids)
+        ids = self._as_ids(env_ids)
         k = int(ids.numel())
         q = self._check_rows(qpos, m.nq, "qpos", k)
         v = self._check_rows(qvel, m.nv, "qvel", k)
-        if not (torch.isfinite(q).all() and torch.isfinite(v).all()):
-            raise ValueError("reset state contains NaN or inf")
         if k == 0:
             return
+        self._validate(ids, extra={"reset state contains NaN or inf": ~(torch.isfinite(q).all()
+                                                                           & torch.isfinite(v).all())})
         self._mask_t.zero_()
         self._mask_t[ids] = True
         self._qpos_in_t[ids] = q
@@ -349,14 +349,15 @@ class WarpBackend(SimBackend):
         self._run("reset")
 
     def set_model_index(self, env_ids: torch.Tensor, idx: torch.Tensor) -> None:
-        ids = self._check_ids(env_ids)
+        ids = self._as_ids(env_ids)
         idx_t = torch.as_tensor(idx).to(self.device)
         if idx_t.shape != (ids.numel(),):
             raise ValueError(f"idx must have shape ({ids.numel()},), got {tuple(idx_t.shape)}")
         idx_t = idx_t.long()
-        if idx_t.numel() and (int(idx_t.min()) < 0 or int(idx_t.max()) >= len(self.models)):
-            raise ValueError(f"model index must lie in [0, {len(self.models)}), got range "
-                             f"[{int(idx_t.min())}, {int(idx_t.max())}]")
+        if not ids.numel():
+            return
+        bad_idx = (idx_t.min() < 0) | (idx_t.max() >= len(self.models))
+        self._validate(ids, extra={f"model index must lie in [0, {len(self.models)})": bad_idx})
         self.model_index[ids] = idx_t
         self._friction_t[ids] = self._bank_t[idx_t]
 
@@ -533,18 +534,31 @@ class WarpBackend(SimBackend):
         q = torch.as_tensor(np.tile(qpos, (n, 1)), dtype=torch.float32, device=self.device)
         self.reset(torch.arange(n, device=self.device), q, torch.zeros(n, m.nv, device=self.device))
 
-    def _check_ids(self, env_ids: torch.Tensor) -> torch.Tensor:
+    def _as_ids(self, env_ids: torch.Tensor) -> torch.Tensor:
         ids = torch.as_tensor(env_ids)
         if ids.dim() != 1:
             raise ValueError(f"env_ids must have shape (k,), got {tuple(ids.shape)}")
-        ids = ids.to(self.device).long()
-        if ids.numel():
-            lo, hi = int(ids.min()), int(ids.max())
-            if lo < 0 or hi >= self.num_worlds:
-                raise ValueError(f"env_ids must lie in [0, {self.num_worlds}), got range [{lo}, {hi}]")
-            if torch.unique(ids).numel() != ids.numel():
-                raise ValueError("env_ids contains duplicates")
-        return ids
+        return ids.to(self.device).long()
+
+    def _validate(self, ids: torch.Tensor, extra: dict[str, torch.Tensor]) -> None:
+        """Check non-empty ``ids`` (range, duplicates) and the ``extra`` failure flags with *one* device read.
+
+        Why one: every read of a GPU value stalls the host until the device catches up, and resets happen every
+        policy step; the checks are computed on the device and fetched together.
+        """
+        lo, hi = ids.min(), ids.max()
+        in_range = (lo >= 0) & (hi < self.num_worlds)
+        counts = torch.zeros(self.num_worlds + 1, dtype=torch.int32, device=self.device)
+        counts.index_add_(0, ids.clamp(0, self.num_worlds), torch.ones_like(ids, dtype=torch.int32))
+        checks = [~in_range, counts[: self.num_worlds].max() > 1, *extra.values()]
+        flags = torch.stack([torch.as_tensor(c, device=self.device).reshape(()) for c in checks]).tolist()
+        if flags[0]:
+            raise ValueError(f"env_ids must lie in [0, {self.num_worlds}), got range [{int(lo)}, {int(hi)}]")
+        if flags[1]:
+            raise ValueError("env_ids contains duplicates")
+        for message, bad in zip(extra, flags[2:], strict=True):
+            if bad:
+                raise ValueError(message)
 
     def _check_rows(self, x: torch.Tensor | np.ndarray, width: int, name: str, rows: int | None = None) -> torch.Tensor:
         t = torch.as_tensor(x)
