@@ -176,32 +176,33 @@ class VideoRecorder:
     """
 
     def __init__(self, model: Any, width: int = 480, height: int = 320, cfg: Any = None, every: int = 1) -> None:
-        from legged_jump.sim.render import RenderCfg
+        from legged_jump.sim.render import JumpRenderer, RenderCfg
 
         self.model = model
         self.cfg = cfg or RenderCfg(width=width, height=height)
         self.every = max(1, int(every))
-        self.renderer = None  # built on the first frame, once the plan and the origin are known
+        self.renderer = JumpRenderer(model, self.cfg)  # here, so that a machine without GL fails before the rollout
         self.frames: list[np.ndarray] = []
         self._calls = 0
+        self._overlay_set = False
 
-    def _make_renderer(self, env: Any) -> None:
-        from legged_jump.sim.render import JumpOverlay, JumpRenderer
+    def _set_overlay(self, env: Any) -> None:
+        from legged_jump.sim.render import JumpOverlay
 
-        overlay = None
-        if getattr(env, "reference", None) is not None:
-            terrain = getattr(env, "terrain", None)
-            ground = None if terrain is None or terrain.is_flat else terrain.height_at
-            overlay = JumpOverlay.from_reference(env.reference, env.env_origins[0].cpu().numpy(), ground=ground,
-                                                 dt=float(env.step_dt))
-        self.renderer = JumpRenderer(self.model, self.cfg, overlay)
+        self._overlay_set = True
+        if getattr(env, "reference", None) is None:
+            return
+        terrain = getattr(env, "terrain", None)
+        ground = None if terrain is None or terrain.is_flat else terrain.height_at
+        self.renderer.set_overlay(JumpOverlay.from_reference(env.reference, env.env_origins[0].cpu().numpy(),
+                                                             ground=ground, dt=float(env.step_dt)))
 
     def __call__(self, env: Any) -> None:
         self._calls += 1
         if (self._calls - 1) % self.every:
             return
-        if self.renderer is None:
-            self._make_renderer(env)
+        if not self._overlay_set:  # the plan and world 0's origin are known once the env runs
+            self._set_overlay(env)
         step = int(env.ref_step[0]) if hasattr(env, "ref_step") else None
         self.frames.append(self.renderer.frame(env.state.qpos[0].cpu().numpy(), step))
 

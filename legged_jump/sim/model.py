@@ -180,7 +180,8 @@ def _add_light(spec: mujoco.MjSpec, visuals: bool = True) -> None:
     # a directional sun from the front-left and above: shadows fall behind-right of the robot, so the gap between
     # a foot and its shadow shows how high it is; the headlight is dimmed so that the shadows keep their contrast
     spec.worldbody.add_light(name="sun", pos=[0.5, 1.5, 4.0], dir=[-0.1, -0.35, -1.0], castshadow=True,
-                             type=mujoco.mjtLightType.mjLIGHT_DIRECTIONAL, mode=mujoco.mjtCamLight.mjCAMLIGHT_TRACKCOM, diffuse=[0.75, 0.75, 0.72],
+                             type=mujoco.mjtLightType.mjLIGHT_DIRECTIONAL, mode=mujoco.mjtCamLight.mjCAMLIGHT_TRACKCOM,
+                             diffuse=[0.75, 0.75, 0.72],
                              specular=[0.15, 0.15, 0.15])
     spec.visual.headlight.ambient = [0.35, 0.35, 0.35]
     spec.visual.headlight.diffuse = [0.3, 0.3, 0.3]
@@ -195,13 +196,18 @@ FLOOR_MATERIAL = "floor_checker"
 def _add_visual_assets(spec: mujoco.MjSpec) -> None:
     """Render-only assets: a 0.2 m checker floor (distances can be counted in squares), a sky gradient with a
     horizon, shadow map settings and an off-screen buffer large enough for 1280x960 video. No physics field."""
-    spec.add_texture(name="skybox", type=mujoco.mjtTexture.mjTEXTURE_SKYBOX, builtin=mujoco.mjtBuiltin.mjBUILTIN_GRADIENT,
-                     rgb1=[0.55, 0.72, 0.9], rgb2=[0.95, 0.97, 1.0], width=256, height=1536)
+    spec.add_texture(name="skybox", type=mujoco.mjtTexture.mjTEXTURE_SKYBOX,
+                     builtin=mujoco.mjtBuiltin.mjBUILTIN_GRADIENT, rgb1=[0.55, 0.72, 0.9], rgb2=[0.95, 0.97, 1.0],
+                     width=256, height=1536)
     spec.add_texture(name=FLOOR_MATERIAL, type=mujoco.mjtTexture.mjTEXTURE_2D,
                      builtin=mujoco.mjtBuiltin.mjBUILTIN_CHECKER, rgb1=[0.78, 0.8, 0.82], rgb2=[0.58, 0.61, 0.65],
                      mark=mujoco.mjtMark.mjMARK_EDGE, markrgb=[0.35, 0.37, 0.4], width=256, height=256)
     mat = spec.add_material(name=FLOOR_MATERIAL, texuniform=True, texrepeat=[5, 5], reflectance=0.0)
     mat.textures[mujoco.mjtTextureRole.mjTEXROLE_RGB] = FLOOR_MATERIAL
+    # the scene's visual size (shadow box, clip planes) fixed at the bare robot's, so that a plank does not change
+    # the look of the rest of the picture; stat.extent and stat.center are read by rendering only
+    spec.stat.extent = 0.6
+    spec.stat.center = [0.4, 0.0, 0.15]
     spec.visual.quality.shadowsize = 2048
     spec.visual.map.shadowclip = 0.5  # a tight shadow box around the robot (the light tracks it): no far-field acne
     spec.visual.quality.offsamples = 0  # multisampling costs 2-3x per frame in software GL (EGL on llvmpipe)

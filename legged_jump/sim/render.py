@@ -152,6 +152,11 @@ class JumpRenderer:
         self._aspect = width / height
         self._set_camera_defaults()
 
+    def set_overlay(self, overlay: JumpOverlay | None) -> None:
+        """Draw ``overlay`` from now on (and frame the side camera on its jump)."""
+        self.overlay = overlay
+        self._set_camera_defaults()
+
     # ------------------------------------------------------------------ camera
     def _set_camera_defaults(self) -> None:
         c, cam = self.cfg, self.camera
