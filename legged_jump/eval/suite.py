@@ -430,6 +430,29 @@ def write_outputs(run: EvalRun, out_dir: str | Path, label: str = "policy", figu
     return paths
 
 
+def write_cell_clips(run: EvalRun, cells: Sequence[Cell], trials: Sequence[Trial], reference, out_dir: Path,
+                     camera: str = "side", fps: int = 25) -> dict[str, Path]:
+    """One MP4 per cell from its first trial's kept trace: the trial's planks, the plan's footholds and trunk path
+    drawn in (:mod:`legged_jump.sim.render`). Rendering happens after scoring, from the traces: it cannot change a
+    result, and nothing is rendered unless asked for."""
+    from legged_jump.sim.model import build_model
+    from legged_jump.sim.render import JumpOverlay, RenderCfg, render_trace, save_frames
+
+    paths: dict[str, Path] = {}
+    for trial in trials:
+        key = f"{cells[trial.cell_index].key}#{trial.trial_index}"
+        if trial.trial_index != 0 or key not in run.traces:
+            continue
+        tr, _ = run.traces[key]
+        boxes = trial_boxes(trial)
+        overlay = JumpOverlay.from_reference(reference, tr.origin, boxes=boxes, dt=float(tr.dt))
+        every = max(1, int(round(1.0 / (fps * tr.dt))))
+        frames = render_trace(build_model(boxes=boxes), tr, overlay, RenderCfg(camera=camera), every=every)
+        name = _slug(key.split("#")[0].replace("/", "_").replace("@", "_"))
+        paths[f"video_{name}"] = save_frames(frames, out_dir / f"{name}.mp4", fps=1.0 / (every * tr.dt))
+    return paths
+
+
 def _atomic_write(path: Path, text: str) -> None:
     tmp = path.with_name(f".{path.name}.tmp")
     tmp.write_text(text)
@@ -498,7 +521,7 @@ class OutputDirError(ValueError):
     """The output folder cannot be used: it exists (and ``--overwrite`` was not given), or it is not writable."""
 
 
-_OUTPUT_NAMES = frozenset({"results.json", "results.md", "traces.npz", "figures", "comparison.md"})
+_OUTPUT_NAMES = frozenset({"results.json", "results.md", "traces.npz", "figures", "comparison.md", "videos"})
 
 
 def check_out_dir(out: Path, overwrite: bool) -> None:
@@ -826,6 +849,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--rescore", default=None, metavar="DIR",
                    help="score an earlier result folder again under today's rules (no simulation) into --out")
     p.add_argument("--no_figures", action="store_true", help="skip the figures")
+    p.add_argument("--video", action="store_true",
+                   help="also write one clip per cell (its first trial) to <out>/videos/ (needs MUJOCO_GL=egl)")
+    p.add_argument("--camera", default="side", choices=("side", "track", "follow"), help="camera of the --video clips")
     p.add_argument("--compare", default=None,
                    help="comma-separated result folders to combine (no evaluation): tables and figures")
     p.add_argument("--labels", default=None, help="comma-separated labels for --compare")
@@ -980,7 +1006,11 @@ def main(argv: Sequence[str] | None = None) -> dict[str, Path]:
     label = args.label or (args.policy and Path(args.policy).stem) or Path(meta.get("run_dir", args.task)).name
     with staged_out_dir(out, args.overwrite) as stage:
         run = evaluate(source, env_class, env_cfg, reference, cells, cfg, meta=meta)
-        paths = _moved(write_outputs(run, stage, label=label, figures=not args.no_figures), stage, out)
+        written = write_outputs(run, stage, label=label, figures=not args.no_figures)
+        if args.video:
+            written.update(write_cell_clips(run, cells, sample_all_trials(cells, reference, cfg), reference,
+                                            stage / "videos", camera=args.camera))
+        paths = _moved(written, stage, out)
     print(markdown_report({label: run.to_dict()}).split("## Reasons")[0])
     print(f"Results written to {out.resolve()}")
     for k, v in paths.items():

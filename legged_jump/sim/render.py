@@ -37,6 +37,7 @@ __all__ = [
     "RenderCfg",
     "egl_available",
     "qpos_from_trace",
+    "render_trace",
     "save_frames",
 ]
 
@@ -300,3 +301,24 @@ def _write_gif(frames: Sequence[np.ndarray], path: Path, fps: float, colors: int
     images = [Image.fromarray(f).quantize(palette=palette, dither=Image.Dither.NONE) for f in frames]
     images[0].save(path, format="GIF", save_all=True, append_images=images[1:], duration=int(round(1000 / fps)),
                    loop=0, optimize=True, disposal=1)
+
+
+def render_trace(model: Any, trace: Any, overlay: JumpOverlay | None = None, cfg: RenderCfg | None = None,
+                 every: int = 1, start: float | None = None) -> list[np.ndarray]:
+    """Frames of a recorded trace (an evaluation ``TrialTrace``: ``t``, ``base_pos``, ``base_quat``, ``joint_pos``,
+    ``trigger_time``), one per ``every`` policy steps, from ``start`` seconds after the episode start (default:
+    0.3 s before the jump trigger, so a clip does not open on a long wait)."""
+    t = np.asarray(trace.t, dtype=float)
+    t0 = max(0.0, float(trace.trigger_time) - 0.3) if start is None else float(start)
+    qpos = qpos_from_trace(trace.base_pos, trace.base_quat, trace.joint_pos)
+    renderer = JumpRenderer(model, cfg, overlay)
+    try:
+        frames = []
+        for k in np.flatnonzero(t >= t0 - 1e-9)[:: max(1, int(every))]:
+            if not np.isfinite(qpos[k]).all():
+                break  # the physics diverged here: the clip ends at the last good state
+            step = overlay.step_at(t[k] - float(trace.trigger_time)) if overlay is not None else None
+            frames.append(renderer.frame(qpos[k], step))
+        return frames
+    finally:
+        renderer.close()
