@@ -993,6 +993,12 @@ def main(argv: Sequence[str] | None = None) -> dict[str, Path]:
     if args.compare or args.rescore:
         return _main_offline(args)
     check_device(args.device)
+    if args.video:
+        from legged_jump.sim.render import egl_available
+
+        if not egl_available():  # before the suite runs, not after it
+            raise ValueError("--video: no off-screen OpenGL here; install libegl1 libegl-mesa0 libgl1-mesa-dri and "
+                             "set MUJOCO_GL=egl, or drop --video")
     cfg = _eval_cfg_from_args(args)
     cells = build_cells(args.suite, args.scenarios, args.heights, cfg)  # bad names fail here, before any loading
     source, env_cfg, reference, meta = _resolve_policy(args)
