@@ -246,7 +246,8 @@ def test_play_on_the_shipped_policy_leaves_resources_untouched(tmp_path):
 
 
 # ---------------------------------------------------------------- diverged physics
-def test_mujoco_auto_reset_is_detected_reset_and_counted():
+def test_mujoco_auto_reset_is_detected_reset_and_counted(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)  # MuJoCo writes its warning to MUJOCO_LOG.TXT in the working folder
     cfg, _ = task_registry.get_cfgs(TASK)
     cfg.env.num_envs = 4
     env, _ = task_registry.make_env(TASK, env_cfg=cfg)
