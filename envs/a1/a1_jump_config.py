@@ -17,9 +17,15 @@ from envs.base.jump_config import JumpTaskCfg, JumpTrainCfg
 class A1JumpCfg(JumpTaskCfg):
     """The A1 jump with the training aids on (the paper's reward table, PD gains and episode otherwise)."""
 
+    class sim(JumpTaskCfg.sim):
+        cone = "elliptic"  # feet that do not creep (docs/benchmarks.md "Contact model")
+        impratio = 10.0
+
     class control(JumpTaskCfg.control):
         action_offset = "reference"
         feedforward = True
+        feedforward_model = "inverse_dynamics"  # the torques the MJCF needs, not the centroidal -J^T f
+        reference_sampling = "physics_rate"  # the plan's targets and impulse reach the PD at every substep
 
     class init_state(JumpTaskCfg.init_state):
         reference_init_prob = 0.5

@@ -30,6 +30,10 @@ class JumpTaskCfg(BaseConfig):
         decimation = 4  # physics steps per policy step -> 50 Hz policy
         nthread = 0  # rollout threads; 0 = one per available core
         backend = "mujoco"  # the batched physics backend (legged_jump.sim)
+        # Contact model: "" / 0 keep the MJCF's (pyramidal cone, impratio 1). "elliptic" with impratio 10 holds a
+        # loaded foot where the soft pyramidal cone lets it creep during the push (docs/benchmarks.md).
+        cone = ""
+        impratio = 0.0
 
     class control:
         kp = 20.0  # paper: Kp = 20 on every joint

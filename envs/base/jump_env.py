@@ -13,6 +13,7 @@ updated in place afterwards.
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
@@ -30,6 +31,11 @@ if TYPE_CHECKING:
 
 NUM_JOINTS = 12
 NUM_FEET = 4
+
+
+def as_tensor(a: np.ndarray, device: torch.device) -> torch.Tensor:
+    """A float32 tensor on ``device`` from array-likes (the reference tables)."""
+    return torch.as_tensor(np.asarray(a), dtype=torch.float, device=device)
 
 
 def make_terrain(cfg: JumpTaskCfg) -> Terrain:
@@ -68,6 +74,16 @@ class JumpEnv(VecEnv):
         validate_config(cfg, JumpTaskCfg(), open_sections=("rewards.scales",))
         if cfg.control.action_offset not in ("default", "reference"):
             raise ValueError(f"control.action_offset must be 'default' or 'reference', got '{cfg.control.action_offset}'")
+        if cfg.control.feedforward_model not in ("quasi_static", "inverse_dynamics"):
+            raise ValueError(
+                f"control.feedforward_model must be 'quasi_static' or 'inverse_dynamics', got "
+                f"'{cfg.control.feedforward_model}'"
+            )
+        if cfg.control.reference_sampling not in ("end_sample", "interval_mean", "physics_rate"):
+            raise ValueError(
+                f"control.reference_sampling must be 'end_sample', 'interval_mean' or 'physics_rate', got "
+                f"'{cfg.control.reference_sampling}'"
+            )
         if cfg.rewards.tracking_form not in ("paper", "legged_gym"):
             raise ValueError(f"rewards.tracking_form must be 'paper' or 'legged_gym', got '{cfg.rewards.tracking_form}'")
         self.cfg = cfg
@@ -93,7 +109,8 @@ class JumpEnv(VecEnv):
         if self.cfg.sim.backend not in ("mujoco", "warp"):
             raise ValueError(f"unknown sim.backend '{self.cfg.sim.backend}': use 'mujoco' (CPU rollout) or 'warp' "
                              "(MuJoCo Warp, GPU or warp's CPU device)")
-        model = build_model(terrain=self.terrain, kp=self.cfg.control.kp, kd=self.cfg.control.kd, timestep=self.cfg.sim.dt)
+        model = build_model(terrain=self.terrain, kp=self.cfg.control.kp, kd=self.cfg.control.kd, timestep=self.cfg.sim.dt,
+                            cone=self.cfg.sim.cone or None, impratio=self.cfg.sim.impratio or None)
         models = friction_bank(model, [float(f) for f in self.frictions])
         if self.cfg.sim.backend == "warp":  # physics and state on the env's device (legged_jump.sim.warp_backend)
             from legged_jump.sim.warp_backend import WarpBackend
@@ -121,15 +138,61 @@ class JumpEnv(VecEnv):
         self.ref_len = self.ref_base_pos.shape[0]
         self.touchdown_step = int(round(reference.t_touchdown / self.step_dt))
         self.takeoff_step = int(round(reference.t_takeoff / self.step_dt))
-        self.ref_joint_tau = as_t(self._plan_torques(ref))
+        self._init_control_tables(reference)
         window = self.cfg.termination.tracking_window_after_touchdown
         self.tracking_window_step = self.touchdown_step + int(round(window / self.step_dt))  # last checked step
 
+    def _init_control_tables(self, reference: JumpReference) -> None:
+        """What the PD receives on top of the action: the plan's joint targets, speeds and feedforward torques.
+
+        ``control.reference_sampling`` decides how the plan reaches the 200 Hz PD (see JumpTaskCfg.control):
+        ``end_sample`` (the original law) holds the plan's sample at the end of each 20 ms step and a central-difference
+        speed; ``interval_mean`` holds, per 20 ms step, the mean feedforward torque over that step (its impulse) and
+        the step's mean speed; ``physics_rate`` gives every physics substep its own target q*(t_i), mean speed
+        (q*(t_i + dt) - q*(t_i)) / dt and mean torque over [t_i, t_i + dt]. Row 0 of the substep tables is the
+        standing state before the trigger (no speed), row i + 1 the i-th substep after the trigger.
+        """
+        c = self.cfg.control
+        dt_sim, dec = self.cfg.sim.dt, self.cfg.sim.decimation
+        torque_ref = replace(reference, joint_tau=self._plan_torques(reference))
+        self.ref_joint_tau = as_tensor(self._plan_torques(reference.resample(self.step_dt)), self.device)
+        self.ref_joint_vel_ff = self.ref_joint_vel
+        if c.reference_sampling == "interval_mean":
+            t0 = np.arange(self.ref_len) * self.step_dt - self.step_dt  # sample k ends the step [t_k - dt, t_k]
+            tau = torque_ref.interval_mean("joint_tau", t0, self.step_dt)
+            tau[0] = torque_ref.joint_tau[0]
+            self.ref_joint_tau = as_tensor(tau, self.device)
+            vel = torch.zeros_like(self.ref_joint_pos)
+            vel[1:] = (self.ref_joint_pos[1:] - self.ref_joint_pos[:-1]) / self.step_dt
+            self.ref_joint_vel_ff = vel
+        if c.reference_sampling == "physics_rate":
+            n_sub = int(np.ceil(reference.duration / dt_sim)) + dec
+            ts = np.arange(n_sub) * dt_sim
+            q0 = reference.at(ts)["joint_pos"]
+            q1 = reference.at(ts + dt_sim)["joint_pos"]
+            tau = torque_ref.interval_mean("joint_tau", ts, dt_sim)
+            stand = reference.at(0.0)["joint_pos"][None]
+            self.sub_joint_pos = as_tensor(np.concatenate([stand, q0]), self.device)
+            self.sub_joint_vel = as_tensor(np.concatenate([np.zeros((1, NUM_JOINTS)), (q1 - q0) / dt_sim]), self.device)
+            self.sub_joint_tau = as_tensor(np.concatenate([torque_ref.joint_tau[:1], tau]), self.device)
+            self.sub_offsets = torch.arange(dec, device=self.device)
+
     def _plan_torques(self, ref: JumpReference) -> np.ndarray:
-        """Quasi-static joint torques -J(q*)^T f* of the plan per sample; after touch-down the standing forces."""
+        """The plan's feedforward joint torques per sample of ``ref`` (12 per sample).
+
+        ``quasi_static``: -J(q*)^T f* at the foot centres (the centroidal model's torques); after touch-down the
+        standing forces of the start. ``inverse_dynamics``: the reference's ``joint_tau`` (``mj_inverse`` on the
+        MJCF along the plan with its forces at the real contact points: armature, legs' inertia, damping); a
+        reference written before that field existed gets it computed here.
+        """
         from legged_jump.planning import default_robot
 
         robot = default_robot()
+        if self.cfg.control.feedforward_model == "inverse_dynamics":
+            if ref.joint_tau is not None:
+                return np.asarray(ref.joint_tau, dtype=float)
+            tau, _ = robot.inverse_dynamics(ref.t, ref.base_pos, ref.joint_pos, ref.grf, (ref.t_takeoff, ref.t_touchdown))
+            return tau
         forces = np.array(ref.grf, dtype=float)
         landed = np.asarray(ref.t) >= ref.t_touchdown
         forces[landed] = forces[0]  # the landing posture is the homing posture: hold the body weight there
@@ -255,19 +318,37 @@ class JumpEnv(VecEnv):
         return self._obs, self.rew_buf, self.reset_buf, self.extras
 
     def _joint_targets(self) -> torch.Tensor:
-        """PD targets: the scaled actions around ``action_offset()``."""
-        return self.action_offset() + self.cfg.control.action_scale * self.actions
+        """PD targets: the scaled actions around ``action_offset()`` (N, 12), or around ``substep_offsets()``
+        (N, decimation, 12: one target per physics substep) with ``control.reference_sampling = "physics_rate"``."""
+        scaled = self.cfg.control.action_scale * self.actions
+        if self.cfg.control.action_offset == "reference" and self.cfg.control.reference_sampling == "physics_rate":
+            return self.substep_offsets() + scaled.unsqueeze(1)
+        return self.action_offset() + scaled
+
+    def substep_offsets(self) -> torch.Tensor:
+        """Per-substep PD targets of a zero action (N, decimation, 12): q*(t_i) + (tau*_i + kd qd*_i) / kp with the
+        interval-mean torque and speed of each physics substep i of this policy step (``physics_rate`` sampling)."""
+        c = self.cfg.control
+        clock = (self.episode_length_buf - self.trigger_step).unsqueeze(1)  # policy steps since the trigger
+        idx = torch.clamp(clock * self.cfg.sim.decimation + self.sub_offsets + 1, 0, self.sub_joint_pos.shape[0] - 1)
+        offset = self.sub_joint_pos[idx]
+        if c.feedforward:
+            offset = offset + (self.sub_joint_tau[idx] + c.kd * self.sub_joint_vel[idx]) / c.kp
+        return offset
 
     def action_offset(self) -> torch.Tensor:
         """The PD target of a zero action: the homing posture, or the plan at the end of this step (residual
-        mode), plus its torque and speed feedforward if enabled."""
+        mode), plus its torque and speed feedforward if enabled. With ``physics_rate`` sampling the PD gets
+        ``substep_offsets()`` instead; this returns its last substep (the one ending the step)."""
         c = self.cfg.control
         if c.action_offset != "reference":
             return self.default_joint_pos.expand(self.num_envs, NUM_JOINTS)
+        if c.reference_sampling == "physics_rate":
+            return self.substep_offsets()[:, -1]
         nxt = torch.clamp(self.episode_length_buf + 1 - self.trigger_step, 0, self.ref_len - 1)
         offset = self.ref_joint_pos[nxt]
         if c.feedforward:
-            offset = offset + (self.ref_joint_tau[nxt] + c.kd * self.ref_joint_vel[nxt]) / c.kp
+            offset = offset + (self.ref_joint_tau[nxt] + c.kd * self.ref_joint_vel_ff[nxt]) / c.kp
         return offset
 
     def _update_ref_step(self) -> None:

@@ -10,7 +10,7 @@ from dataclasses import asdict, dataclass, field
 import numpy as np
 
 #: Bumped whenever the formulation changes in a way that changes plans (part of the cache hash).
-PLANNER_VERSION = 2
+PLANNER_VERSION = 3
 
 LANDINGS = ("default", "narrow", "wide")
 
@@ -133,7 +133,10 @@ class IpoptCfg:
     max_iter: int = 300
     tol: float = 1e-6
     acceptable_tol: float = 1e-4
-    mumps_pivot_order: int = 0  # AMD: ~8x faster per iteration than the default here (DESIGN.md)
+    # 2 = AMF. AMD (0) was ~8x faster than MUMPS's default on the first formulation (DESIGN.md), but once the torque
+    # rows carry armature x qdd (coupling neighbouring knots) AMD took 4.1 s CPU for the 0.8 m jump and AMF 0.83 s
+    # (23 iterations either way; 3/4/7: 1.14 s, 6: 3.9 s; measured 2026-12-15, docs/benchmarks.md).
+    mumps_pivot_order: int = 2
     mumps_scaling: int = 0  # no MUMPS row/column scaling: ~20 % less time per factorisation, same iterations
     mumps_permuting_scaling: int = 0
     nlp_scaling_method: str = "none"  # the NLP is scaled by construction (body weights, radians, metres)
@@ -149,8 +152,19 @@ class PlannerCfg:
     n_stance: int = 100  # N_s knots, the first at the trigger, the last at take-off
     n_flight: int = 100  # N_f knots after take-off, the last at touch-down
     homing_height: float = 0.25  # trunk origin above the foot centres at home and at landing
-    mu: float = 0.6  # friction coefficient of the (exact, quadratic) friction cone
-    torque_scale: float = 1.0  # fraction of the MJCF actuator limit the plan may use
+    # Friction coefficient of the planned cone (an inscribed octagon, so at most mu). 0.45: below the simulated and
+    # trained range [0.5, 1.25] with a margin, because MuJoCo's soft contact lets a foot loaded at the cone's edge
+    # creep (measured 34-50 mm at mu 0.6 with the pyramidal cone) and at mu 0.5 no 0.6-plan replay took off.
+    mu: float = 0.45
+    torque_scale: float = 0.92  # fraction of the MJCF actuator limit the plan may use (margin: see docs/planner.md)
+    # The torque rows model what the motion costs the motors beyond -J^T f (the centroidal model leaves it out):
+    armature_torque: bool = True  # + armature x qdd of the rotors (3.4 N m on the calves near lift-off)
+    contact_point_torque: bool = True  # forces at the sphere's bottom (MuJoCo's contact point), not its centre
+    # The legs' angular momentum: the ground's moment about the CoM equals its rate of change, so the trunk keeps its
+    # attitude (the zero-moment centroidal plan left up to 5.4 N m of pitch moment unbalanced), and at lift-off it is
+    # at most this per axis [kg m^2/s] (the 0.6-plan's replay lifted off with 0.137 and flipped on every landing).
+    leg_momentum: bool = True
+    max_takeoff_angular_momentum: float = 0.02
     speed_limit: float | None = None  # rad/s; None = the robot's (21 rad/s for the A1)
     t_stance_bounds: tuple[float, float] = (0.2, 1.0)
     # Flight at least 0.35 s. With the lower bound at 0.1 s the optimum for 0.8 m is a flat 0.25 s jump that

@@ -124,12 +124,21 @@ class JumpNLP:
         us = ca.SX.sym("u", 3, 4)
         feet = robot.feet_expr(qs)
         kin = ca.Function("kin", [qs], [ca.reshape(feet, 12, 1) - ca.repmat(robot.com_expr(qs), 4, 1)])
-        tau = ca.Function("tau", [qs, us], [robot.joint_torques_expr(qs, us)])
+        qds = ca.SX.sym("qd", 12)
+        ang_mom = ca.Function("L", [qs, qds], [robot.angular_momentum_expr(qs, qds)])
+        dt_nom = cfg.t_stance_ref / (n - 1)
+        # each knot's leg momentum once (every use of a Function call on SX inlines its expression again)
+        leg_l = [ang_mom(q[:, k], qd[:, k]) for k in range(n - 1)] if cfg.leg_momentum else []
+        mom_scale = 1.0 / (robot.mass * GRAVITY * dt_nom)  # momentum rows in the units of the moment rows
+        offset = np.array([0.0, 0.0, -robot.foot_radius]) if cfg.contact_point_torque else None
+        tau = ca.Function("tau", [qs, us], [robot.joint_torques_expr(qs, us, offset)])
+        armature = ca.DM(robot.armature) if cfg.armature_torque else ca.DM.zeros(12)
+        contact_pts = contacts + (ca.repmat(ca.DM(offset), 1, 4) if offset is not None else 0)
+        inv_limit = ca.DM(1.0 / (robot.torque_limit * cfg.torque_scale))
 
         gvec = ca.DM([0.0, 0.0, -GRAVITY])
         acc = [GRAVITY * ca.sum2(ca.reshape(u[:, k], 3, 4)) + gvec for k in range(n)]
         weight = robot.mass * GRAVITY
-        tau_scale = weight / (robot.torque_limit * cfg.torque_scale)  # tau/limit per unit u
 
         g, lbg, ubg = [], [], []
 
@@ -158,9 +167,19 @@ class JumpNLP:
                 # kinematics: with the trunk in its homing orientation, the feet stay on the contacts
                 add(ca.repmat(r[:, k], 4, 1) + kin(q[:, k]) - ca.reshape(contacts, 12, 1), 0.0, 0.0)
             if k < n - 1:
-                # zero net moment about the CoM (constant, zero centroidal angular momentum)
-                moment = sum(_cross(contacts[:, i] - r[:, k], uk[:, i]) for i in range(4))
-                add(moment, 0.0, 0.0)
+                # about the CoM, from where the force acts (the sphere's bottom with contact_point_torque: 2 cm
+                # below the centre is ~3 N m of pitch at the push's horizontal force)
+                moment = sum(_cross(contact_pts[:, i] - r[:, k], uk[:, i]) for i in range(4))
+                if not cfg.leg_momentum:
+                    # zero net moment about the CoM (constant, zero centroidal angular momentum)
+                    add(moment, 0.0, 0.0)
+                elif k == 0:
+                    add(moment, 0.0, 0.0)  # static start
+                    add(leg_l[0] * mom_scale, 0.0, 0.0)
+                else:
+                    # the trunk keeps its attitude: the ground's moment about the CoM is the rate of change of the
+                    # legs' angular momentum (L_k: over the interval after knot k, from its joint speeds)
+                    add((leg_l[k] - leg_l[k - 1]) * mom_scale - dts[k] / dt_nom * moment, 0.0, 0.0)
                 # friction cone: the regular octagon inscribed in the circle |f_xy| <= mu f_z (at most 7.6 % below
                 # the exact cone, so the exact cone always holds). Linear rows keep MFCQ at f = 0, where the
                 # quadratic form |f_xy|^2 <= (mu f_z)^2 loses its gradient and IPOPT needed 3-5x the iterations on
@@ -170,7 +189,14 @@ class JumpNLP:
                     e = ca.vertcat(fx, fy, (fx + fy) / np.sqrt(2), (fx - fy) / np.sqrt(2))
                     add(e - cone_mu * fz, -np.inf, 0.0)
                     add(e + cone_mu * fz, 0.0, np.inf)
-                add(tau(q[:, k], uk) * tau_scale, -1.0, 1.0)
+                # + the rotors: armature x qdd (qdd from the chained speeds; the robot starts at rest) -- 3.4 N m on
+                # the calves near lift-off, which -J^T f alone leaves to the PD. The speed difference is divided by
+                # the *nominal* stance step (t_stance_ref), not the variable one: linear rows keep IPOPT at ~25 ms
+                # per iteration (dividing by the variable step made each one 5x slower), and the stance duration
+                # stays within a few % of its reference (regularised), so the term is off by that much (< 0.2 N m).
+                qd_prev = qd[:, k - 1] if k > 0 else ca.DM.zeros(12)
+                rotor = armature * (qd[:, k] - qd_prev) * ((n - 1) / cfg.t_stance_ref)
+                add((tau(q[:, k], uk) * weight + rotor) * inv_limit, -1.0, 1.0)
         # start: static equilibrium at the trigger
         add(ca.sum2(ca.reshape(u[:, 0], 3, 4)), np.array([0.0, 0.0, 1.0]), np.array([0.0, 0.0, 1.0]))
         # ballistic flight in closed form and the landing single-knot constraints
@@ -180,6 +206,10 @@ class JumpNLP:
         add(r_td - com_land - xi, -np.inf, 0.0)
         add(r_td - com_land + xi, 0.0, np.inf)
         add(v_td[2], -np.inf, 0.0)  # touch down while descending
+        if cfg.leg_momentum:
+            # what the legs carry at lift-off turns the whole robot in flight once they stop: bound it
+            l_max = cfg.max_takeoff_angular_momentum
+            add(leg_l[n - 2], -l_max, l_max)
 
         # cost
         inv = 1.0 / n

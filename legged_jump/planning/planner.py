@@ -206,6 +206,8 @@ class JumpPlanner:
         contact[n_s + n_f - 1 :] = True
         quat = np.tile([1.0, 0.0, 0.0, 0.0], (t.size, 1))
         tau_stance = np.array([robot.torques(qk, fk) for qk, fk in zip(sol.q, sol.grf, strict=True)])
+        # the feedforward the MJCF really needs (armature, legs' inertia and weight, damping, contact point)
+        tau_id, id_residual = robot.inverse_dynamics(t, base, q, grf, (t_s, t_s + t_f))
 
         knots = {
             "stance_t": t_stance,
@@ -246,6 +248,9 @@ class JumpPlanner:
                 "touchdown_vel": vel_f[-1].tolist(),
                 "landing_error": float(np.linalg.norm(com_td - geo.com_land)),
                 "peak_torque": float(np.max(np.abs(tau_stance))),
+                "peak_torque_id": float(np.max(np.abs(tau_id[:n_s]))),
+                "peak_residual_force_id": float(np.max(np.linalg.norm(id_residual[1 : n_s - 1, :3], axis=1))),
+                "peak_residual_moment_id": float(np.max(np.linalg.norm(id_residual[1 : n_s - 1, 3:], axis=1))),
                 "peak_joint_speed": float(np.max(np.abs(np.diff(sol.q, axis=0))) / dt_s),
                 "peak_grf_z": float(np.max(sol.grf[..., 2])),
                 "apex_com_z": float(max(com_f[:, 2].max(), sol.com_pos[:, 2].max())),
@@ -266,6 +271,7 @@ class JumpPlanner:
             target=target.to_dict(),
             meta=meta,
             knots=knots,
+            joint_tau=tau_id,
         )
 
 

@@ -32,6 +32,9 @@ SAMPLE_FIELDS: dict[str, tuple[int, ...]] = {
     "grf": (4, 3),
     "contact": (4,),
 }
+#: Per-sample arrays a file may lack (older files): ``joint_tau`` is the inverse-dynamics feedforward [N m], the
+#: joint torques the compiled MJCF needs to follow the plan under its ground forces (``RobotModel.inverse_dynamics``).
+OPTIONAL_SAMPLE_FIELDS: dict[str, tuple[int, ...]] = {"joint_tau": (12,)}
 _KNOT_PREFIX = "knots__"
 
 
@@ -61,6 +64,7 @@ class JumpReference:
     target: dict = field(default_factory=dict)
     meta: dict = field(default_factory=dict)
     knots: dict = field(default_factory=dict)
+    joint_tau: np.ndarray | None = None  # (T,12) inverse-dynamics feedforward, None in files written before it
 
     # ------------------------------------------------------------------ queries
     @property
@@ -90,6 +94,8 @@ class JumpReference:
             arr = getattr(self, name)
             sb = s.reshape((-1,) + (1,) * (arr.ndim - 1))
             out[name] = (1.0 - sb) * arr[idx] + sb * arr[idx + 1]
+        if self.joint_tau is not None:
+            out["joint_tau"] = (1.0 - s[:, None]) * self.joint_tau[idx] + s[:, None] * self.joint_tau[idx + 1]
         out["base_quat"] = _nlerp(self.base_quat[idx], self.base_quat[idx + 1], s)
         out["contact"] = self.contact_at(t)
         return out
@@ -110,13 +116,46 @@ class JumpReference:
         samples = self._interp(t)
         meta = dict(self.meta)
         meta["resampled_dt"] = dt
-        return replace(self, **{k: samples[k] for k in SAMPLE_FIELDS}, t=samples["t"], meta=meta)
+        extra = {"joint_tau": samples["joint_tau"]} if self.joint_tau is not None else {}
+        return replace(self, **{k: samples[k] for k in SAMPLE_FIELDS}, **extra, t=samples["t"], meta=meta)
+
+    def interval_mean(self, name: str, t0: np.ndarray, dt: float) -> np.ndarray:
+        """Exact mean of the piecewise-linear field ``name`` over ``[t0, t0 + dt]`` (arrays (len(t0), ...)).
+
+        This is the impulse-preserving sample of a force: a torque held for ``dt`` from ``t0`` delivers the same
+        impulse as the record over that interval (sampling the record at a point does not: at 50 Hz the last
+        interval before take-off fed 57 N of a 239 N mean). Outside the record the field is clamped like ``at``.
+        """
+        arr = getattr(self, name)
+        if arr is None:
+            raise ValueError(f"this reference has no {name!r} samples")
+        arr = np.asarray(arr, dtype=float)
+        if not dt > 0.0:
+            raise ValueError(f"dt must be > 0, got {dt}")
+        t = self.t
+        flat = arr.reshape(t.size, -1)
+        cum = np.concatenate([np.zeros((1, flat.shape[1])), np.cumsum(0.5 * np.diff(t)[:, None] * (flat[1:] + flat[:-1]), axis=0)])
+
+        def integral(x: np.ndarray) -> np.ndarray:  # int_{t[0]}^{x} with constant extension outside the record
+            xc = np.clip(x, t[0], t[-1])
+            idx = np.clip(np.searchsorted(t, xc, side="right") - 1, 0, t.size - 2)
+            h = (xc - t[idx])[:, None]
+            slope = (flat[idx + 1] - flat[idx]) / (t[idx + 1] - t[idx])[:, None]
+            inside = cum[idx] + h * flat[idx] + 0.5 * h * h * slope
+            before = np.minimum(x - t[0], 0.0)[:, None] * flat[0]
+            after = np.maximum(x - t[-1], 0.0)[:, None] * flat[-1]
+            return inside + before + after
+
+        t0 = np.atleast_1d(np.asarray(t0, dtype=float))
+        mean = (integral(t0 + dt) - integral(t0)) / dt
+        return mean.reshape((t0.size,) + arr.shape[1:])
 
     # ------------------------------------------------------------------ validation and files
     def validate(self) -> None:
         """Raise ReferenceFileError if the record is inconsistent (shapes, times, finiteness, unit quaternions)."""
+        optional = {k: getattr(self, k) for k in OPTIONAL_SAMPLE_FIELDS if getattr(self, k) is not None}
         _validate_arrays(
-            {"t": self.t, **{k: getattr(self, k) for k in SAMPLE_FIELDS}}, self.t_takeoff, self.t_touchdown
+            {"t": self.t, **{k: getattr(self, k) for k in SAMPLE_FIELDS}, **optional}, self.t_takeoff, self.t_touchdown
         )
 
     def save(self, path: str | Path) -> Path:
@@ -125,6 +164,8 @@ class JumpReference:
         path = Path(path)
         path.parent.mkdir(parents=True, exist_ok=True)
         arrays: dict[str, np.ndarray] = {"t": self.t, **{k: getattr(self, k) for k in SAMPLE_FIELDS}}
+        if self.joint_tau is not None:
+            arrays["joint_tau"] = self.joint_tau
         arrays["t_takeoff"] = np.array(self.t_takeoff)
         arrays["t_touchdown"] = np.array(self.t_touchdown)
         arrays["format_version"] = np.array(FORMAT_VERSION)
@@ -170,6 +211,7 @@ class JumpReference:
             raise ReferenceFileError(f"{path}: plan hash {meta.get('cfg_hash')!r} does not match {expect_hash!r}")
         t_to, t_td = float(data["t_takeoff"]), float(data["t_touchdown"])
         arrays = {"t": data["t"], **{k: data[k] for k in SAMPLE_FIELDS}}
+        arrays.update({k: data[k] for k in OPTIONAL_SAMPLE_FIELDS if k in data})
         try:
             _validate_arrays(arrays, t_to, t_td)
         except ReferenceFileError as exc:
@@ -214,6 +256,14 @@ def _validate_arrays(arrays: dict[str, np.ndarray], t_takeoff: float, t_touchdow
             if arr.dtype != bool:
                 raise ReferenceFileError(f"contact must be bool, got {arr.dtype}")
         elif not np.all(np.isfinite(arr)):
+            raise ReferenceFileError(f"{name} has non-finite values")
+    for name, tail in OPTIONAL_SAMPLE_FIELDS.items():
+        if name not in arrays:
+            continue
+        arr = np.asarray(arrays[name])
+        if arr.shape != (n, *tail):
+            raise ReferenceFileError(f"{name} has shape {arr.shape}, expected {(n, *tail)}")
+        if not np.all(np.isfinite(arr)):
             raise ReferenceFileError(f"{name} has non-finite values")
     norms = np.linalg.norm(arrays["base_quat"], axis=-1)
     if np.max(np.abs(norms - 1.0)) > 1e-6:

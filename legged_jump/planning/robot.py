@@ -13,6 +13,7 @@ trunk frame is parallel to the world frame and trunk-frame vectors are world vec
 
 from __future__ import annotations
 
+import copy
 import hashlib
 import json
 from dataclasses import dataclass, field
@@ -277,6 +278,62 @@ class RobotModel:
             acc = acc + b.mass * (p + r @ ca.DM(b.ipos))
         return acc / self.mass
 
+    def angular_momentum_expr(self, q, qd):
+        """Whole-body angular momentum about the CoM (3, trunk = world axes) with the trunk not rotating.
+
+        The legs' own momentum: sum_b m_b (c_b - c) x dc_b/dt + I_b omega_b over the leg links (their CoM speeds
+        relative to the trunk; the trunk's linear velocity drops out about the whole-body CoM). The centroidal plan
+        assumed it zero; with it, a plan can keep the trunk's attitude (the ground's moment about the CoM equals its
+        rate of change) and bound what is left at lift-off, which turns the trunk in flight once the legs stop.
+        Built per leg (3 joints each: small derivatives) as L = sum_legs h_leg - c x P with h_leg the leg's momentum
+        about the trunk origin and P the legs' total linear momentum relative to the trunk.
+        """
+        h, p = self._leg_momentum_fn(q, qd)
+        return h - ca.cross(self.com_expr(q), p)
+
+    @cached_property
+    def _leg_momentum_fn(self) -> ca.Function:
+        """q, qd (12) -> (sum of the legs' angular momenta about the trunk origin, their linear momentum), trunk
+        frame, trunk at rest; each leg's part is differentiated with respect to its own three joints only."""
+        q = ca.SX.sym("q", 12)
+        qd = ca.SX.sym("qd", 12)
+        frames = self._frames(q)
+        omega: list = []
+        h = ca.SX.zeros(3)
+        p_lin = ca.SX.zeros(3)
+        for b, (pos, rot) in zip(self._bodies, frames, strict=True):
+            w = omega[b.parent] if b.parent >= 0 else ca.SX.zeros(3)
+            if b.axis is not None:
+                w = w + (rot @ ca.DM(b.axis)) * qd[b.qidx]
+            omega.append(w)
+            leg = self._leg_of_body(b)
+            if leg < 0:
+                continue  # welded to the trunk: at rest with it
+            c_b = pos + rot @ ca.DM(b.ipos)
+            sl = slice(3 * leg, 3 * leg + 3)
+            v_b = ca.jacobian(c_b, q[sl]) @ qd[sl]
+            r_in = rot @ ca.DM(_quat_to_mat(self.model.body_iquat[b.body_id]))
+            inertia = r_in @ ca.diag(ca.DM(self.model.body_inertia[b.body_id])) @ r_in.T
+            h = h + b.mass * ca.cross(c_b, v_b) + inertia @ w
+            p_lin = p_lin + b.mass * v_b
+        return ca.Function("leg_momentum", [q, qd], [h, p_lin])
+
+    def _leg_of_body(self, body: _Body) -> int:
+        """Leg index (0..3) of a body below a leg joint, -1 for a body welded to the trunk."""
+        b = body
+        while b.qidx < 0:
+            if b.parent < 0:
+                return -1
+            b = self._bodies[b.parent]
+        return b.qidx // 3
+
+    @cached_property
+    def angular_momentum_fn(self) -> ca.Function:
+        """q (12), qd (12) -> angular momentum about the CoM (3) with the trunk not rotating [kg m^2/s]."""
+        q = ca.SX.sym("q", 12)
+        qd = ca.SX.sym("qd", 12)
+        return ca.Function("ang_mom", [q, qd], [self.angular_momentum_expr(q, qd)], ["q", "qd"], ["L"])
+
     @cached_property
     def feet_fn(self) -> ca.Function:
         """q (12) -> foot centres (3x4) in the trunk frame."""
@@ -297,14 +354,24 @@ class RobotModel:
         jacs = [ca.jacobian(feet[:, i], q[3 * i : 3 * i + 3]) for i in range(4)]
         return ca.Function("leg_jac", [q], jacs, ["q"], [f"J_{leg}" for leg in LEGS])
 
-    def joint_torques_expr(self, q, forces):
+    def joint_torques_expr(self, q, forces, contact_offset: np.ndarray | None = None):
         """Quasi-static joint torques that balance ground forces: tau_leg = -J_leg(q)^T f_leg.
 
         ``forces`` is 3x4 (ground reaction on each foot, world = trunk axes). Leg inertia and gravity are neglected,
-        as in the centroidal model.
+        as in the centroidal model. ``contact_offset`` (3,) moves the point the force acts on from the foot centre by
+        a world-frame offset (the sphere's bottom, ``(0, 0, -foot_radius)``, is where MuJoCo's contact acts): each
+        joint then also balances the moment ``axis . (offset x f)`` (about 1.5 N m on the calves of the 0.8 m push).
         """
         feet = self.feet_expr(q)
         taus = [-(ca.jacobian(feet[:, i], q[3 * i : 3 * i + 3]).T @ forces[:, i]) for i in range(4)]
+        if contact_offset is not None:
+            off = ca.DM(np.asarray(contact_offset, dtype=float))
+            frames = self._frames(q)
+            axes = {b.qidx: frames[j][1] @ ca.DM(b.axis) for j, b in enumerate(self._bodies) if b.axis is not None}
+            for i in range(4):
+                moment = ca.cross(off, forces[:, i])
+                extra = ca.vertcat(*[ca.dot(axes[3 * i + j], moment) for j in range(3)])
+                taus[i] = taus[i] - extra
         return ca.vertcat(*taus)
 
     @cached_property
@@ -326,6 +393,92 @@ class RobotModel:
     def torques(self, q: np.ndarray, forces: np.ndarray) -> np.ndarray:
         """Numeric joint torques (12,) for ground forces ``forces`` (4,3)."""
         return np.asarray(self.torque_fn(np.asarray(q, dtype=float), np.asarray(forces, dtype=float).T)).ravel()
+
+    def inverse_dynamics(
+        self,
+        t: np.ndarray,
+        base_pos: np.ndarray,
+        joint_pos: np.ndarray,
+        grf: np.ndarray,
+        breaks: tuple[float, ...] = (),
+        friction_vel: float = 0.1,
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """Joint torques the compiled MJCF needs to follow a planned motion under the planned ground forces.
+
+        ``mj_inverse`` along the samples (trunk in its homing orientation at ``base_pos`` (T,3), joints
+        ``joint_pos`` (T,12), ground forces ``grf`` (T,4,3) applied at the real contact points, one foot radius below
+        the foot centres, where MuJoCo's sphere-plane contact acts). Unlike the centroidal -J^T f this contains the
+        rotor armature times the joint acceleration, the legs' own inertia and weight, joint damping and Coulomb
+        friction (smoothed over ``friction_vel`` rad/s): what the launch really costs the motors.
+
+        Velocities and accelerations are finite differences of the samples within each segment between the
+        ``breaks`` (take-off, touch-down): the planned joint speeds jump there (the flight path starts at rest),
+        and differencing across the jump would put an impulse into the torques. Returns the joint torques (T,12)
+        and the residual generalized force on the free trunk joint (T,6): what the plan's forces leave
+        unbalanced because the centroidal model ignores the legs' momentum (zero for a dynamically consistent plan).
+        """
+        m = self._id_model
+        d = mujoco.MjData(m)
+        t = np.asarray(t, dtype=float)
+        base_pos = np.asarray(base_pos, dtype=float)
+        joint_pos = np.asarray(joint_pos, dtype=float)
+        n = t.size
+        seg = np.searchsorted(np.asarray(sorted(breaks), dtype=float), t, side="left")  # sample at a break: before
+        base_vel, base_acc = np.zeros_like(base_pos), np.zeros_like(base_pos)
+        qd, qdd = np.zeros_like(joint_pos), np.zeros_like(joint_pos)
+        for s in np.unique(seg):
+            idx = np.flatnonzero(seg == s)
+            if s > 0 and idx[0] > 0:
+                idx = np.concatenate([[idx[0] - 1], idx])  # the segment starts at the break sample
+            if idx.size < 3:
+                continue
+            ts = t[idx]
+            for pos, vel, acc in ((base_pos, base_vel, base_acc), (joint_pos, qd, qdd)):
+                v = np.gradient(pos[idx], ts, axis=0, edge_order=1)
+                a = np.gradient(v, ts, axis=0, edge_order=1)
+                own = seg[idx] == s
+                vel[idx[own]] = v[own]
+                acc[idx[own]] = a[own]
+        tau = np.zeros((n, 12))
+        residual = np.zeros((n, 6))
+        qfrc = np.zeros(m.nv)
+        calf_bodies = [int(m.site_bodyid[sid]) for sid in self.foot_site_ids]
+        for k in range(n):
+            d.qpos[:3] = base_pos[k]
+            d.qpos[3:7] = (1.0, 0.0, 0.0, 0.0)
+            d.qpos[self.qpos_adr] = joint_pos[k]
+            d.qvel[:] = 0.0
+            d.qvel[:3] = base_vel[k]
+            d.qvel[self.dof_adr] = qd[k]
+            d.qacc[:] = 0.0
+            d.qacc[:3] = base_acc[k]
+            d.qacc[self.dof_adr] = qdd[k]
+            mujoco.mj_inverse(m, d)
+            qfrc[:] = 0.0
+            for i, (sid, body) in enumerate(zip(self.foot_site_ids, calf_bodies, strict=True)):
+                point = d.site_xpos[sid] - np.array([0.0, 0.0, self.foot_radius])
+                mujoco.mj_applyFT(m, d, np.asarray(grf[k, i], dtype=float), np.zeros(3), point, body, qfrc)
+            need = d.qfrc_inverse - qfrc  # actuators' share of the generalized force
+            tau[k] = need[self.dof_adr] + self._frictionloss * np.tanh(qd[k] / friction_vel)
+            residual[k] = need[:6]
+        return tau, residual
+
+    @cached_property
+    def _id_model(self) -> mujoco.MjModel:
+        """The robot without constraints (frictionloss is added explicitly; the ground is replaced by the plan's
+        forces), for ``mj_inverse``."""
+        m = copy.copy(self.model)
+        m.opt.disableflags |= int(mujoco.mjtDisableBit.mjDSBL_CONSTRAINT)
+        return m
+
+    @cached_property
+    def _frictionloss(self) -> np.ndarray:
+        return self.model.dof_frictionloss[self.dof_adr].copy()
+
+    @cached_property
+    def armature(self) -> np.ndarray:
+        """Reflected rotor inertia per leg joint (12,) [kg m^2]: the torque armature x qdd moves no link."""
+        return self.model.dof_armature[self.dof_adr].copy()
 
     def leg_ik(self, feet_target: np.ndarray, q0: np.ndarray | None = None, tol: float = 1e-10) -> np.ndarray:
         """Numeric IK: joint angles (12,) putting the foot centres at ``feet_target`` (4,3, trunk frame).

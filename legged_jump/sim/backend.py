@@ -190,16 +190,21 @@ class MujocoBackend(SimBackend):
 
     # ------------------------------------------------------------------ hot path
     def step(self, targets: torch.Tensor) -> None:
+        """Targets (N, 12) are held for all ``decimation`` substeps; (N, decimation, 12) gives each substep its own
+        (the plan's targets and feedforward at the physics rate, while the policy acts once per step)."""
         nu = self.model.nu
-        target_np = _as_numpy(targets, (self.num_worlds, nu), "targets")
+        per_substep = tuple(targets.shape) == (self.num_worlds, self.decimation, nu)
+        shape = (self.num_worlds, self.decimation, nu) if per_substep else (self.num_worlds, nu)
+        target_np = _as_numpy(targets, shape, "targets")
         if not np.isfinite(target_np).all():
             raise ValueError("targets contain NaN or inf")
+        sub = target_np if per_substep else target_np[:, None, :]
         if self._xfrc_active:
             spec, control = _CTRL_XFRC_SPEC, self._control
-            control[:, :, :nu] = target_np[:, None, :]
+            control[:, :, :nu] = sub
         else:
             spec, control = _CTRL_SPEC, self._control_ctrl
-            control[:] = target_np[:, None, :]
+            control[:] = sub
         self._pool.rollout(self._world_models, self._datas, self._state0, control, control_spec=spec,
                            skip_checks=True, nstep=self.decimation, state=self._state_out,
                            sensordata=self._sens_out)

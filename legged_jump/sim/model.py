@@ -54,12 +54,16 @@ def build_model(
     friction: float = 1.0,
     xml_path: str | Path = A1_XML,
     visuals: bool = True,
+    cone: str | None = None,
+    impratio: float | None = None,
 ) -> mujoco.MjModel:
     """Compile the A1 on ``terrain`` (flat by default) with ``boxes`` and PD gains ``kp``/``kd`` (scalar or 12).
 
     The PD law lives in MuJoCo's actuators (tau = clip(kp (q* - q) - kd qdot, forcerange)) so it runs at every
     physics substep inside the threaded rollout, with no Python in the loop. Actuator-force sensors are appended
-    so the backend can report the applied torque of each substep from sensordata.
+    so the backend can report the applied torque of each substep from sensordata. ``cone`` ("pyramidal" |
+    "elliptic") and ``impratio`` override the MJCF's contact model (None keeps it): MuJoCo's soft pyramidal cone
+    lets a loaded foot creep, the elliptic cone with a high impratio holds it (docs/benchmarks.md).
 
     ``visuals`` adds render-only assets (checker floor, skybox, shadow-casting sun, plank colour, off-screen buffer
     size); they never enter the physics (``tests/test_render.py`` checks a rollout is bit-identical without them).
@@ -67,7 +71,15 @@ def build_model(
     _check_friction(friction)
     if not timestep > 0:
         raise ValueError(f"timestep must be positive, got {timestep}")
+    if cone not in (None, "pyramidal", "elliptic"):
+        raise ValueError(f"cone must be 'pyramidal' or 'elliptic', got {cone!r}")
+    if impratio is not None and not (np.isfinite(impratio) and impratio >= 1.0):
+        raise ValueError(f"impratio must be finite and >= 1, got {impratio}")
     spec = load_robot_spec(xml_path)
+    if cone is not None:
+        spec.option.cone = mujoco.mjtCone.mjCONE_ELLIPTIC if cone == "elliptic" else mujoco.mjtCone.mjCONE_PYRAMIDAL
+    if impratio is not None:
+        spec.option.impratio = float(impratio)
     spec.option.timestep = timestep
     if visuals:
         _add_visual_assets(spec)
