@@ -172,10 +172,10 @@ class JumpRenderer:
             lo, hi = self._jump_extent()
             span = hi - lo
             fovy = np.deg2rad(float(self.model.vis.global_.fovy))
-            # the horizontal field of view covers the span; the vertical one at least 1.1 m (a standing robot and
-            # its 0.4 m apex with room): whichever needs the larger distance
+            # the horizontal field of view covers the span; the vertical one at least 0.95 m (a standing robot and
+            # its 0.45 m apex with room): whichever needs the larger distance
             d_w = span / (2 * np.tan(fovy / 2) * self._aspect)
-            d_h = 1.1 / (2 * np.tan(fovy / 2))
+            d_h = 0.95 / (2 * np.tan(fovy / 2))
             cam.distance = c.distance or float(max(d_w, d_h))
             cam.lookat[:] = [(lo + hi) / 2, self._ground_y(), 0.22]
 
@@ -184,7 +184,7 @@ class JumpRenderer:
         if self.overlay is None:
             return -0.6, 1.4
         xs = np.concatenate([self.overlay.base_pos[:, 0], self.overlay.footholds[:, 0]])
-        return float(xs.min()) - 0.55, float(xs.max()) + 0.55
+        return float(xs.min()) - 0.45, float(xs.max()) + 0.45
 
     def _ground_y(self) -> float:
         return float(self.overlay.base_pos[0, 1]) if self.overlay is not None else 0.0
@@ -295,8 +295,16 @@ def save_frames(frames: Sequence[np.ndarray], path: str | Path, fps: float, colo
 def _write_gif(frames: Sequence[np.ndarray], path: Path, fps: float, colors: int) -> None:
     from PIL import Image
 
-    # one palette for the whole clip, from a strip of frames: colours stay put from frame to frame
+    from legged_jump.sim.model import PLANK_RGBA
+
+    # one palette for the whole clip, from a strip of frames: colours stay put from frame to frame; the overlay and
+    # plank colours (a few pixels each) get swatches of their shades, or the quantiser would merge them into greys
     sample = np.concatenate([frames[i] for i in np.linspace(0, len(frames) - 1, 8).astype(int)], axis=0)
+    h, w = max(4, sample.shape[0] // 40), sample.shape[1]
+    shades = np.linspace(0.45, 1.0, w)[None, :, None]
+    swatches = [np.broadcast_to(np.asarray(c[:3])[None, None] * shades * 255, (h, w, 3))
+                for c in (FOOTHOLD_RGBA, PATH_RGBA, PLANK_RGBA)]
+    sample = np.concatenate([sample, *[s.astype(np.uint8) for s in swatches]], axis=0)
     palette = Image.fromarray(sample).quantize(colors=colors, method=Image.Quantize.MEDIANCUT, dither=Image.Dither.NONE)
     images = [Image.fromarray(f).quantize(palette=palette, dither=Image.Dither.NONE) for f in frames]
     images[0].save(path, format="GIF", save_all=True, append_images=images[1:], duration=int(round(1000 / fps)),
