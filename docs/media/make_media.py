@@ -74,7 +74,9 @@ def jump_clip(task: str, folder: Path, out: Path) -> dict[str, Path]:
     every = max(1, int(round(1.0 / (FPS * env.step_dt))))
     video = VideoRecorder(env.sim.model, cfg=RenderCfg(width=WIDTH, height=HEIGHT), every=every)
     trial = TrialRecorder(0)
-    rollout_jump(env, policy, on_step=lambda e: (video(e), trial(e)))
+    metrics = rollout_jump(env, policy, on_step=lambda e: (video(e), trial(e)))
+    print(f"  {folder.name}: jumped {metrics.distance[0]:.3f} m forward (plan {run.reference.base_pos[-1][0]:.2f} m), "
+          f"{'landed upright' if metrics.survived[0] else 'did not land upright'}")
     # frame j shows the state after policy step j * every + 1
     steps = np.arange(len(video.frames)) * every + 1
     trigger = int(env.trigger_step[0])
@@ -115,8 +117,9 @@ def plank_clip(task: str, folder: Path, out: Path) -> dict[str, Path]:
     trace.t = np.asarray(trace.t)[keep]
     frames = render_trace(build_model(boxes=boxes), trace, overlay, RenderCfg(width=WIDTH, height=HEIGHT),
                           every=every)
-    outcome = result.cells[0]["trials"][0]["outcome"]
-    print(f"  {folder.name} on {cells[0].key}: outcome {outcome}")
+    rec = result.cells[0]["trials"][0]
+    print(f"  {folder.name} on {cells[0].key}: outcome {rec['outcome']} ({rec['reason']}), jumped "
+          f"{rec['jump_distance']:.3f} m")
     return {"plank_gif": save_frames(frames, out / f"{folder.name}_plank_{scenario}_{height:.2f}.gif",
                                      fps=1.0 / (every * trace.dt))}
 
