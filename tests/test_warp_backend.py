@@ -321,3 +321,43 @@ def test_sim_device_flag_resolution(monkeypatch) -> None:
     env, cfg = task_registry.make_env(args.task, args, reference=JumpReference.load(SHIPPED_REFERENCE))
     assert type(env.sim).__name__ == "WarpBackend" and cfg.sim.backend == "warp"
     assert args.device == "cpu" and env.state.base_pos.device.type == "cpu"
+
+
+def _cuda_for_warp() -> bool:
+    if _REASON is not None or not torch.cuda.is_available():
+        return False
+    import warp as wp
+
+    return wp.get_cuda_device_count() > 0
+
+
+@pytest.mark.skipif(not _cuda_for_warp(), reason="no CUDA device: the CUDA-graph path is checked where there is one")
+def test_cuda_graphs_match_eager_launches_and_the_rollout(model: mujoco.MjModel) -> None:
+    """On a GPU: the captured step/reset graphs give what eager launches give, and both track the rollout backend
+    through moves, a subset reset and an external wrench (state on the GPU, compared on the host)."""
+    n = 64
+    graph = WarpBackend(model, num_worlds=n, device="cuda", graph=True)
+    eager = WarpBackend(model, num_worlds=n, device="cuda", graph=False)
+    cpu = MujocoBackend(model, num_worlds=n, nthread=1)
+    assert graph.uses_graph and graph.state.qpos.is_cuda
+    qpos, qvel, ctrl = _home(model, n)
+    wrench = torch.zeros(n, 6)
+    wrench[::4, 2] = 60.0
+    for s in (graph, eager, cpu):
+        s.set_external_wrench("trunk", wrench.to(s.state.qpos.device))
+    for i in range(30):
+        target = ctrl + 0.2 * np.sin(0.3 * i)
+        for s in (graph, eager, cpu):
+            s.step(target.to(s.state.qpos.device))
+        if i == 10:
+            ids = torch.arange(0, n, 3)
+            for s in (graph, eager, cpu):
+                dev = s.state.qpos.device
+                s.reset(ids.to(dev), qpos[ids].to(dev), qvel[ids].to(dev))
+    assert graph._step_graph is not None and graph._reset_graph is not None
+    for name in FIELDS:
+        g, e, c = (getattr(s.state, name).double().cpu() for s in (graph, eager, cpu))
+        assert float((g - e).abs().max()) < 1e-4, name
+        assert float((g - c).abs().max()) < 1e-3, name
+    assert torch.equal(graph.state.foot_contact.cpu(), cpu.state.foot_contact)
+    graph.check_overflow(raise_error=True)
