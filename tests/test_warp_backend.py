@@ -321,6 +321,12 @@ def test_sim_device_flag_resolution(monkeypatch) -> None:
     env, cfg = task_registry.make_env(args.task, args, reference=JumpReference.load(SHIPPED_REFERENCE))
     assert type(env.sim).__name__ == "WarpBackend" and cfg.sim.backend == "warp"
     assert args.device == "cpu" and env.state.base_pos.device.type == "cpu"
+    from envs.a1.a1_jump_config import A1JumpFlatCfg
+
+    bad = A1JumpFlatCfg()
+    bad.env.num_envs, bad.sim.backend = 2, "physx"
+    with pytest.raises(ValueError, match="unknown sim.backend 'physx'.*'warp'"):
+        task_registry.make_env("a1_jump_flat", env_cfg=bad, reference=JumpReference.load(SHIPPED_REFERENCE))
 
 
 def _cuda_for_warp() -> bool:

@@ -9,9 +9,11 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 
+from .checks import ReachLimits, check_ground, check_reachable, check_target_values, sigint_guard
 from .config import LANDING_POLYGONS, InfeasibleJumpError, JumpTarget, PlannerCfg, plan_hash
 from .nlp import GRAVITY, JumpNLP, NLPParams, NLPSolution
 from .reference import JumpReference
@@ -55,6 +57,12 @@ class JumpPlanner:
     @property
     def nlp(self) -> JumpNLP:
         return get_nlp(self.robot, self.cfg)
+
+    @cached_property
+    def limits(self) -> ReachLimits:
+        """Upper bounds on one jump's CoM motion for this robot and configuration (targets beyond are refused)."""
+        geo = self.geometry(JumpTarget(distance=0.0))
+        return ReachLimits.from_robot(self.robot, self.cfg, geo.q_start, geo.base_start)
 
     # ------------------------------------------------------------------ geometry and guess
     def geometry(self, target: JumpTarget) -> JumpGeometry:
@@ -117,9 +125,16 @@ class JumpPlanner:
 
     # ------------------------------------------------------------------ solve
     def solve(self, target: JumpTarget, w0: np.ndarray | None = None) -> JumpReference:
-        """Plan ``target``; ``w0`` optionally warm-starts IPOPT from a previous solution's decision vector."""
+        """Plan ``target``; ``w0`` optionally warm-starts IPOPT from a previous solution's decision vector.
+
+        Raises ValueError for a non-finite target, InfeasibleJumpError for a target beyond ``self.limits`` (before
+        IPOPT runs), a failed solve, or a plan that puts a body below the ground; KeyboardInterrupt on Ctrl-C, which
+        stops IPOPT within about one iteration (``checks.sigint_guard``).
+        """
         t_start = time.perf_counter()
+        target = check_target_values(target)
         geo = self.geometry(target)
+        check_reachable(target, self.limits, geo.com_start, geo.com_land)
         guess, t_f_ref = self.initial_guess(geo)
         params = NLPParams(
             com_start=geo.com_start,
@@ -128,7 +143,15 @@ class JumpPlanner:
             com_land=geo.com_land,
             t_flight_ref=t_f_ref,
         )
-        sol = self.nlp.solve(params, guess if w0 is None else w0)
+        with sigint_guard() as guard:
+            try:
+                sol = self.nlp.solve(params, guess if w0 is None else w0)
+            except Exception as exc:  # an interrupt can surface from CasADi as another error
+                if guard.interrupted:
+                    raise KeyboardInterrupt(f"planning {target} interrupted") from exc
+                raise
+        if guard.interrupted:
+            raise KeyboardInterrupt(f"planning {target} interrupted after {sol.iterations} IPOPT iterations")
         stats = {"iterations": sol.iterations, "solve_time": sol.solve_time, "slack": sol.slack}
         if not sol.success:
             raise InfeasibleJumpError(
@@ -146,6 +169,7 @@ class JumpPlanner:
                 stats=stats,
             )
         ref = self._assemble(target, geo, sol, params)
+        check_ground(ref, self.robot, target)
         ref.meta["solver"]["total_time"] = time.perf_counter() - t_start
         return ref
 
