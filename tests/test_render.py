@@ -183,3 +183,75 @@ def test_save_frames_gif_and_mp4_whole_or_nothing(tmp_path):
     with pytest.raises(ValueError, match="no frames"):
         save_frames([], tmp_path / "b.gif", fps=25)
     assert sorted(p.name for p in tmp_path.iterdir()) == ["a.gif", "a.mp4"]  # no temporary left over
+
+
+SHIPPED = RESOURCES_DIR / "policies" / "a1_jump_flat"
+
+
+@needs_gl
+def test_play_writes_an_overlaid_gif_and_the_trial_vs_plan_plot(tmp_path, monkeypatch):
+    """play.py on the shipped policy with --camera track --video_format gif --plot: both files whole, the plot
+    drawn from robot 0's own episode against the plan it tracked."""
+    import argparse
+
+    import play
+
+    monkeypatch.setenv("LEGGED_JUMP_LOGS", str(tmp_path))
+    args = argparse.Namespace(task="a1_jump_flat", num_envs=1, max_iterations=None, seed=0, headless=True,
+                              resume=False, load_run=str(SHIPPED), checkpoint=None, experiment_name=None,
+                              run_name=None, device="cpu", sim_device=None, overrides=[], no_video=False,
+                              viewer=False, json="", min_distance=0.6, camera="track", no_overlays=False,
+                              video_format="gif", plot=True)
+    play.play(args)
+    out = tmp_path / "play" / "a1_jump_flat"
+    gif, png = out / "videos" / "model_250.gif", out / "plots" / "model_250_vs_plan.png"
+    from PIL import Image
+
+    with Image.open(gif) as im:
+        assert im.n_frames > 100 and im.size == (640, 400)
+    with Image.open(png) as im:
+        assert im.size[0] > 800
+    assert not list(out.rglob(".*tmp*"))
+
+
+def test_trial_recorder_follows_robot_zero_against_the_plan():
+    """The recorder's series starts at the jump trigger's clock, holds the plan the env tracks, and stops when
+    the robot's episode ends (a reset does not splice a second episode in)."""
+    import torch
+
+    import envs  # noqa: F401
+    from legged_jump.rl.playback import rollout_jump
+    from legged_jump.rl.trial_plot import TrialRecorder
+    from legged_jump.utils.task_registry import task_registry
+
+    cfg, _ = task_registry.get_cfgs("a1_jump_flat")
+    cfg.env.num_envs = 1
+    cfg.init_state.reference_init_prob = 0.0  # as play.py: the robot starts standing and jumps on its trigger
+    cfg.termination.max_base_pos_error = 0.0
+    env, _ = task_registry.make_env("a1_jump_flat", env_cfg=cfg)
+    rec = TrialRecorder(0)
+    rollout_jump(env, lambda obs: torch.zeros(1, 12), num_steps=40, on_step=rec)
+    s = rec.series()
+    assert len(s.t) == 40 and np.all(np.diff(s.t) > 0)
+    np.testing.assert_allclose(np.diff(s.t), env.step_dt, atol=1e-6)
+    trigger = float(env.trigger_step[0]) * env.step_dt
+    np.testing.assert_allclose(s.t[0], env.step_dt - trigger, atol=1e-6)
+    np.testing.assert_allclose(s.plan_base_pos, env.ref_base_pos.numpy())
+    assert s.t_takeoff < s.t_touchdown and np.isfinite(s.joint_tau).all()
+    env.episode_length_buf[0] = 0  # as after a reset: the recording stops, nothing is appended
+    rec(env)
+    assert rec.done and len(rec.series().t) == 40
+
+
+@needs_gl
+def test_evaluate_video_writes_one_clip_per_cell(tmp_path):
+    """evaluate.py --video: a clip per cell next to the results, rendered from the kept traces after scoring."""
+    from legged_jump.eval.suite import main
+
+    out = tmp_path / "ev"
+    paths = main(["--task=a1_jump_flat", "--policy", "zero", "--scenarios", "front,hind", "--heights", "0.05",
+                  "--trials", "1", "--no_figures", "--video", "--out", str(out)])
+    clips = sorted(p.name for p in (out / "videos").iterdir())
+    assert clips == ["landing_front_0.05.mp4", "landing_hind_0.05.mp4"]
+    assert all((out / "videos" / c).stat().st_size > 5000 for c in clips)
+    assert paths["video_landing_front_0.05"] == out / "videos" / "landing_front_0.05.mp4"
