@@ -3,33 +3,61 @@
     python -m legged_jump.planning --distance 0.8 [--lateral Y] [--height Z] [--landing narrow|wide] --out FILE [--plot]
     python -m legged_jump.planning --regenerate-defaults
 
-Exit status: 0 on success, 2 when the jump is infeasible (nothing is written).
+Exit status: 0 on success; 2 on bad input (a number that is not finite, an --out that cannot be written, a
+configuration the planner refuses) or when the jump is infeasible; 130 on Ctrl-C, which stops IPOPT at once.
+Nothing is written unless the plan succeeds, and no file is ever half-written (each is written to a temporary file in
+the same folder and renamed into place).
 """
 
 from __future__ import annotations
 
 import argparse
+import math
+import os
+import shutil
+import signal
 import sys
+import tempfile
+import threading
+from collections.abc import Iterator
+from contextlib import contextmanager, suppress
 from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
 
 from .cache import DEFAULT_PLANS, default_cache_dir, find_plan, regenerate_defaults
-from .config import LANDINGS, InfeasibleJumpError, JumpTarget, PlannerCfg, plan_hash
+from .checks import check_ground
+from .config import LANDINGS, InfeasibleJumpError, JumpTarget, PlannerCfg, ReferenceFileError, plan_hash
 from .planner import JumpPlanner
 from .reference import JumpReference
 from .robot import default_robot
 
+#: The figures ``plots.plot_reference`` writes next to ``--out`` (``<stem>_<name>.png``).
+PLOT_NAMES = ("com", "grf", "joints", "torques")
+
+
+def _finite_float(text: str) -> float:
+    """argparse type: a float that is neither NaN nor infinite (argparse's ``float`` accepts 'nan' and 'inf')."""
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
+    if not math.isfinite(value):
+        raise argparse.ArgumentTypeError(f"must be a finite number, got {text!r}")
+    return value
+
 
 def _parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(prog="python -m legged_jump.planning", description=__doc__.split("\n\n")[0])
-    ap.add_argument("--distance", type=float, default=0.8, help="forward displacement of the trunk [m]")
-    ap.add_argument("--lateral", type=float, default=0.0, help="leftward displacement [m]")
-    ap.add_argument("--height", type=float, default=0.0, help="landing ground height (platform) [m]")
+    ap.add_argument("--distance", type=_finite_float, default=0.8, help="forward displacement of the trunk [m]")
+    ap.add_argument("--lateral", type=_finite_float, default=0.0, help="leftward displacement [m]")
+    ap.add_argument("--height", type=_finite_float, default=0.0, help="landing ground height (platform) [m]")
     ap.add_argument("--landing", choices=LANDINGS, default="default", help="landing feet polygon")
-    ap.add_argument("--mu", type=float, default=None, help="friction coefficient (default: PlannerCfg.mu)")
-    ap.add_argument("--min_flight", type=float, default=None, help="shortest flight [s] (default: PlannerCfg's)")
+    ap.add_argument("--mu", type=_finite_float, default=None, help="friction coefficient (default: PlannerCfg.mu)")
+    ap.add_argument(
+        "--min_flight", type=_finite_float, default=None, help="shortest flight [s] (default: PlannerCfg's)"
+    )
     ap.add_argument("--out", type=Path, help="output .npz (default: the plan cache)")
     ap.add_argument("--plot", action="store_true", help="also write PNG figures next to --out")
     ap.add_argument("--no-cache", action="store_true", help="solve even if a plan with the same hash exists")
@@ -51,40 +79,184 @@ def _summary(ref: JumpReference) -> str:
     )
 
 
-def main(argv: list[str] | None = None) -> int:
-    args = _parser().parse_args(argv)
-    if args.regenerate_defaults:
-        for path in regenerate_defaults():
-            ref = JumpReference.load(path)
-            print(f"{path.name}: {_summary(ref)}")
-        return 0
-    target = JumpTarget(distance=args.distance, lateral=args.lateral, height=args.height, landing=args.landing)
-    cfg = PlannerCfg()
-    if args.mu is not None:
-        cfg = replace(cfg, mu=args.mu)
-    if args.min_flight is not None:
-        cfg = replace(cfg, t_flight_bounds=(args.min_flight, cfg.t_flight_bounds[1]))
-    digest = plan_hash(target, cfg, default_robot().fingerprint())
-    cached = None if args.no_cache else find_plan(digest)
+def plot_paths(out: Path) -> list[Path]:
+    """Where ``--plot`` puts the figures for ``--out out``."""
+    stem = out.with_suffix("")
+    return [stem.with_name(f"{stem.name}_{name}.png") for name in PLOT_NAMES]
+
+
+def unwritable(path: Path) -> str | None:
+    """Why ``path`` cannot be written as an output file (None if it can), checked before any solve.
+
+    It tries what the atomic save will do -- create a temporary file in the folder -- in the nearest folder that
+    exists (missing folders are created only once there is something to write); os.access would say yes to root on
+    a read-only mount or in /proc.
+    """
+    if path.is_dir():
+        return "a directory, not a file"
+    if path.exists() and not path.is_file():
+        return "exists and is not a regular file"
+    folder = path.parent
+    while not folder.exists():
+        if folder == folder.parent:
+            break
+        folder = folder.parent
+    if not folder.is_dir():
+        return f"{folder} is not a directory"
     try:
-        if cached is not None:
-            ref = JumpReference.load(cached, expect_hash=digest)
-            print(f"reusing {cached} (same plan hash {digest})")
-        else:
-            ref = JumpPlanner(cfg).solve(target)
-    except InfeasibleJumpError as exc:
-        print(f"infeasible: {exc}", file=sys.stderr)
-        return 2
-    out = args.out or default_cache_dir() / f"jump_{target.name()}_{digest}.npz"
-    ref.save(out)
-    print(_summary(ref))
-    print(f"wrote {out}")
-    if args.plot:
+        fd, probe = tempfile.mkstemp(prefix=".write_test.", dir=folder)
+    except OSError as exc:
+        return f"cannot create files in {folder} ({exc.strerror or exc})"
+    os.close(fd)
+    os.unlink(probe)
+    return None
+
+
+class _Run:
+    """One CLI invocation; ``written`` lists the files already in place (for the message after Ctrl-C)."""
+
+    def __init__(self, args: argparse.Namespace) -> None:
+        self.args = args
+        self.written: list[Path] = []
+
+    def regenerate(self) -> int:
+        for path in regenerate_defaults():
+            self.written.append(path)
+            print(f"{path.name}: {_summary(JumpReference.load(path))}")
+        return 0
+
+    def plan(self) -> int:
+        args = self.args
+        try:
+            target = JumpTarget(distance=args.distance, lateral=args.lateral, height=args.height, landing=args.landing)
+        except ValueError as exc:
+            return _fail(str(exc))
+        cfg = PlannerCfg()
+        if args.mu is not None:
+            cfg = replace(cfg, mu=args.mu)
+        if args.min_flight is not None:
+            cfg = replace(cfg, t_flight_bounds=(args.min_flight, cfg.t_flight_bounds[1]))
+        robot = default_robot()
+        digest = plan_hash(target, cfg, robot.fingerprint())
+        out = args.out if args.out is not None else default_cache_dir() / f"jump_{target.name()}_{digest}.npz"
+        for path in [out, *(plot_paths(out) if args.plot else [])]:
+            problem = unwritable(path)
+            if problem is not None:
+                return _fail(f"--out {path}: {problem}")
+        if args.plot:
+            try:
+                import matplotlib  # noqa: F401 - only checked for, before the solve
+            except ImportError:
+                return _fail("--plot needs matplotlib (pip install matplotlib)")
+
+        try:
+            ref = None if args.no_cache else self._cached(digest, robot, target)
+            if ref is None:
+                print(f"planning {target.name()} (Ctrl-C stops it) ...", flush=True)
+                with exit_at_once_on_sigint():
+                    ref = JumpPlanner(cfg, robot).solve(target)
+        except InfeasibleJumpError as exc:
+            print(f"infeasible: {exc}", file=sys.stderr)
+            return 2
+        try:
+            self._write(ref, out)
+        except OSError as exc:
+            return _fail(f"cannot write {out}: {exc}")
+        print(_summary(ref))
+        for path in self.written:
+            print(f"wrote {path}")
+        return 0
+
+    def _cached(self, digest: str, robot, target: JumpTarget) -> JumpReference | None:
+        path = find_plan(digest)
+        if path is None:
+            return None
+        try:
+            ref = JumpReference.load(path, expect_hash=digest)
+        except ReferenceFileError as exc:
+            print(f"ignoring unusable cached plan: {exc}", file=sys.stderr)
+            return None
+        check_ground(ref, robot, target)  # a plan cached before the ground check existed
+        print(f"reusing {path} (same plan hash {digest})")
+        return ref
+
+    def _write(self, ref: JumpReference, out: Path) -> None:
+        """The figures are rendered into a temporary folder first, then the .npz is saved atomically and the figures
+        are renamed into place: an error or Ctrl-C leaves either nothing or whole files."""
+        if not self.args.plot:
+            self.written.append(ref.save(out))
+            return
         from .plots import plot_reference
 
-        for fig_path in plot_reference(ref, out.with_suffix("")):
-            print(f"wrote {fig_path}")
-    return 0
+        out.parent.mkdir(parents=True, exist_ok=True)
+        tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.plots.", dir=out.parent))
+        try:
+            rendered = plot_reference(ref, tmp / out.with_suffix("").name)
+            self.written.append(ref.save(out))
+            for src in rendered:
+                dst = out.parent / src.name
+                os.replace(src, dst)
+                self.written.append(dst)
+        finally:
+            shutil.rmtree(tmp, ignore_errors=True)
+
+
+@contextmanager
+def exit_at_once_on_sigint() -> Iterator[None]:
+    """While the block runs, Ctrl-C ends the process at once: message, exit status 130, nothing written.
+
+    For the solve, which writes nothing. The planner's own guard (``checks.sigint_guard``) stops IPOPT at its next
+    function evaluation, but one MUMPS factorisation can take seconds on a loaded machine (measured: 22 s from Ctrl-C to
+    exit for ``--distance 10`` with two other jobs on the 2 cores). Here the signal is seen the moment it arrives:
+    Python's C-level handler writes it to a wakeup pipe, and a watcher thread (CasADi releases the GIL while IPOPT
+    runs) prints the message and calls ``os._exit``. Outside the main thread, or where SIGINT is ignored or handled
+    by someone else, nothing changes.
+    """
+    if threading.current_thread() is not threading.main_thread() or (
+        signal.getsignal(signal.SIGINT) is not signal.default_int_handler
+    ):
+        yield
+        return
+    read_fd, write_fd = os.pipe()
+    os.set_blocking(write_fd, False)
+    previous_fd = signal.set_wakeup_fd(write_fd, warn_on_full_buffer=False)
+    done = threading.Event()
+
+    def watch() -> None:
+        while not done.is_set():
+            received = os.read(read_fd, 64)
+            if signal.SIGINT in received and not done.is_set():
+                os.write(sys.stderr.fileno(), b"interrupted (Ctrl-C) while planning; nothing written\n")
+                os._exit(130)
+
+    watcher = threading.Thread(target=watch, name="sigint-watcher", daemon=True)
+    watcher.start()
+    try:
+        yield
+    finally:
+        done.set()
+        signal.set_wakeup_fd(previous_fd)
+        with suppress(BlockingIOError):
+            os.write(write_fd, b"\0")  # wake the watcher so that it ends
+        watcher.join()
+        os.close(read_fd)
+        os.close(write_fd)
+
+
+def _fail(message: str) -> int:
+    print(f"error: {message}", file=sys.stderr)
+    return 2
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = _parser().parse_args(argv)
+    run = _Run(args)
+    try:
+        return run.regenerate() if args.regenerate_defaults else run.plan()
+    except KeyboardInterrupt:
+        done = f"already written: {', '.join(map(str, run.written))}" if run.written else "nothing written"
+        print(f"interrupted (Ctrl-C); {done}", file=sys.stderr)
+        return 130
 
 
 if __name__ == "__main__":

@@ -16,6 +16,7 @@ import numpy as np
 
 from legged_jump import REFERENCES_DIR, ROOT_DIR
 
+from .checks import check_ground, check_target_values
 from .config import JumpTarget, PlannerCfg, ReferenceFileError, plan_hash
 from .planner import JumpPlanner
 from .reference import JumpReference
@@ -64,9 +65,10 @@ def plan_jump(
 ) -> JumpReference:
     """The plan for ``target``: loaded if a shipped/cached file has the same hash, else solved and cached.
 
-    Raises InfeasibleJumpError (nothing is written) when the planner fails.
+    Raises ValueError for a target that is not a JumpTarget of finite numbers and InfeasibleJumpError (nothing is
+    written) when the planner fails or refuses the target; a cached plan must pass the same ground check as a new one.
     """
-    target = target or JumpTarget()
+    target = check_target_values(target if target is not None else JumpTarget())
     cfg = cfg or PlannerCfg()
     robot = robot or default_robot()
     cache = Path(cache_dir) if cache_dir is not None else default_cache_dir()
@@ -74,9 +76,12 @@ def plan_jump(
     path = find_plan(digest, cache)
     if path is not None:
         try:
-            return JumpReference.load(path, expect_hash=digest)
+            ref = JumpReference.load(path, expect_hash=digest)
         except ReferenceFileError as exc:
             warnings.warn(f"ignoring unusable cached plan: {exc}", stacklevel=2)
+        else:
+            check_ground(ref, robot, target)  # plans cached before the ground check existed
+            return ref
     ref = JumpPlanner(cfg, robot).solve(target)
     ref.save(cache / f"jump_{target.name()}_{digest}.npz")
     return ref

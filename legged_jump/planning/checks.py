@@ -1,0 +1,335 @@
+"""Guards around a planner solve: what is refused before IPOPT runs, what a plan must satisfy after, Ctrl-C during.
+
+* ``ReachLimits`` / ``check_reachable``: an upper bound on how far and how high the robot can move its CoM in one jump,
+  derived from the robot's geometry and joint speed limit (MJCF) and the configured flight-time bounds. A target
+  beyond it is refused in milliseconds instead of IPOPT running to its CPU-time limit (``--distance 100`` took over a
+  minute to fail). The bound is deliberately loose (every step is an inequality, nothing is fitted), so no target the
+  NLP could solve is refused; targets between the real limit and this bound still go to IPOPT and come back as
+  ``Target_Out_Of_Reach``.
+* ``ground_violation`` / ``check_ground``: no collision geom of the robot below the terrain at any sample of a plan.
+  The NLP bounds only the CoM height (>= 0), so it happily crouched the trunk below the ground for a 1 m drop
+  (``--height -1``: trunk origin at z = -0.015 m during the push). The plan is checked with MuJoCo's own forward
+  kinematics and geom sizes, independently of the planner's kinematics.
+* ``sigint_guard``: makes Ctrl-C stop IPOPT within one iteration (see its docstring for how).
+"""
+
+from __future__ import annotations
+
+import math
+import signal
+import threading
+from collections.abc import Iterator
+from contextlib import contextmanager
+from dataclasses import dataclass
+
+import mujoco
+import numpy as np
+
+from .config import InfeasibleJumpError, JumpTarget, PlannerCfg
+from .robot import RobotModel
+
+GRAVITY = 9.81
+#: How far (m) a geom may reach below the terrain before a plan is refused: the foot spheres touch the ground exactly
+#: (IK and IPOPT's constraint tolerance leave ~1e-7 m), so anything beyond a millimetre is a real penetration.
+GROUND_TOLERANCE = 1e-3
+
+
+# ---------------------------------------------------------------------------------------------------- targets
+def check_target_values(target: object) -> JumpTarget:
+    """``target`` as a JumpTarget with finite numbers (ValueError otherwise).
+
+    ``JumpTarget.__post_init__`` already refuses NaN/inf, but a target can also arrive as something else (a dict, a
+    duck-typed object) or be forged past ``__post_init__``; the planner must not hand NaN to IPOPT either way.
+    """
+    if not isinstance(target, JumpTarget):
+        raise ValueError(f"target must be a JumpTarget, got {type(target).__name__}")
+    for name in ("distance", "lateral", "height", "yaw"):
+        value = getattr(target, name)
+        if not isinstance(value, (int, float, np.floating, np.integer)) or not math.isfinite(float(value)):
+            raise ValueError(f"JumpTarget.{name} must be a finite number, got {value!r}")
+    return target
+
+
+@dataclass(frozen=True)
+class ReachLimits:
+    """Upper bounds on one jump's CoM motion (every term an inequality, see ``from_robot``).
+
+    ``v_max``: take-off CoM speed [m/s]; ``stance_travel``: CoM travel during the push [m]; ``t_flight``: the flight
+    time bounds [s]; ``min_takeoff_vz``: the NLP's smallest take-off vertical speed [m/s]; ``slack``: the landing
+    tolerance per axis [m] that a converged plan may still miss by.
+    """
+
+    v_max: float
+    stance_travel: float
+    t_flight: tuple[float, float]
+    min_takeoff_vz: float
+    slack: float
+    speed_limit: float
+
+    @classmethod
+    def from_robot(cls, robot: RobotModel, cfg: PlannerCfg, q_start: np.ndarray, base_start: np.ndarray) -> ReachLimits:
+        """Bounds from the MJCF geometry and masses, the joint speed limit and the configured flight times.
+
+        With the four feet planted and the trunk in its fixed orientation (the planner's model), the velocity of a body
+        b of leg i is  v_b = sum_{j above b} qd_j a_j x (p_b - p_foot) - sum_{j below b} qd_j a_j x (p_foot - p_j)
+        (the trunk: the second sum over all three joints), so |v_b| <= w (n_above |p_b - p_foot| + sum_below
+        |p_foot - p_j|), each distance bounded by the link offsets (triangle inequality), w the joint speed limit.
+        The CoM speed is at most the mass-weighted mean of these. The CoM travel during stance is bounded the same way:
+        each body stays within its (bounded) distance of its planted foot.
+        """
+        m = robot.model
+        w = float(cfg.speed_limit) if cfg.speed_limit is not None else float(np.max(robot.speed_limit))
+        data = mujoco.MjData(m)
+        data.qpos[:3] = base_start
+        data.qpos[3:7] = (1.0, 0.0, 0.0, 0.0)
+        data.qpos[robot.qpos_adr] = q_start
+        mujoco.mj_kinematics(m, data)
+
+        trunk = robot.trunk_body_id
+        leg_of_body: dict[int, tuple[int, list[int]]] = {}  # body -> (foot site, chain trunk->foot body)
+        chains = []
+        for sid in robot.foot_site_ids:
+            chain = []
+            b = int(m.site_bodyid[sid])
+            while b != trunk:
+                chain.append(b)
+                b = int(m.body_parentid[b])
+            chain.reverse()
+            chains.append((sid, chain))
+            for b in chain:
+                leg_of_body[b] = (sid, chain)
+
+        def to_foot(sid: int, chain: list[int], body: int) -> float:
+            """Bound on |p_foot - origin of ``body``| (sum of the link offsets below it)."""
+            below = chain[chain.index(body) + 1 :]
+            return float(sum(np.linalg.norm(m.body_pos[b]) for b in below) + np.linalg.norm(m.site_pos[sid]))
+
+        def hinge(b: int) -> bool:
+            return bool(m.body_jntnum[b] > 0)
+
+        # trunk (and bodies welded to it): all three joints of a leg are below it; any planted leg gives a bound
+        trunk_origin_to_foot = min(
+            float(np.linalg.norm(m.body_pos[chain[0]])) + to_foot(sid, chain, chain[0]) for sid, chain in chains
+        )
+        v_trunk = min(w * sum(to_foot(sid, chain, b) for b in chain if hinge(b)) for sid, chain in chains)
+        total_mass = float(m.body_subtreemass[trunk])
+        v_sum = 0.0
+        travel_sum = 0.0
+        for b in range(m.nbody):
+            if m.body_mass[b] == 0.0 or not _in_subtree(m, b, trunk):
+                continue
+            mass = float(m.body_mass[b])
+            if b in leg_of_body:
+                sid, chain = leg_of_body[b]
+                idx = chain.index(b)
+                com_to_foot = float(np.linalg.norm(m.body_ipos[b])) + to_foot(sid, chain, b)
+                n_above = sum(hinge(c) for c in chain[: idx + 1])
+                below = sum(to_foot(sid, chain, c) for c in chain[idx + 1 :] if hinge(c))
+                v_b = w * (n_above * com_to_foot + below)
+                start_dist = float(np.linalg.norm(data.xipos[b] - data.site_xpos[sid]))
+            else:  # the trunk and anything welded to it: translates with the trunk
+                v_b = v_trunk
+                com_to_foot = float(np.linalg.norm(m.body_ipos[b])) + trunk_origin_to_foot
+                start_dist = max(float(np.linalg.norm(data.xipos[b] - data.site_xpos[sid])) for sid, _ in chains)
+            v_sum += mass * v_b
+            travel_sum += mass * (com_to_foot + start_dist)
+        return cls(
+            v_max=v_sum / total_mass,
+            stance_travel=travel_sum / total_mass,
+            t_flight=(float(cfg.t_flight_bounds[0]), float(cfg.t_flight_bounds[1])),
+            min_takeoff_vz=float(cfg.min_takeoff_vz),
+            slack=float(cfg.landing_tolerance),
+            speed_limit=w,
+        )
+
+    # the three limits, for the CoM displacement start -> touch-down
+    def max_horizontal(self) -> float:
+        """Stance travel plus the fastest take-off for the longest flight."""
+        return self.stance_travel + self.v_max * self.t_flight[1] + math.sqrt(2.0) * self.slack
+
+    def max_rise(self) -> float:
+        """Stance travel plus the highest ballistic rise within the flight-time bounds (v_max all vertical)."""
+        t_apex = min(max(self.v_max / GRAVITY, self.t_flight[0]), self.t_flight[1])
+        return self.stance_travel + self.v_max * t_apex - 0.5 * GRAVITY * t_apex**2 + self.slack
+
+    def min_landing_com_z(self) -> float:
+        """Lowest touch-down CoM height: take-off CoM on the ground (z >= 0), slowest upward take-off, longest flight
+        (the NLP requires v_z >= min_takeoff_vz at take-off and T_f <= the upper bound)."""
+        lo, hi = self.t_flight
+        drop = min(self.min_takeoff_vz * t - 0.5 * GRAVITY * t**2 for t in (lo, hi))  # concave in t: an endpoint
+        return drop - self.slack
+
+
+def _in_subtree(m: mujoco.MjModel, body: int, root: int) -> bool:
+    while body not in (0, root):
+        body = int(m.body_parentid[body])
+    return body == root
+
+
+def check_reachable(target: JumpTarget, limits: ReachLimits, com_start: np.ndarray, com_land: np.ndarray) -> None:
+    """Raise InfeasibleJumpError (status ``Target_Out_Of_Reach``) for a target beyond ``limits``, before any solve."""
+    delta = np.asarray(com_land, dtype=float) - np.asarray(com_start, dtype=float)
+    horizontal = float(np.hypot(delta[0], delta[1]))
+    why = (
+        f"take-off CoM speed <= {limits.v_max:.1f} m/s (joint speed limit {limits.speed_limit:g} rad/s x the legs' "
+        f"lever arms from the MJCF, feet planted), CoM travel in stance <= {limits.stance_travel:.2f} m (leg reach), "
+        f"flight {limits.t_flight[0]:g}-{limits.t_flight[1]:g} s (PlannerCfg.t_flight_bounds)"
+    )
+    if horizontal > limits.max_horizontal():
+        raise InfeasibleJumpError(
+            f"target out of reach (refused before solving): {target} needs {horizontal:.2f} m of horizontal CoM travel, but at most "
+            f"{limits.max_horizontal():.1f} m is possible ({why})",
+            status="Target_Out_Of_Reach",
+        )
+    if delta[2] > limits.max_rise():
+        raise InfeasibleJumpError(
+            f"target out of reach (refused before solving): {target} needs the CoM {delta[2]:.2f} m higher, but at most "
+            f"{limits.max_rise():.1f} m is possible ({why})",
+            status="Target_Out_Of_Reach",
+        )
+    if com_land[2] < limits.min_landing_com_z():
+        raise InfeasibleJumpError(
+            f"target out of reach (refused before solving): {target} lands the CoM at z = {com_land[2]:.2f} m, but a flight of at most "
+            f"{limits.t_flight[1]:g} s (PlannerCfg.t_flight_bounds) from a take-off at or above the ground drops it "
+            f"to z >= {limits.min_landing_com_z():.2f} m at the lowest",
+            status="Target_Out_Of_Reach",
+        )
+
+
+# ---------------------------------------------------------------------------------------------------- ground
+def _footprint(contacts: np.ndarray, radius: float) -> tuple[np.ndarray, np.ndarray]:
+    """Axis-aligned rectangle (lo, hi) under a set of foot centres: ground the plan itself stands on."""
+    xy = np.asarray(contacts, dtype=float)[:, :2]
+    return xy.min(axis=0) - radius, xy.max(axis=0) + radius
+
+
+def _geom_low_points(m: mujoco.MjModel, data: mujoco.MjData, geoms: np.ndarray) -> np.ndarray:
+    """Points (P,3) whose lowest one, per geom, is the geom's lowest point: box corners, sphere/capsule bottoms,
+    bounding-box corners for other shapes."""
+    pts = []
+    signs = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)], dtype=float)
+    down = np.array([0.0, 0.0, -1.0])
+    for g in geoms:
+        pos, rot, size = data.geom_xpos[g], data.geom_xmat[g].reshape(3, 3), m.geom_size[g]
+        kind = m.geom_type[g]
+        if kind == mujoco.mjtGeom.mjGEOM_SPHERE:
+            pts.append((pos + size[0] * down)[None])
+        elif kind == mujoco.mjtGeom.mjGEOM_CAPSULE:
+            ends = pos + np.outer([-1.0, 1.0], rot[:, 2] * size[1])
+            pts.append(ends + size[0] * down)
+        elif kind == mujoco.mjtGeom.mjGEOM_BOX:
+            pts.append(pos + (signs * size[:3]) @ rot.T)
+        else:  # cylinder, ellipsoid, mesh, ...: corners of the geom's local bounding box (conservative)
+            centre, half = m.geom_aabb[g, :3], m.geom_aabb[g, 3:]
+            pts.append(pos + (centre + signs * half) @ rot.T)
+    return np.vstack(pts)
+
+
+def ground_violation(ref, robot: RobotModel, tolerance: float = GROUND_TOLERANCE) -> str | None:
+    """None if no collision geom of the robot is below the terrain at any sample of ``ref``, else a description.
+
+    The terrain of a plan: the start ground (z = 0) under the start feet, the landing ground (the landing feet's
+    height) under the landing feet, and in between a step whose edge the plan does not know, so there only the lower
+    of the two grounds is certain. A point over the start (landing) footprint must be above the start (landing)
+    ground; any point must be above the lower one.
+    """
+    m = robot.model
+    data = mujoco.MjData(m)
+    r = robot.foot_radius
+    start_c = np.asarray(ref.knots["stance_contacts"], dtype=float)
+    land_c = np.asarray(ref.knots["landing_contacts"], dtype=float)
+    z_start = float(np.min(start_c[:, 2]) - r)
+    z_land = float(np.min(land_c[:, 2]) - r)
+    z_low = min(z_start, z_land)
+    regions = [(*_footprint(start_c, r), z_start, "start ground"), (*_footprint(land_c, r), z_land, "landing ground")]
+    geoms = np.flatnonzero(
+        ((m.geom_contype != 0) | (m.geom_conaffinity != 0))
+        & np.array([_in_subtree(m, int(b), robot.trunk_body_id) for b in m.geom_bodyid])
+    )
+    worst: tuple[float, str] | None = None
+    first: float | None = None
+    for k in range(ref.t.size):
+        data.qpos[:3] = ref.base_pos[k]
+        data.qpos[3:7] = ref.base_quat[k]
+        data.qpos[robot.qpos_adr] = ref.joint_pos[k]
+        mujoco.mj_kinematics(m, data)
+        for g in geoms:
+            pts = _geom_low_points(m, data, np.array([g]))
+            ground = np.full(len(pts), z_low)
+            labels = np.full(len(pts), "ground", dtype=object)
+            for lo, hi, z, name in regions:
+                inside = np.all((pts[:, :2] >= lo) & (pts[:, :2] <= hi), axis=1) & (z > ground)
+                ground[inside] = z
+                labels[inside] = name
+            depth = ground - pts[:, 2]
+            i = int(np.argmax(depth))
+            if depth[i] <= tolerance:
+                continue
+            first = float(ref.t[k]) if first is None else first
+            if worst is None or depth[i] > worst[0]:
+                phase = (
+                    "stance" if ref.t[k] <= ref.t_takeoff else ("flight" if ref.t[k] < ref.t_touchdown else "landing")
+                )
+                worst = (
+                    float(depth[i]),
+                    f"{m.geom(int(g)).name or f'geom {g}'} {1e3 * depth[i]:.0f} mm below the {labels[i]} "
+                    f"(z = {pts[i, 2]:.3f} m at x = {pts[i, 0]:.3f} m) at t = {ref.t[k]:.3f} s ({phase})",
+                )
+    if worst is None:
+        return None
+    return f"{worst[1]}; below the terrain from t = {first:.3f} s on"
+
+
+def check_ground(ref, robot: RobotModel, target: JumpTarget) -> None:
+    """Raise InfeasibleJumpError (status ``Below_Ground``) if ``ref`` puts any body below the terrain."""
+    problem = ground_violation(ref, robot)
+    if problem is not None:
+        raise InfeasibleJumpError(
+            f"the plan for {target} goes through the ground: {problem}; refused (the NLP bounds only the CoM height, "
+            "so a deep crouch or a long drop can put the trunk or the feet below the terrain)",
+            status="Below_Ground",
+        )
+
+
+# ---------------------------------------------------------------------------------------------------- Ctrl-C
+class _Guard:
+    interrupted: bool = False
+
+
+@contextmanager
+def sigint_guard() -> Iterator[_Guard]:
+    """Let Ctrl-C stop IPOPT within about one iteration; ``guard.interrupted`` tells whether it came.
+
+    Why this is needed: CasADi polls for Ctrl-C before every function evaluation (``InterruptHandler::check``, which
+    runs Python's signal handlers), but Python's default handler raises KeyboardInterrupt once, inside a function
+    evaluation, and IPOPT takes a failed evaluation for a bad trial point and backtracks -- the interrupt is lost
+    and the solve runs on to its CPU-time limit (measured: 56-77 s, then reported as infeasible). Here the handler
+    records the interrupt, keeps SIGINT pending (``raise_signal``) and raises; every evaluation then fails until the
+    check in IPOPT's per-iteration callback raises too, which IPOPT does treat as fatal
+    (``NonIpopt_Exception_Thrown``). The handler is switched off before the previous handler is restored
+    (``signal.signal`` runs pending handlers first), so the left-over pending signal is absorbed here.
+
+    Only installed in the main thread and only over Python's default handler: a caller with its own SIGINT handling
+    (or SIG_IGN) keeps it.
+    """
+    guard = _Guard()
+    if threading.current_thread() is not threading.main_thread() or (
+        signal.getsignal(signal.SIGINT) is not signal.default_int_handler
+    ):
+        yield guard
+        return
+    active = True
+
+    def handler(signum, frame):  # noqa: ARG001 - signal handler signature
+        if not active:
+            return
+        guard.interrupted = True
+        signal.raise_signal(signal.SIGINT)  # stays pending: the next CasADi check raises again
+        raise KeyboardInterrupt
+
+    previous = signal.signal(signal.SIGINT, handler)
+    try:
+        yield guard
+    finally:
+        active = False
+        signal.signal(signal.SIGINT, previous)
