@@ -258,7 +258,7 @@ def ground_violation(ref, robot: RobotModel, tolerance: float = GROUND_TOLERANCE
             ground = np.full(len(pts), z_low)
             labels = np.full(len(pts), "ground", dtype=object)
             for lo, hi, z, name in regions:
-                inside = np.all((pts[:, :2] >= lo) & (pts[:, :2] <= hi), axis=1) & (z > ground)
+                inside = np.all((pts[:, :2] >= lo) & (pts[:, :2] <= hi), axis=1) & (z >= ground)
                 ground[inside] = z
                 labels[inside] = name
             depth = ground - pts[:, 2]
