@@ -255,3 +255,29 @@ def test_evaluate_video_writes_one_clip_per_cell(tmp_path):
     assert clips == ["landing_front_0.05.mp4", "landing_hind_0.05.mp4"]
     assert all((out / "videos" / c).stat().st_size > 5000 for c in clips)
     assert paths["video_landing_front_0.05"] == out / "videos" / "landing_front_0.05.mp4"
+
+
+def test_training_path_builds_no_renderer():
+    """train.py and the env never import the rendering code (no GL context, no frames, in the training loop)."""
+    import subprocess
+    import sys
+
+    code = ("import sys, envs, train\n"
+            "from legged_jump.utils.task_registry import task_registry\n"
+            "cfg, _ = task_registry.get_cfgs('a1_jump_flat'); cfg.env.num_envs = 2\n"
+            "env, _ = task_registry.make_env('a1_jump_flat', env_cfg=cfg)\n"
+            "bad = [m for m in ('legged_jump.sim.render', 'legged_jump.rl.trial_plot', 'matplotlib') if m in sys.modules]\n"
+            "assert not bad, bad\n")
+    root = RESOURCES_DIR.parent
+    proc = subprocess.run([sys.executable, "-c", code], cwd=root, capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+
+
+def test_start_platform_gets_its_own_colour():
+    from legged_jump.sim.render import PLATFORM_RGBA, colour_platform
+
+    planks = [Box.on_ground(0.8, 0.0, 0.1, 0.2, 0.1)]
+    platform = Box.on_ground(0.0, 0.0, 0.3, 0.2, 0.1)
+    model = colour_platform(build_model(boxes=planks + [platform]), num_planks=1)
+    np.testing.assert_allclose(model.geom("box_0").rgba, PLANK_RGBA)
+    np.testing.assert_allclose(model.geom("box_1").rgba, PLATFORM_RGBA)

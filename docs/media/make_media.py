@@ -97,7 +97,7 @@ def plank_clip(task: str, folder: Path, out: Path) -> dict[str, Path]:
     from legged_jump.eval.suite import EvalCfg, PolicySource, build_cells, evaluate, sample_all_trials
     from legged_jump.rl.playback import load_run
     from legged_jump.sim.model import build_model
-    from legged_jump.sim.render import JumpOverlay, RenderCfg, render_trace, save_frames
+    from legged_jump.sim.render import JumpOverlay, RenderCfg, colour_platform, render_trace, save_frames
     from legged_jump.utils.task_registry import task_registry
 
     scenario, height = PLANK_CELL
@@ -115,7 +115,7 @@ def plank_clip(task: str, folder: Path, out: Path) -> dict[str, Path]:
     end = trace.trigger_time + run.reference.t_touchdown + TAIL_S
     keep = np.asarray(trace.t) <= end + 1e-9
     trace.t = np.asarray(trace.t)[keep]
-    frames = render_trace(build_model(boxes=boxes), trace, overlay, RenderCfg(width=WIDTH, height=HEIGHT),
+    frames = render_trace(colour_platform(build_model(boxes=boxes), len(trial.planks)), trace, overlay, RenderCfg(width=WIDTH, height=HEIGHT),
                           every=every)
     rec = result.cells[0]["trials"][0]
     print(f"  {folder.name} on {cells[0].key}: outcome {rec['outcome']} ({rec['reason']}), jumped "

@@ -436,7 +436,7 @@ def write_cell_clips(run: EvalRun, cells: Sequence[Cell], trials: Sequence[Trial
     drawn in (:mod:`legged_jump.sim.render`). Rendering happens after scoring, from the traces: it cannot change a
     result, and nothing is rendered unless asked for."""
     from legged_jump.sim.model import build_model
-    from legged_jump.sim.render import JumpOverlay, RenderCfg, render_trace, save_frames
+    from legged_jump.sim.render import JumpOverlay, RenderCfg, colour_platform, render_trace, save_frames
 
     paths: dict[str, Path] = {}
     for trial in trials:
@@ -447,7 +447,8 @@ def write_cell_clips(run: EvalRun, cells: Sequence[Cell], trials: Sequence[Trial
         boxes = trial_boxes(trial)
         overlay = JumpOverlay.from_reference(reference, tr.origin, boxes=boxes, dt=float(tr.dt))
         every = max(1, int(round(1.0 / (fps * tr.dt))))
-        frames = render_trace(build_model(boxes=boxes), tr, overlay, RenderCfg(camera=camera), every=every)
+        model = colour_platform(build_model(boxes=boxes), len(trial.planks))
+        frames = render_trace(model, tr, overlay, RenderCfg(camera=camera), every=every)
         name = _slug(key.split("#")[0].replace("/", "_").replace("@", "_"))
         paths[f"video_{name}"] = save_frames(frames, out_dir / f"{name}.mp4", fps=1.0 / (every * tr.dt))
     return paths

@@ -34,7 +34,9 @@ __all__ = [
     "PATH_RGBA",
     "JumpOverlay",
     "JumpRenderer",
+    "PLATFORM_RGBA",
     "RenderCfg",
+    "colour_platform",
     "egl_available",
     "qpos_from_trace",
     "render_trace",
@@ -45,6 +47,7 @@ CAMERAS = ("side", "track", "follow")
 FOOTHOLD_RGBA = (1.0, 0.05, 0.75, 0.9)
 PATH_RGBA = (0.1, 0.35, 1.0, 0.55)
 GHOST_RGBA = (0.2, 0.45, 1.0, 0.22)
+PLATFORM_RGBA = (0.45, 0.42, 0.4, 1.0)  # the start platform of hind-foot scenarios: grey-brown, not a plank
 #: The A1 trunk box half sizes (resources/robots/a1/a1.xml, geom "trunk"), for the ghost.
 TRUNK_HALF = (0.1335, 0.097, 0.057)
 
@@ -59,9 +62,10 @@ class RenderCfg:
     footholds: bool = True  # the plan's touch-down footholds on the ground
     plan_path: bool = True  # the plan's trunk path as a line
     ghost: bool = True  # the plan's trunk at the current plan time, faint
-    shadows: bool = True
-    azimuth: float = 90.0  # degrees; 90 looks along +y: the robot jumps from left to right
-    elevation: float = -14.0  # degrees; negative looks down, so the footholds on the ground can be seen
+    shadows: bool | None = None  # None: on, except on a large heightfield (see JumpRenderer.shadows)
+    azimuth: float | None = None  # degrees; None: 90 (side, track: looks along +y, the robot jumps left to right),
+    #                               120 (follow)
+    elevation: float | None = None  # degrees, negative looks down; None: -14 (side, track), -15 (follow)
     distance: float | None = None  # m; None: frame the planned jump (side), or 2.0 m (track), 1.6 m (follow)
 
     def __post_init__(self) -> None:
@@ -151,7 +155,16 @@ class JumpRenderer:
         self.camera = mujoco.MjvCamera()
         self.camera.type = mujoco.mjtCamera.mjCAMERA_FREE
         self._aspect = width / height
+        self.shadows = bool(self.cfg.shadows) if self.cfg.shadows is not None else self._shadows_by_default(model)
         self._set_camera_defaults()
+
+    @staticmethod
+    def _shadows_by_default(model: Any) -> bool:
+        """Shadows, unless the scene has a large heightfield: the rough terrain's 801x801 grid in software GL took
+        1.6 s per 640x400 frame with shadows and 0.7 s without (flat ground: 0.1-0.2 s with shadows), measured on
+        this project's 2-core machine under load; pass ``RenderCfg(shadows=True)`` to have them anyway."""
+        vertices = int((model.hfield_nrow * model.hfield_ncol).sum()) if model.nhfield else 0
+        return vertices < 100_000
 
     def set_overlay(self, overlay: JumpOverlay | None) -> None:
         """Draw ``overlay`` from now on (and frame the side camera on its jump)."""
@@ -161,10 +174,10 @@ class JumpRenderer:
     # ------------------------------------------------------------------ camera
     def _set_camera_defaults(self) -> None:
         c, cam = self.cfg, self.camera
-        cam.azimuth, cam.elevation = c.azimuth, c.elevation
-        if c.camera == "follow":
-            cam.azimuth, cam.elevation = (120.0 if c.azimuth == 90.0 else c.azimuth), (
-                -15.0 if c.elevation == -14.0 else c.elevation)
+        follow = c.camera == "follow"
+        cam.azimuth = c.azimuth if c.azimuth is not None else (120.0 if follow else 90.0)
+        cam.elevation = c.elevation if c.elevation is not None else (-15.0 if follow else -14.0)
+        if follow:
             cam.distance = c.distance or 1.6
             return
         cam.distance = c.distance or 2.0
@@ -205,7 +218,7 @@ class JumpRenderer:
         self._update_camera()
         self.renderer.update_scene(self.data, self.camera, self.option)
         scene = self.renderer.scene
-        scene.flags[mj.mjtRndFlag.mjRND_SHADOW] = bool(self.cfg.shadows)
+        scene.flags[mj.mjtRndFlag.mjRND_SHADOW] = self.shadows
         if self.overlay is not None:
             self._draw_overlay(scene, plan_step)
         return self.renderer.render().copy()
@@ -257,6 +270,18 @@ class JumpRenderer:
 
     def close(self) -> None:
         self.renderer.close()
+
+
+def colour_platform(model: Any, num_planks: int) -> Any:
+    """Give the boxes after the first ``num_planks`` (an evaluation trial's start platform, parked slots) the start
+    platform's colour, on a render-only model: the planks stay the only orange boxes in the picture."""
+    import mujoco
+
+    for i in range(num_planks, model.ngeom):
+        name = mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_GEOM, i)
+        if name is not None and name.startswith("box_") and int(name[4:]) >= num_planks:
+            model.geom_rgba[i] = PLATFORM_RGBA
+    return model
 
 
 def qpos_from_trace(base_pos: np.ndarray, base_quat: np.ndarray, joint_pos: np.ndarray) -> np.ndarray:
