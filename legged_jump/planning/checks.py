@@ -203,26 +203,25 @@ def _footprint(contacts: np.ndarray, radius: float) -> tuple[np.ndarray, np.ndar
     return xy.min(axis=0) - radius, xy.max(axis=0) + radius
 
 
-def _geom_low_points(m: mujoco.MjModel, data: mujoco.MjData, geoms: np.ndarray) -> np.ndarray:
-    """Points (P,3) whose lowest one, per geom, is the geom's lowest point: box corners, sphere/capsule bottoms,
-    bounding-box corners for other shapes."""
-    pts = []
-    signs = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)], dtype=float)
+_CORNERS = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)], dtype=float)
+
+
+def _geom_low_points(m: mujoco.MjModel, g: int, pos: np.ndarray, rot: np.ndarray) -> np.ndarray:
+    """Candidate lowest points (T,P,3) of geom ``g`` at positions ``pos`` (T,3) and orientations ``rot`` (T,3,3):
+    box corners, sphere/capsule bottoms, the corners of the local bounding box for other shapes (conservative)."""
+    size = m.geom_size[g]
     down = np.array([0.0, 0.0, -1.0])
-    for g in geoms:
-        pos, rot, size = data.geom_xpos[g], data.geom_xmat[g].reshape(3, 3), m.geom_size[g]
-        kind = m.geom_type[g]
-        if kind == mujoco.mjtGeom.mjGEOM_SPHERE:
-            pts.append((pos + size[0] * down)[None])
-        elif kind == mujoco.mjtGeom.mjGEOM_CAPSULE:
-            ends = pos + np.outer([-1.0, 1.0], rot[:, 2] * size[1])
-            pts.append(ends + size[0] * down)
-        elif kind == mujoco.mjtGeom.mjGEOM_BOX:
-            pts.append(pos + (signs * size[:3]) @ rot.T)
-        else:  # cylinder, ellipsoid, mesh, ...: corners of the geom's local bounding box (conservative)
-            centre, half = m.geom_aabb[g, :3], m.geom_aabb[g, 3:]
-            pts.append(pos + (centre + signs * half) @ rot.T)
-    return np.vstack(pts)
+    kind = m.geom_type[g]
+    if kind == mujoco.mjtGeom.mjGEOM_SPHERE:
+        return (pos + size[0] * down)[:, None, :]
+    if kind == mujoco.mjtGeom.mjGEOM_CAPSULE:
+        ends = pos[:, None, :] + np.array([-1.0, 1.0])[None, :, None] * (rot[:, :, 2] * size[1])[:, None, :]
+        return ends + size[0] * down
+    if kind == mujoco.mjtGeom.mjGEOM_BOX:
+        local = _CORNERS * size[:3]
+    else:
+        local = m.geom_aabb[g, :3] + _CORNERS * m.geom_aabb[g, 3:]
+    return pos[:, None, :] + np.einsum("tij,pj->tpi", rot, local)
 
 
 def ground_violation(ref, robot: RobotModel, tolerance: float = GROUND_TOLERANCE) -> str | None:
@@ -231,7 +230,7 @@ def ground_violation(ref, robot: RobotModel, tolerance: float = GROUND_TOLERANCE
     The terrain of a plan: the start ground (z = 0) under the start feet, the landing ground (the landing feet's
     height) under the landing feet, and in between a step whose edge the plan does not know, so there only the lower
     of the two grounds is certain. A point over the start (landing) footprint must be above the start (landing)
-    ground; any point must be above the lower one.
+    ground; any point must be above the lower one. Geom poses come from MuJoCo's forward kinematics.
     """
     m = robot.model
     data = mujoco.MjData(m)
@@ -240,44 +239,48 @@ def ground_violation(ref, robot: RobotModel, tolerance: float = GROUND_TOLERANCE
     land_c = np.asarray(ref.knots["landing_contacts"], dtype=float)
     z_start = float(np.min(start_c[:, 2]) - r)
     z_land = float(np.min(land_c[:, 2]) - r)
-    z_low = min(z_start, z_land)
     regions = [(*_footprint(start_c, r), z_start, "start ground"), (*_footprint(land_c, r), z_land, "landing ground")]
     geoms = np.flatnonzero(
         ((m.geom_contype != 0) | (m.geom_conaffinity != 0))
         & np.array([_in_subtree(m, int(b), robot.trunk_body_id) for b in m.geom_bodyid])
     )
-    worst: tuple[float, str] | None = None
-    first: float | None = None
-    for k in range(ref.t.size):
+    n = ref.t.size
+    xpos = np.empty((n, m.ngeom, 3))
+    xmat = np.empty((n, m.ngeom, 3, 3))
+    for k in range(n):
         data.qpos[:3] = ref.base_pos[k]
         data.qpos[3:7] = ref.base_quat[k]
         data.qpos[robot.qpos_adr] = ref.joint_pos[k]
         mujoco.mj_kinematics(m, data)
-        for g in geoms:
-            pts = _geom_low_points(m, data, np.array([g]))
-            ground = np.full(len(pts), z_low)
-            labels = np.full(len(pts), "ground", dtype=object)
-            for lo, hi, z, name in regions:
-                inside = np.all((pts[:, :2] >= lo) & (pts[:, :2] <= hi), axis=1) & (z >= ground)
-                ground[inside] = z
-                labels[inside] = name
-            depth = ground - pts[:, 2]
-            i = int(np.argmax(depth))
-            if depth[i] <= tolerance:
-                continue
-            first = float(ref.t[k]) if first is None else first
-            if worst is None or depth[i] > worst[0]:
-                phase = (
-                    "stance" if ref.t[k] <= ref.t_takeoff else ("flight" if ref.t[k] < ref.t_touchdown else "landing")
-                )
-                worst = (
-                    float(depth[i]),
-                    f"{m.geom(int(g)).name or f'geom {g}'} {1e3 * depth[i]:.0f} mm below the {labels[i]} "
-                    f"(z = {pts[i, 2]:.3f} m at x = {pts[i, 0]:.3f} m) at t = {ref.t[k]:.3f} s ({phase})",
-                )
+        xpos[k] = data.geom_xpos
+        xmat[k] = data.geom_xmat.reshape(-1, 3, 3)
+    worst: tuple[float, int, int, str, np.ndarray] | None = None  # depth, sample, geom, ground name, point
+    first: int | None = None
+    for g in geoms:
+        pts = _geom_low_points(m, int(g), xpos[:, g], xmat[:, g])  # (T,P,3)
+        ground = np.full(pts.shape[:2], min(z_start, z_land))
+        label = np.zeros(pts.shape[:2], dtype=int)  # 0: the lower ground, 1: start, 2: landing
+        for idx, (lo, hi, z, _) in enumerate(regions, start=1):
+            inside = np.all((pts[..., :2] >= lo) & (pts[..., :2] <= hi), axis=-1) & (z >= ground)
+            ground[inside] = z
+            label[inside] = idx
+        depth = ground - pts[..., 2]
+        below = np.flatnonzero(depth.max(axis=1) > tolerance)
+        if below.size == 0:
+            continue
+        first = int(below[0]) if first is None else min(first, int(below[0]))
+        k, i = np.unravel_index(int(np.argmax(depth)), depth.shape)
+        if worst is None or depth[k, i] > worst[0]:
+            name = ("ground", *(reg[3] for reg in regions))[label[k, i]]
+            worst = (float(depth[k, i]), int(k), int(g), name, pts[k, i])
     if worst is None:
         return None
-    return f"{worst[1]}; below the terrain from t = {first:.3f} s on"
+    depth, k, g, name, point = worst
+    phase = "stance" if ref.t[k] <= ref.t_takeoff else ("flight" if ref.t[k] < ref.t_touchdown else "landing")
+    return (
+        f"{m.geom(g).name or f'geom {g}'} {1e3 * depth:.0f} mm below the {name} (z = {point[2]:.3f} m at "
+        f"x = {point[0]:.3f} m) at t = {ref.t[k]:.3f} s ({phase}); below the terrain from t = {ref.t[first]:.3f} s on"
+    )
 
 
 def check_ground(ref, robot: RobotModel, target: JumpTarget) -> None:
