@@ -49,7 +49,11 @@ def _finite_float(text: str) -> float:
 
 
 def _parser() -> argparse.ArgumentParser:
-    ap = argparse.ArgumentParser(prog="python -m legged_jump.planning", description=__doc__.split("\n\n")[0])
+    ap = argparse.ArgumentParser(
+        prog="python -m legged_jump.planning",
+        description=__doc__.split("\n\n")[0],
+        epilog=__doc__.split("\n\n")[2],
+    )
     ap.add_argument("--distance", type=_finite_float, default=0.8, help="forward displacement of the trunk [m]")
     ap.add_argument("--lateral", type=_finite_float, default=0.0, help="leftward displacement [m]")
     ap.add_argument("--height", type=_finite_float, default=0.0, help="landing ground height (platform) [m]")
