@@ -175,23 +175,23 @@ def check_reachable(target: JumpTarget, limits: ReachLimits, com_start: np.ndarr
         f"lever arms from the MJCF, feet planted), CoM travel in stance <= {limits.stance_travel:.2f} m (leg reach), "
         f"flight {limits.t_flight[0]:g}-{limits.t_flight[1]:g} s (PlannerCfg.t_flight_bounds)"
     )
+    head = f"target out of reach (refused before solving): {target}"
     if horizontal > limits.max_horizontal():
         raise InfeasibleJumpError(
-            f"target out of reach (refused before solving): {target} needs {horizontal:.2f} m of horizontal CoM travel, but at most "
-            f"{limits.max_horizontal():.1f} m is possible ({why})",
+            f"{head} needs {horizontal:.2f} m of horizontal CoM travel, but at most {limits.max_horizontal():.1f} m "
+            f"is possible ({why})",
             status="Target_Out_Of_Reach",
         )
     if delta[2] > limits.max_rise():
         raise InfeasibleJumpError(
-            f"target out of reach (refused before solving): {target} needs the CoM {delta[2]:.2f} m higher, but at most "
-            f"{limits.max_rise():.1f} m is possible ({why})",
+            f"{head} needs the CoM {delta[2]:.2f} m higher, but at most {limits.max_rise():.1f} m is possible ({why})",
             status="Target_Out_Of_Reach",
         )
     if com_land[2] < limits.min_landing_com_z():
         raise InfeasibleJumpError(
-            f"target out of reach (refused before solving): {target} lands the CoM at z = {com_land[2]:.2f} m, but a flight of at most "
-            f"{limits.t_flight[1]:g} s (PlannerCfg.t_flight_bounds) from a take-off at or above the ground drops it "
-            f"to z >= {limits.min_landing_com_z():.2f} m at the lowest",
+            f"{head} lands the CoM at z = {com_land[2]:.2f} m, but a flight of at most {limits.t_flight[1]:g} s "
+            f"(PlannerCfg.t_flight_bounds) from a take-off at or above the ground drops it to "
+            f"z >= {limits.min_landing_com_z():.2f} m at the lowest",
             status="Target_Out_Of_Reach",
         )
 
