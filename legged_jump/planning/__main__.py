@@ -164,8 +164,8 @@ class _Run:
             return 2
         try:
             self._write(ref, out)
-        except OSError as exc:
-            return _fail(f"cannot write {out}: {exc}")
+        except Exception as exc:  # noqa: BLE001 - a one-line error, never a traceback; _write left whole files only
+            return _fail(f"cannot write {out}: {type(exc).__name__}: {exc}")
         print(_summary(ref))
         for path in self.written:
             print(f"wrote {path}")
