@@ -281,3 +281,10 @@ def test_start_platform_gets_its_own_colour():
     model = colour_platform(build_model(boxes=planks + [platform]), num_planks=1)
     np.testing.assert_allclose(model.geom("box_0").rgba, PLANK_RGBA)
     np.testing.assert_allclose(model.geom("box_1").rgba, PLATFORM_RGBA)
+
+
+def test_footholds_follow_the_terrain_height(reference):
+    """On rough ground the discs lie on the terrain (``Terrain.height_at``), on a plank on its top."""
+    overlay = JumpOverlay.from_reference(reference, origin=(1.0, 2.0, 0.0), ground=lambda xy: np.full(len(xy), 0.07))
+    np.testing.assert_allclose(overlay.footholds[:, 2], 0.07)
+    np.testing.assert_allclose(overlay.base_pos[0, :2], np.asarray(reference.base_pos[0][:2]) + [1.0, 2.0])
