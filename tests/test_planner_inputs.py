@@ -297,6 +297,41 @@ def test_cli_ctrl_c_exits_130_at_once_and_writes_nothing(tmp_path):
     assert list(tmp_path.iterdir()) == []
 
 
+_IPOPT_UNDER_THE_CLI_GUARD = """
+from legged_jump.planning import JumpPlanner, JumpTarget, PlannerCfg
+from legged_jump.planning.__main__ import exit_at_once_on_sigint
+planner = JumpPlanner(PlannerCfg(n_stance=8, n_flight=8))
+planner.nlp
+print("ipopt", flush=True)
+with exit_at_once_on_sigint():
+    planner.solve(JumpTarget(distance=20.0))  # 300 iterations, ~10 s
+print("not interrupted", flush=True)
+"""
+
+
+def test_cli_guard_exits_at_once_during_ipopt():
+    """The CLI's guard while IPOPT itself runs (the test above may catch the process in the NLP build)."""
+    proc = subprocess.Popen(
+        [sys.executable, "-c", _IPOPT_UNDER_THE_CLI_GUARD],
+        cwd=ROOT,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
+    )
+    try:
+        assert proc.stdout.readline().strip() == "ipopt"
+        time.sleep(0.5)
+        proc.send_signal(signal.SIGINT)
+        sent = time.perf_counter()
+        out, err = proc.communicate(timeout=30)
+    finally:
+        proc.kill()
+    assert proc.returncode == 130, (out, err)
+    assert time.perf_counter() - sent < 1.0
+    assert "interrupted (Ctrl-C) while planning; nothing written" in err and "not interrupted" not in out
+
+
 # ------------------------------------------------------------------------------------------ CLI input and output
 @pytest.mark.parametrize(
     "args",
@@ -351,16 +386,19 @@ def test_cli_writes_plan_and_whole_figures(tmp_path, capsys):
 
 
 def test_cli_failed_plot_leaves_nothing(tmp_path, capsys, monkeypatch):
-    """A failure after the figures were rendered (disk full, say) leaves neither the .npz nor any PNG."""
+    """Figures that fail half-way (disk full while the second is written, say) leave neither the .npz nor any PNG.
+
+    Fault injection: the stand-in writes one whole figure and a truncated second one, then fails (the real
+    rendering is what test_cli_writes_plan_and_whole_figures runs)."""
     from legged_jump.planning import plots
 
-    real = plots.plot_reference
-
-    def render_then_fail(ref, prefix):
-        real(ref, prefix)
+    def fail_half_way(ref, prefix):
+        first, second = (Path(f"{prefix}_{name}.png") for name in cli.PLOT_NAMES[:2])
+        first.write_bytes(b"\x89PNG\r\n\x1a\n" + bytes(100))
+        second.write_bytes(b"\x89PNG")
         raise OSError(28, "No space left on device")
 
-    monkeypatch.setattr(plots, "plot_reference", render_then_fail)
+    monkeypatch.setattr(plots, "plot_reference", fail_half_way)
     out = tmp_path / "jump.npz"
     assert cli.main(["--out", str(out), "--plot"]) == 2
     assert "No space left on device" in capsys.readouterr().err
