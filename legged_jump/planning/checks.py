@@ -65,6 +65,8 @@ class ReachLimits:
     min_takeoff_vz: float
     slack: float
     speed_limit: float
+    v_kinematic: float = math.inf  # the joint-speed bound on the take-off CoM speed
+    v_work: float = math.inf  # the torque bound: the work the joints can do in the longest stance
 
     @classmethod
     def from_robot(cls, robot: RobotModel, cfg: PlannerCfg, q_start: np.ndarray, base_start: np.ndarray) -> ReachLimits:
@@ -76,6 +78,11 @@ class ReachLimits:
         |p_foot - p_j|), each distance bounded by the link offsets (triangle inequality), w the joint speed limit.
         The CoM speed is at most the mass-weighted mean of these. The CoM travel during stance is bounded the same way:
         each body stays within its (bounded) distance of its planted foot.
+
+        The torque limit bounds the speed through work: the take-off kinetic energy is at most what the joints can do,
+        sum_j |tau_j| |qd_j| over the longest stance, plus the potential energy of the start CoM height (the CoM may
+        end the push lower). For the A1 this gives ~37 m/s against ~22 m/s from the joint speeds, so the speed bound
+        is the one that binds; both are kept and the smaller is used.
         """
         m = robot.model
         w = float(cfg.speed_limit) if cfg.speed_limit is not None else float(np.max(robot.speed_limit))
@@ -133,13 +140,20 @@ class ReachLimits:
                 start_dist = max(float(np.linalg.norm(data.xipos[b] - data.site_xpos[sid])) for sid, _ in chains)
             v_sum += mass * v_b
             travel_sum += mass * (com_to_foot + start_dist)
+        v_kinematic = v_sum / total_mass
+        tau = np.asarray(robot.torque_limit, dtype=float) * float(cfg.torque_scale)
+        work = float(np.sum(tau)) * w * float(cfg.t_stance_bounds[1])
+        z_com_start = float(m.body_mass[1:] @ data.xipos[1:, 2]) / float(np.sum(m.body_mass[1:]))
+        v_work = math.sqrt(2.0 * (work / total_mass + GRAVITY * max(z_com_start, 0.0)))
         return cls(
-            v_max=v_sum / total_mass,
+            v_max=min(v_kinematic, v_work),
             stance_travel=travel_sum / total_mass,
             t_flight=(float(cfg.t_flight_bounds[0]), float(cfg.t_flight_bounds[1])),
             min_takeoff_vz=float(cfg.min_takeoff_vz),
             slack=float(cfg.landing_tolerance),
             speed_limit=w,
+            v_kinematic=v_kinematic,
+            v_work=v_work,
         )
 
     # the three limits, for the CoM displacement start -> touch-down
@@ -172,7 +186,8 @@ def check_reachable(target: JumpTarget, limits: ReachLimits, com_start: np.ndarr
     horizontal = float(np.hypot(delta[0], delta[1]))
     why = (
         f"take-off CoM speed <= {limits.v_max:.1f} m/s (joint speed limit {limits.speed_limit:g} rad/s x the legs' "
-        f"lever arms from the MJCF, feet planted), CoM travel in stance <= {limits.stance_travel:.2f} m (leg reach), "
+        f"lever arms from the MJCF, feet planted: {limits.v_kinematic:.1f} m/s; work of the torque limits over the "
+        f"longest stance: {limits.v_work:.1f} m/s), CoM travel in stance <= {limits.stance_travel:.2f} m (leg reach), "
         f"flight {limits.t_flight[0]:g}-{limits.t_flight[1]:g} s (PlannerCfg.t_flight_bounds)"
     )
     head = f"target out of reach (refused before solving): {target}"
