@@ -20,6 +20,7 @@ from legged_jump.utils.task_registry import task_registry
 def play(args) -> dict:
     if getattr(args, "json", ""):
         check_writable(args.json)  # before the rollout, not after it
+    render_cfg = None if args.no_video else _render_cfg(args)  # a bad --video_size / --camera fails here
     run = load_run(args.task, args.load_run, args.checkpoint, args.experiment_name)
     cfg = run.env_cfg
     cfg.env.num_envs = args.num_envs or 16
@@ -34,13 +35,9 @@ def play(args) -> dict:
 
     recorder = None
     callbacks = []
-    if not args.no_video:
-        from legged_jump.sim.render import RenderCfg
-
+    if render_cfg is not None:
         os.environ.setdefault("MUJOCO_GL", "egl")
-        overlays = not getattr(args, "no_overlays", False)
-        recorder = VideoRecorder(env.sim.model, cfg=RenderCfg(
-            camera=getattr(args, "camera", "side"), footholds=overlays, plan_path=overlays, ghost=overlays))
+        recorder = VideoRecorder(env.sim.model, cfg=render_cfg)
         callbacks.append(recorder)
     trial = None
     if getattr(args, "plot", False):
@@ -70,6 +67,20 @@ def play(args) -> dict:
     return summary
 
 
+def _render_cfg(args):
+    """The video's look from the flags: ``--video_size WxH``, ``--camera``, ``--no_overlays`` (one-line errors)."""
+    from legged_jump.sim.render import RenderCfg
+
+    spec = getattr(args, "video_size", "640x400")
+    try:
+        width, height = (int(v) for v in str(spec).lower().split("x"))
+    except ValueError:
+        raise ValueError(f"--video_size must look like 640x400, got {spec!r}") from None
+    overlays = not getattr(args, "no_overlays", False)
+    return RenderCfg(width=width, height=height, camera=getattr(args, "camera", "side"), footholds=overlays,
+                     plan_path=overlays, ghost=overlays)
+
+
 def _view(env, policy) -> None:
     """Interactive MuJoCo viewer on world 0 (needs a display)."""
     import mujoco
@@ -94,6 +105,7 @@ if __name__ == "__main__":
         {"name": "--no_overlays", "action": "store_true",
          "help": "video without the plan's footholds, trunk path and ghost"},
         {"name": "--video_format", "default": "mp4", "choices": ["mp4", "gif"], "help": "video file type"},
+        {"name": "--video_size", "default": "640x400", "help": "video width x height in pixels (up to 1280x960)"},
         {"name": "--plot", "action": "store_true",
          "help": "also plot robot 0 against the plan (trunk x/z, pitch, joint angles, torques) as PNG"},
         {"name": "--viewer", "action": "store_true", "help": "open the MuJoCo viewer (needs a display)"},

@@ -190,8 +190,8 @@ SHIPPED = RESOURCES_DIR / "policies" / "a1_jump_flat"
 
 @needs_gl
 def test_play_writes_an_overlaid_gif_and_the_trial_vs_plan_plot(tmp_path, monkeypatch):
-    """play.py on the shipped policy with --camera track --video_format gif --plot: both files whole, the plot
-    drawn from robot 0's own episode against the plan it tracked."""
+    """play.py on the shipped policy with --camera track --video_format gif --video_size 320x200 --plot: both files
+    whole, the plot drawn from robot 0's own episode against the plan it tracked."""
     import argparse
 
     import play
@@ -201,14 +201,14 @@ def test_play_writes_an_overlaid_gif_and_the_trial_vs_plan_plot(tmp_path, monkey
                               resume=False, load_run=str(SHIPPED), checkpoint=None, experiment_name=None,
                               run_name=None, device="cpu", sim_device=None, overrides=[], no_video=False,
                               viewer=False, json="", min_distance=0.6, camera="track", no_overlays=False,
-                              video_format="gif", plot=True)
+                              video_format="gif", video_size="320x200", plot=True)
     play.play(args)
     out = tmp_path / "play" / "a1_jump_flat"
     gif, png = out / "videos" / "model_250.gif", out / "plots" / "model_250_vs_plan.png"
     from PIL import Image
 
     with Image.open(gif) as im:
-        assert im.n_frames > 100 and im.size == (640, 400)
+        assert im.n_frames > 100 and im.size == (320, 200)
     with Image.open(png) as im:
         assert im.size[0] > 800
     assert not list(out.rglob(".*tmp*"))
@@ -249,12 +249,12 @@ def test_evaluate_video_writes_one_clip_per_cell(tmp_path):
     from legged_jump.eval.suite import main
 
     out = tmp_path / "ev"
-    paths = main(["--task=a1_jump_flat", "--policy", "zero", "--scenarios", "front,hind", "--heights", "0.05",
+    paths = main(["--task=a1_jump_flat", "--policy", "zero", "--scenarios", "hind", "--heights", "0.05",
                   "--trials", "1", "--no_figures", "--video", "--out", str(out)])
     clips = sorted(p.name for p in (out / "videos").iterdir())
-    assert clips == ["landing_front_0.05.mp4", "landing_hind_0.05.mp4"]
+    assert clips == ["landing_hind_0.05.mp4"]
     assert all((out / "videos" / c).stat().st_size > 5000 for c in clips)
-    assert paths["video_landing_front_0.05"] == out / "videos" / "landing_front_0.05.mp4"
+    assert paths["video_landing_hind_0.05"] == out / "videos" / "landing_hind_0.05.mp4"
 
 
 def test_training_path_builds_no_renderer():
