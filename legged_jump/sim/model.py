@@ -210,10 +210,10 @@ def _add_visual_assets(spec: mujoco.MjSpec) -> None:
     horizon, shadow map settings and an off-screen buffer large enough for 1280x960 video. No physics field."""
     spec.add_texture(name="skybox", type=mujoco.mjtTexture.mjTEXTURE_SKYBOX,
                      builtin=mujoco.mjtBuiltin.mjBUILTIN_GRADIENT, rgb1=[0.55, 0.72, 0.9], rgb2=[0.95, 0.97, 1.0],
-                     width=256, height=1536)
+                     width=16, height=96)  # a gradient needs few texels; every model copy carries them
     spec.add_texture(name=FLOOR_MATERIAL, type=mujoco.mjtTexture.mjTEXTURE_2D,
                      builtin=mujoco.mjtBuiltin.mjBUILTIN_CHECKER, rgb1=[0.78, 0.8, 0.82], rgb2=[0.58, 0.61, 0.65],
-                     mark=mujoco.mjtMark.mjMARK_EDGE, markrgb=[0.35, 0.37, 0.4], width=256, height=256)
+                     mark=mujoco.mjtMark.mjMARK_EDGE, markrgb=[0.35, 0.37, 0.4], width=64, height=64)
     mat = spec.add_material(name=FLOOR_MATERIAL, texuniform=True, texrepeat=[5, 5], reflectance=0.0)
     mat.textures[mujoco.mjtTextureRole.mjTEXROLE_RGB] = FLOOR_MATERIAL
     # the scene's visual size (shadow box, clip planes) fixed at the bare robot's, so that a plank does not change
