@@ -224,6 +224,8 @@ def main() -> None:
     parser.add_argument("--warp_device", default="cuda" if torch.cuda.is_available() else None,
                         help="device of column (w), WarpBackend: cuda[:N] or cpu; 'none' leaves it out "
                              "(default: cuda where available, else none)")
+    parser.add_argument("--contact", action="store_true",
+                        help="contact-model table instead: backend speed and open-loop foot creep per cone/impratio")
     args = parser.parse_args()
     if args.quick:
         args.seconds, args.warmup, args.chunk = 1.0, 10, 4
@@ -231,6 +233,10 @@ def main() -> None:
     args.nthread = nthread
     if args.warp_device in ("none", ""):
         args.warp_device = None
+    if args.contact:
+        print(f"machine: {machine_line(nthread)}; decimation {args.decimation}, dt 0.005, kp {args.kp}, kd {args.kd}\n")
+        contact_table(args)
+        return
     print(f"machine: {machine_line(nthread)}")
     if args.warp_device:
         import mujoco_warp
@@ -248,6 +254,82 @@ def main() -> None:
             print(f"| {terrain_name} | {n} | {r['a']:,.0f} | {r['a1']:,.0f} | {r['b']:,.0f} | {r['c']:,.0f} | "
                   f"{r['b'] / r['a']:.2f} | {r['b'] / r['c']:.1f} | {r['physics_share']:.3f} | "
                   f"{os.getloadavg()[0]:.1f} |" + (f" {r['w']:,.0f} |" if "w" in r else ""), flush=True)
+
+
+CONTACT_MODELS = {"pyramidal": ("pyramidal", 1.0), "elliptic": ("elliptic", 1.0), "elliptic_i10": ("elliptic", 10.0)}
+
+
+def contact_creep(cone: str, impratio: float, friction: float) -> dict[str, float]:
+    """Open-loop replay of the shipped 0.8 m plan through the A1 task's control law (zero residual) with this
+    contact model: the largest horizontal drift of a stance foot before lift-off (mm; it includes ~10 mm of the
+    sphere rolling with the calf) and the worst touch-down foot error against the plan (cm)."""
+    import envs  # noqa: F401
+    from envs.a1.a1_jump_config import A1JumpFlatCfg
+    from legged_jump.utils.task_registry import task_registry
+
+    cfg = A1JumpFlatCfg()
+    cfg.env.num_envs = 1
+    cfg.observations.add_noise = False
+    cfg.init_state.joint_noise = cfg.init_state.reference_init_prob = 0.0
+    cfg.termination.max_base_pos_error = cfg.termination.max_tilt = 0.0
+    cfg.termination.base_collision = False
+    cfg.domain_rand.friction_range, cfg.domain_rand.num_friction_variants = [friction, friction], 1
+    cfg.domain_rand.trigger_jitter = False
+    cfg.trigger.time_range = [0.3, 0.3]
+    cfg.sim.cone, cfg.sim.impratio, cfg.sim.nthread = cone, impratio, 1
+    env, _ = task_registry.make_env("a1_jump_flat", env_cfg=cfg)
+    ref = env.reference
+    planned = ref.at(ref.t_touchdown)["foot_pos"][:, :2] + env.env_origins[0, :2].numpy()
+    feet0 = env.state.foot_pos[0, :, :2].numpy().copy()
+    creep, td, airborne = 0.0, np.full((4, 2), np.nan), False
+    for _ in range(int((0.3 + ref.t_touchdown + 0.2) / env.step_dt)):
+        env.step(torch.zeros(1, 12))
+        c = env.state.foot_contact[0].numpy()
+        xy = env.state.foot_pos[0, :, :2].numpy()
+        if not airborne and c.all():
+            creep = max(creep, float(np.max(np.linalg.norm(xy - feet0, axis=1))))
+        airborne |= not c.any()
+        if airborne:
+            for f in np.flatnonzero(c & np.isnan(td[:, 0])):
+                td[f] = xy[f]
+    return {"creep_mm": 1e3 * creep, "foot_err_cm": 1e2 * float(np.nanmax(np.linalg.norm(td - planned, axis=1)))}
+
+
+def contact_table(args: argparse.Namespace) -> None:
+    """``--contact``: speed of ``MujocoBackend.step`` per contact model (round-robin, standing robots), and the
+    open-loop replay's foot creep and touch-down error per model and friction."""
+    print("| contact model | terrain | worlds | backend step [world-steps/s] | relative |")
+    print("|---|---|---:|---:|---:|")
+    for terrain_name in args.terrain:
+        terrain = Terrain.flat() if terrain_name == "flat" else Terrain.discrete_obstacles(seed=0)
+        for n in args.worlds:
+            runs = {}
+            for name, (cone, imp) in CONTACT_MODELS.items():
+                m = build_model(terrain=terrain, kp=args.kp, kd=args.kd, cone=cone, impratio=imp)
+                b = MujocoBackend(m, num_worlds=n, decimation=args.decimation, nthread=args.nthread)
+                b.reset(torch.arange(n), torch.tensor(initial_states(m, terrain, n, seed=1)), torch.zeros(n, m.nv))
+                tg = torch.tensor(m.key_ctrl[0], dtype=torch.float32).repeat(n, 1)
+                for _ in range(args.warmup):
+                    b.step(tg)
+                runs[name] = [b, tg, 0.0, 0]
+            end = time.perf_counter() + args.seconds * len(runs)
+            while time.perf_counter() < end:
+                for r in runs.values():
+                    t0 = time.perf_counter()
+                    r[0].step(r[1])
+                    r[2] += time.perf_counter() - t0
+                    r[3] += 1
+            base = n * runs["pyramidal"][3] / runs["pyramidal"][2]
+            for name, r in runs.items():
+                rate = n * r[3] / r[2]
+                print(f"| {name} | {terrain_name} | {n} | {rate:,.0f} | {rate / base:.2f} |", flush=True)
+                r[0].close()
+    print("\n| contact model | friction | stance foot drift [mm] | worst touch-down foot error [cm] |")
+    print("|---|---:|---:|---:|")
+    for name, (cone, imp) in CONTACT_MODELS.items():
+        for mu in (0.6, 0.8, 1.0):
+            r = contact_creep(cone, imp, mu)
+            print(f"| {name} | {mu} | {r['creep_mm']:.1f} | {r['foot_err_cm']:.1f} |", flush=True)
 
 
 if __name__ == "__main__":

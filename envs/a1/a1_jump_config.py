@@ -33,6 +33,11 @@ class A1JumpCfg(JumpTaskCfg):
     class rewards(JumpTaskCfg.rewards):
         tracking_form = "legged_gym"
 
+        class scales(JumpTaskCfg.rewards.scales):
+            # the jump the robot makes is the jump that was planned: without it the policies learnt to land 8-18 cm
+            # short of the footholds (docs/training.md)
+            feet_landing = 5.0
+
     class termination(JumpTaskCfg.termination):
         # 0.25 m: at 0.5 m (or none) the policy learnt to land by jumping shorter (0.86 -> 0.50 m in 100 iterations)
         max_base_pos_error = 0.25

@@ -137,12 +137,16 @@ class JumpTaskCfg(BaseConfig):
             joint_power = -2e-5
             joint_torque = -1e-5
             base_collision = -10.0
+            # Not in the paper (0 = off): feet on their planned footholds after the planned touch-down, the mean over
+            # the four feet of exp(-||xy - xy*||^2 / sigma^2) for each foot in contact (0 for a foot in the air).
+            feet_landing = 0.0
 
         class sigmas:  # Table I parameters of exp(-||(x* - x)/sigma||^2)
             base_pos = 0.02
             base_rot = 0.01
             joint_pos = 0.2  # stance and flight
             joint_pos_landing = 2.0  # landing, only with relaxation on
+            feet_landing = 0.05  # m, the foothold term (always the paper's kernel form)
 
     class termination:
         base_collision = True  # end the episode when the trunk touches anything

@@ -139,6 +139,7 @@ class JumpEnv(VecEnv):
         self.touchdown_step = int(round(reference.t_touchdown / self.step_dt))
         self.takeoff_step = int(round(reference.t_takeoff / self.step_dt))
         self._init_control_tables(reference)
+        self.ref_touchdown_feet_xy = as_t(reference.at(reference.t_touchdown)["foot_pos"][:, :2])
         window = self.cfg.termination.tracking_window_after_touchdown
         self.tracking_window_step = self.touchdown_step + int(round(window / self.step_dt))  # last checked step
 
@@ -496,3 +497,12 @@ class JumpEnv(VecEnv):
 
     def _reward_base_collision(self) -> torch.Tensor:
         return self.state.trunk_contact.float()
+
+    def _reward_feet_landing(self) -> torch.Tensor:
+        """After the planned touch-down: feet in contact on their planned footholds (xy), mean over the feet."""
+        landing = (self.ref_step >= self.touchdown_step) & (self.episode_length_buf >= self.trigger_step)
+        target = self.ref_touchdown_feet_xy.unsqueeze(0) + self.env_origins[:, None, :2]
+        sq = torch.sum(torch.square(self.state.foot_pos[..., :2] - target), dim=-1)
+        sigma = self.cfg.rewards.sigmas.feet_landing
+        per_foot = torch.exp(-sq / (sigma * sigma)) * self.state.foot_contact.float()
+        return per_foot.mean(dim=-1) * landing.float()
