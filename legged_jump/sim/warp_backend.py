@@ -279,10 +279,11 @@ class WarpBackend(SimBackend):
             self._d = mjw.make_data(m, nworld=self.num_worlds, nconmax=nconmax, njmax=njmax)
             self.nconmax, self.njmax = int(self._d.naconmax // self.num_worlds), int(self._d.njmax)
             self._alloc()
-        self.model_index = torch.zeros(self.num_worlds, dtype=torch.long, device=self.device)
-        self._friction_t = wp.to_torch(self._m.geom_friction)  # (N, ngeom, 3), per world
-        self._bank_t = torch.as_tensor(self._friction_bank, dtype=torch.float32, device=self.device)
-        self._friction_t[:] = self._bank_t[0]
+        with torch.inference_mode(False):  # writable inside and outside rsl-rl's inference mode
+            self.model_index = torch.zeros(self.num_worlds, dtype=torch.long, device=self.device)
+            self._friction_t = wp.to_torch(self._m.geom_friction)  # (N, ngeom, 3), per world
+            self._bank_t = torch.as_tensor(self._friction_bank, dtype=torch.float32, device=self.device)
+            self._friction_t[:] = self._bank_t[0]
 
         # kernels run on torch's current stream, so torch's writes (targets, reset rows) and reads are ordered
         self._stream, self._wp_stream_key = None, None
