@@ -261,3 +261,41 @@ def test_tracking_termination_stops_after_its_window_past_touchdown():
     env.episode_length_buf[:] = env.trigger_step + env.ref_step
     env._check_termination()
     assert env.reset_buf.tolist() == [True, False]
+
+
+def test_physics_rate_control_gives_every_substep_its_own_target():
+    """A1 tasks (issue 11): per physics substep i the PD target is q*(t_i) + (mean tau_ID over the substep +
+    Kd (q*(t_i + dt) - q*(t_i)) / dt) / Kp, plus the held action; before the trigger the standing row."""
+    env = _env(A1JumpFlatCfg, n=3, init_state__reference_init_prob=0.0)
+    c, dt, dec = env.cfg.control, env.cfg.sim.dt, env.cfg.sim.decimation
+    assert (c.feedforward_model, c.reference_sampling) == ("inverse_dynamics", "physics_rate")
+    env.episode_length_buf[:] = env.trigger_step + torch.tensor([-5, 10, 21])
+    env.actions[:] = 0.4
+    targets = env._joint_targets()
+    assert targets.shape == (3, dec, 12)
+    ref = env.reference
+    for w, clock in ((1, 10), (2, 21)):
+        for j in range(dec):
+            t = (clock * dec + j) * dt
+            q0, q1 = ref.at(t)["joint_pos"], ref.at(t + dt)["joint_pos"]
+            tau = ref.interval_mean("joint_tau", np.array([t]), dt)[0]
+            want = q0 + (tau + c.kd * (q1 - q0) / dt) / c.kp + c.action_scale * 0.4
+            np.testing.assert_allclose(targets[w, j].numpy(), want, atol=2e-5)
+    stand = ref.joint_pos[0] + ref.joint_tau[0] / c.kp + c.action_scale * 0.4
+    np.testing.assert_allclose(targets[0].numpy(), np.tile(stand, (dec, 1)), atol=2e-5)
+    assert torch.allclose(env.action_offset(), env.substep_offsets()[:, -1])
+    env.sim.step(targets)  # the backend takes one target per substep and world
+    torques = env.state.substep_joint_torque[1]
+    assert (torques[0] - torques[-1]).abs().max() > 0.1  # the substeps really got different targets
+    with pytest.raises(ValueError, match="targets must have shape"):
+        env.sim.step(torch.zeros(3, dec + 1, 12))
+
+
+def test_base_config_keeps_the_original_control_law():
+    """The paper's config (and any run YAML older than the switches) replays as before: quasi-static torques at the
+    end of each 20 ms step, one target per step."""
+    env = _env(n=2, control__action_offset="reference", control__feedforward=True)
+    assert env.cfg.control.feedforward_model == "quasi_static" and env.cfg.control.reference_sampling == "end_sample"
+    assert env._joint_targets().shape == (2, 12)
+    with pytest.raises(ValueError, match="reference_sampling"):
+        _env(n=1, control__reference_sampling="bogus")

@@ -166,3 +166,96 @@ def test_load_rejects_bad_values(tmp_path, ref):
 def test_load_rejects_wrong_hash():
     with pytest.raises(ReferenceFileError, match="does not match"):
         JumpReference.load(REFERENCES_DIR / "jump_forward_0.8.npz", expect_hash="0" * 16)
+
+
+# ---------------------------------------------------------------- the inverse-dynamics feedforward (issue 11)
+def test_shipped_plans_carry_the_inverse_dynamics_feedforward(ref, tmp_path):
+    """``joint_tau`` is on every sample, survives the round trip and resampling, and exceeds -J^T f where the
+    motion needs it: the calves near lift-off (rotor armature x qdd and the legs' inertia)."""
+    assert ref.joint_tau is not None and ref.joint_tau.shape == (ref.num_samples, 12)
+    back = JumpReference.load(ref.save(tmp_path / "plan.npz"))
+    np.testing.assert_array_equal(back.joint_tau, ref.joint_tau)
+    assert ref.resample(0.02).joint_tau.shape[1] == 12
+    n_s = ref.knots["stance_t"].size
+    extra = np.abs(ref.joint_tau[:n_s]) - np.abs(ref.knots["stance_tau"])
+    assert extra[:, 2::3].max() > 2.0  # the calves need N m more than the centroidal torques near lift-off
+    assert np.abs(ref.joint_tau[:n_s]).max() <= 33.5  # and the plan still fits the motors with all of it
+
+
+def test_inverse_dynamics_is_what_mujoco_needs(ref):
+    """Forward dynamics check: with the trunk held on its planned path, the planned ground forces at the contact
+    points and the feedforward on the joints, MuJoCo's joint accelerations are the plan's (mid-stance)."""
+    import mujoco
+
+    robot = default_robot()
+    m = robot._id_model
+    d = mujoco.MjData(m)
+    n_s = ref.knots["stance_t"].size
+    t, q = ref.t[:n_s], ref.joint_pos[:n_s]
+    qd = np.gradient(q, t, axis=0)
+    qdd = np.gradient(qd, t, axis=0)
+    base_v = np.gradient(ref.base_pos[:n_s], t, axis=0)
+    calves = [int(m.site_bodyid[s]) for s in robot.foot_site_ids]
+    for k in (n_s // 4, n_s // 2, 3 * n_s // 4):
+        d.qpos[:3], d.qpos[3:7], d.qpos[robot.qpos_adr] = ref.base_pos[k], (1, 0, 0, 0), q[k]
+        d.qvel[:] = 0.0
+        d.qvel[:3], d.qvel[robot.dof_adr] = base_v[k], qd[k]
+        mujoco.mj_forward(m, d)
+        frc = np.zeros(m.nv)
+        for i, (sid, body) in enumerate(zip(robot.foot_site_ids, calves, strict=True)):
+            point = d.site_xpos[sid] - np.array([0.0, 0.0, robot.foot_radius])
+            mujoco.mj_applyFT(m, d, ref.grf[k, i], np.zeros(3), point, body, frc)
+        tau = ref.joint_tau[k] - robot._frictionloss * np.tanh(qd[k] / 0.1)
+        frc[robot.dof_adr] += tau
+        # the free trunk's equations: prescribe its planned acceleration, solve the joints' from M qdd = f - c
+        mujoco.mj_fullM(m, d, full := np.zeros((m.nv, m.nv)))
+        rhs = frc + d.qfrc_passive - d.qfrc_bias
+        base_a = np.gradient(base_v, t, axis=0)[k]
+        j = robot.dof_adr
+        acc_j = np.linalg.solve(full[np.ix_(j, j)], rhs[j] - full[np.ix_(j, [0, 1, 2])] @ base_a)
+        np.testing.assert_allclose(acc_j, qdd[k], atol=1.0)  # rad/s^2, against joint accelerations of ~100-300
+
+
+def test_dynamically_consistent_plan_leaves_the_trunk_balanced(ref):
+    """mj_inverse with the trunk level: the ground forces balance the legs' momentum, so mid-stance the trunk
+    needs (almost) no external moment (the zero-moment plan of PLANNER_VERSION 2 left up to 5.3 N m)."""
+    robot = default_robot()
+    _, residual = robot.inverse_dynamics(ref.t, ref.base_pos, ref.joint_pos, ref.grf, (ref.t_takeoff, ref.t_touchdown))
+    n_s = ref.knots["stance_t"].size
+    assert np.abs(residual[5 : n_s - 5, 3:]).max() < 0.5  # N m
+    # N, against 120-450 N of ground force (second differences of the knots' trunk path, not the plan)
+    assert np.abs(residual[5 : n_s - 5, :3]).max() < 15.0
+
+
+def test_interval_mean_preserves_the_impulse(ref):
+    """The exact mean of the piecewise-linear record over an interval (the substep feedforward): its integral over
+    consecutive intervals is the record's integral (trapezoid), with constant extension outside the record."""
+    dt = 0.005
+    t0 = np.arange(-0.1, ref.duration + 0.1, dt)
+    means = ref.interval_mean("joint_tau", t0, dt)
+    inside = (t0 >= 0) & (t0 + dt <= ref.duration + 1e-12)
+    total = means[inside].sum(axis=0) * dt
+    start, end = t0[inside][0], t0[inside][-1] + dt
+    pts = np.unique(np.concatenate([[start, end], ref.t[(ref.t > start) & (ref.t < end)]]))
+    vals = np.stack([np.interp(pts, ref.t, ref.joint_tau[:, j]) for j in range(12)], axis=1)
+    exact = np.trapezoid(vals, pts, axis=0)
+    np.testing.assert_allclose(total, exact, atol=1e-6)
+    np.testing.assert_allclose(means[0], ref.joint_tau[0])  # before the record: the first sample
+    with pytest.raises(ValueError, match="no 'joint_tau'"):
+        JumpReference.load(REFERENCES_DIR / "jump_forward_0.8.npz").__class__.interval_mean(
+            _without_tau(ref), "joint_tau", t0, dt)
+
+
+def _without_tau(ref):
+    from dataclasses import replace
+
+    return replace(ref, joint_tau=None)
+
+
+def test_files_without_joint_tau_still_load(tmp_path, ref):
+    """References written before the field (the shipped policy's own plan, for instance) load with None."""
+    path = _rewrite(REFERENCES_DIR / "jump_forward_0.8.npz", tmp_path / "old.npz", joint_tau=None)
+    assert JumpReference.load(path).joint_tau is None
+    bad = _rewrite(REFERENCES_DIR / "jump_forward_0.8.npz", tmp_path / "bad.npz", joint_tau=np.zeros((3, 12)))
+    with pytest.raises(ReferenceFileError, match="joint_tau has shape"):
+        JumpReference.load(bad)
