@@ -20,6 +20,7 @@ Rendering is only ever built when a picture is asked for (``play.py`` without ``
 from __future__ import annotations
 
 import os
+import sys
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -129,8 +130,21 @@ def egl_available() -> bool:
 
 
 def _default_gl() -> None:
-    if not os.environ.get("DISPLAY"):
-        os.environ.setdefault("MUJOCO_GL", "egl")
+    """Headless Linux: EGL unless the user chose a backend. mujoco picks its GL backend when it is first imported
+    (GLFW by default, which needs a display), usually long before a video is asked for; where it picked that
+    default, its context class is switched to EGL's so that ``MUJOCO_GL`` need not be set by hand."""
+    if os.environ.get("DISPLAY") or sys.platform != "linux":
+        return
+    os.environ.setdefault("MUJOCO_GL", "egl")
+    gl = sys.modules.get("mujoco.rendering.classic.gl_context")
+    if gl is None or getattr(gl, "_MUJOCO_GL", None) != "":  # not imported yet (it will read MUJOCO_GL), or chosen
+        return
+    try:
+        from mujoco.egl import GLContext
+    except Exception:  # noqa: BLE001  (no EGL library: leave mujoco as it is; egl_available() reports False)
+        return
+    gl.GLContext = GLContext
+    gl._MUJOCO_GL = "egl"
 
 
 class JumpRenderer:
