@@ -131,7 +131,6 @@ def test_planks_are_drawn_in_their_own_colour(reference):
     assert PLANK_RGBA[0] > PLANK_RGBA[1] > PLANK_RGBA[2]
 
 
-@needs_gl
 def test_footholds_sit_on_the_plank_top(reference):
     planks = _landing_planks(reference)
     overlay = JumpOverlay.from_reference(reference, boxes=planks)
