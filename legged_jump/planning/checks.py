@@ -8,8 +8,10 @@
   ``Target_Out_Of_Reach``.
 * ``ground_violation`` / ``check_ground``: no collision geom of the robot below the terrain at any sample of a plan.
   The NLP bounds only the CoM height (>= 0), so it happily crouched the trunk below the ground for a 1 m drop
-  (``--height -1``: trunk origin at z = -0.015 m during the push). The plan is checked with MuJoCo's own forward
-  kinematics and geom sizes, independently of the planner's kinematics.
+  (``--height -1``: trunk origin at z = -0.015 m during the push, rear feet 0.38 m into the start ground in flight),
+  and the 1.0 m forward jump (formulation of 2026-12-15, 100 knots) crouches the trunk origin to z = 0.083 m with
+  the knees 0.11 m below the ground. Both are refused. The plan is checked with MuJoCo's own forward kinematics and
+  geom sizes, independently of the planner's kinematics.
 * ``sigint_guard``: makes Ctrl-C stop IPOPT within one iteration (see its docstring for how).
 """
 
@@ -304,7 +306,7 @@ def check_ground(ref, robot: RobotModel, target: JumpTarget) -> None:
     if problem is not None:
         raise InfeasibleJumpError(
             f"the plan for {target} goes through the ground: {problem}; refused (the NLP bounds only the CoM height, "
-            "so a deep crouch or a long drop can put the trunk or the feet below the terrain)",
+            "so a deep crouch or a long drop can put the trunk, knees or feet below the terrain)",
             status="Below_Ground",
         )
 
