@@ -248,7 +248,7 @@ class JumpRenderer:
             pts = ov.base_pos[:: max(1, int(round(0.02 / ov.dt)))]
             for a, b in zip(pts[:-1], pts[1:], strict=True):
                 if np.linalg.norm(b - a) > 1e-6:
-                    self._connect(scene, a, b, 0.005, PATH_RGBA)
+                    self._connect(scene, a, b, 3.0, PATH_RGBA)
         if c.ghost and plan_step is not None:
             k = int(np.clip(plan_step, 0, len(ov.base_pos) - 1))
             mat = np.zeros(9)
@@ -277,9 +277,9 @@ class JumpRenderer:
         if g is None:
             return
         mj = self._mj
-        mj.mjv_initGeom(g, mj.mjtGeom.mjGEOM_CAPSULE, np.zeros(3), np.zeros(3), np.eye(3).ravel(),
+        mj.mjv_initGeom(g, mj.mjtGeom.mjGEOM_LINE, np.zeros(3), np.zeros(3), np.eye(3).ravel(),
                         np.asarray(rgba, np.float32))
-        mj.mjv_connector(g, mj.mjtGeom.mjGEOM_CAPSULE, width, np.asarray(a, float), np.asarray(b, float))
+        mj.mjv_connector(g, mj.mjtGeom.mjGEOM_LINE, width, np.asarray(a, float), np.asarray(b, float))
         g.category = mj.mjtCatBit.mjCAT_DECOR
 
     def close(self) -> None:
