@@ -165,6 +165,9 @@ class PlannerCfg:
     # at most this per axis [kg m^2/s] (the 0.6-plan's replay lifted off with 0.137 and flipped on every landing).
     leg_momentum: bool = True
     max_takeoff_angular_momentum: float = 0.02
+    # Lowest CoM during stance [m above the start ground]. Without it the 1.0 m jump crouched to a 0.08 m trunk with
+    # the knees 12 cm below the ground (refused by the ground check); the 0.8 m jumps stay above 0.2 m anyway.
+    min_com_height: float = 0.15
     speed_limit: float | None = None  # rad/s; None = the robot's (21 rad/s for the A1)
     t_stance_bounds: tuple[float, float] = (0.2, 1.0)
     # Flight at least 0.35 s. With the lower bound at 0.1 s the optimum for 0.8 m is a flat 0.25 s jump that
@@ -202,6 +205,8 @@ class PlannerCfg:
             problems.append(f"speed_limit={self.speed_limit} (need > 0)")
         if not (0.0 <= self.min_normal_force <= 0.25):
             problems.append(f"min_normal_force={self.min_normal_force} (need 0 <= value <= 0.25 body weights)")
+        if not (0.0 <= self.min_com_height < self.homing_height):
+            problems.append(f"min_com_height={self.min_com_height} (need 0 <= value < homing_height)")
         if self.landing_tolerance < 0.0:
             problems.append(f"landing_tolerance={self.landing_tolerance} (need >= 0)")
         if self.homing_height <= 0.0:

@@ -260,7 +260,7 @@ class JumpNLP:
         dt_lo, dt_hi = (b / (n - 1) for b in cfg.t_stance_bounds)
         w_max = [self.speed_limit] * 12
         lo_knot = np.concatenate(
-            [[-inf, -inf, 0.0], [-10.0] * 3, robot.q_lower, [-umax, -umax, 0.0] * 4, [dt_lo], -np.array(w_max)]
+            [[-inf, -inf, cfg.min_com_height], [-10.0] * 3, robot.q_lower, [-umax, -umax, 0.0] * 4, [dt_lo], -np.array(w_max)]
         )
         hi_knot = np.concatenate([[inf, inf, inf], [10.0] * 3, robot.q_upper, [umax, umax, umax] * 4, [dt_hi], w_max])
         lo = np.tile(lo_knot, (n, 1))
