@@ -109,7 +109,7 @@ def test_plan_jump_refuses_forged_or_foreign_targets(tmp_path, planner):
         (JumpTarget(distance=100.0), ["horizontal CoM travel", "at most 22.9 m", "joint speed limit 21 rad/s"]),
         (JumpTarget(distance=5.0, lateral=-30.0), ["horizontal CoM travel", "t_flight_bounds"]),
         (JumpTarget(distance=0.8, height=30.0), ["higher", "at most 18.0 m"]),
-        (JumpTarget(distance=0.8, height=-7.0), ["z >= -4.81 m", "flight of at most 1 s"]),
+        (JumpTarget(distance=0.8, height=-7.0), ["z >= -4.66 m", "flight of at most 1 s"]),
     ],
 )
 def test_unreachable_targets_refused_before_ipopt(tmp_path, target, words):

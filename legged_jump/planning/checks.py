@@ -7,11 +7,12 @@
   NLP could solve is refused; targets between the real limit and this bound still go to IPOPT and come back as
   ``Target_Out_Of_Reach``.
 * ``ground_violation`` / ``check_ground``: no collision geom of the robot below the terrain at any sample of a plan.
-  The NLP bounds only the CoM height (>= 0), so it happily crouched the trunk below the ground for a 1 m drop
-  (``--height -1``: trunk origin at z = -0.015 m during the push, rear feet 0.38 m into the start ground in flight),
-  and the 1.0 m forward jump (formulation of 2026-12-15, 100 knots) crouches the trunk origin to z = 0.083 m with
-  the knees 0.11 m below the ground. Both are refused. The plan is checked with MuJoCo's own forward kinematics and
-  geom sizes, independently of the planner's kinematics.
+  The NLP bounds the CoM height, not every body's: with the bound at 0 it crouched the trunk below the ground for a
+  1 m drop (``--height -1``: trunk origin at z = -0.015 m during the push, rear feet 0.38 m into the start ground in
+  flight), and the 1.0 m forward jump crouched the trunk origin to z = 0.083 m with the knees 0.11 m below the
+  ground (measured 2026-12-15, 100 knots; since then ``PlannerCfg.min_com_height`` = 0.15 m keeps that one out). Such plans
+  are refused. The plan is checked with MuJoCo's own forward kinematics and geom sizes, independently of the
+  planner's kinematics.
 * ``sigint_guard``: makes Ctrl-C stop IPOPT within one iteration (see its docstring for how).
 """
 
@@ -67,6 +68,7 @@ class ReachLimits:
     min_takeoff_vz: float
     slack: float
     speed_limit: float
+    min_takeoff_com_z: float = 0.0  # the lowest take-off CoM height the NLP allows (PlannerCfg.min_com_height)
     v_kinematic: float = math.inf  # the joint-speed bound on the take-off CoM speed
     v_work: float = math.inf  # the torque bound: the work the joints can do in the longest stance
 
@@ -154,6 +156,7 @@ class ReachLimits:
             min_takeoff_vz=float(cfg.min_takeoff_vz),
             slack=float(cfg.landing_tolerance),
             speed_limit=w,
+            min_takeoff_com_z=max(float(getattr(cfg, "min_com_height", 0.0)), 0.0),
             v_kinematic=v_kinematic,
             v_work=v_work,
         )
@@ -169,11 +172,12 @@ class ReachLimits:
         return self.stance_travel + self.v_max * t_apex - 0.5 * GRAVITY * t_apex**2 + self.slack
 
     def min_landing_com_z(self) -> float:
-        """Lowest touch-down CoM height: take-off CoM on the ground (z >= 0), slowest upward take-off, longest flight
-        (the NLP requires v_z >= min_takeoff_vz at take-off and T_f <= the upper bound)."""
+        """Lowest touch-down CoM height: the lowest take-off CoM (above the ground and PlannerCfg.min_com_height),
+        the slowest upward take-off, the longest flight (the NLP requires v_z >= min_takeoff_vz at take-off and T_f
+        <= the upper bound)."""
         lo, hi = self.t_flight
         drop = min(self.min_takeoff_vz * t - 0.5 * GRAVITY * t**2 for t in (lo, hi))  # concave in t: an endpoint
-        return drop - self.slack
+        return self.min_takeoff_com_z + drop - self.slack
 
 
 def _in_subtree(m: mujoco.MjModel, body: int, root: int) -> bool:
@@ -207,7 +211,7 @@ def check_reachable(target: JumpTarget, limits: ReachLimits, com_start: np.ndarr
     if com_land[2] < limits.min_landing_com_z():
         raise InfeasibleJumpError(
             f"{head} lands the CoM at z = {com_land[2]:.2f} m, but a flight of at most {limits.t_flight[1]:g} s "
-            f"(PlannerCfg.t_flight_bounds) from a take-off at or above the ground drops it to "
+            f"(PlannerCfg.t_flight_bounds) from a take-off CoM at z >= {limits.min_takeoff_com_z:g} m drops it to "
             f"z >= {limits.min_landing_com_z():.2f} m at the lowest",
             status="Target_Out_Of_Reach",
         )
@@ -305,8 +309,8 @@ def check_ground(ref, robot: RobotModel, target: JumpTarget) -> None:
     problem = ground_violation(ref, robot)
     if problem is not None:
         raise InfeasibleJumpError(
-            f"the plan for {target} goes through the ground: {problem}; refused (the NLP bounds only the CoM height, "
-            "so a deep crouch or a long drop can put the trunk, knees or feet below the terrain)",
+            f"the plan for {target} goes through the ground: {problem}; refused (the NLP bounds the CoM height but "
+            "not every body's, so a deep crouch or a long drop can put the trunk, knees or feet below the terrain)",
             status="Below_Ground",
         )
 
