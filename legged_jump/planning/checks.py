@@ -10,9 +10,9 @@
   The NLP bounds the CoM height, not every body's: with the bound at 0 it crouched the trunk below the ground for a
   1 m drop (``--height -1``: trunk origin at z = -0.015 m during the push, rear feet 0.38 m into the start ground in
   flight), and the 1.0 m forward jump crouched the trunk origin to z = 0.083 m with the knees 0.11 m below the
-  ground (measured 2026-12-15, 100 knots; since then ``PlannerCfg.min_com_height`` = 0.15 m keeps that one out). Such plans
-  are refused. The plan is checked with MuJoCo's own forward kinematics and geom sizes, independently of the
-  planner's kinematics.
+  ground (measured 2026-12-15, 100 knots; since then ``PlannerCfg.min_com_height`` = 0.15 m keeps that one out).
+  Such plans are refused. The plan is checked with MuJoCo's own forward kinematics and geom sizes, independently of
+  the planner's kinematics.
 * ``sigint_guard``: makes Ctrl-C stop IPOPT within one iteration (see its docstring for how).
 """
 
