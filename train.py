@@ -12,12 +12,14 @@ import shlex
 import sys
 
 import envs  # noqa: F401  (registers the tasks)
+from legged_jump.rl import distributed
 from legged_jump.rl.runner import TrainingInterrupted
 from legged_jump.utils.helpers import get_args, run_cli
 from legged_jump.utils.task_registry import task_registry
 
 
 def train(args) -> None:
+    rank = distributed.configure(args)  # torchrun: this rank's GPU, seed + rank (legged_jump/rl/distributed.py)
     env, _ = task_registry.make_env(args.task, args)
     runner, train_cfg, log_dir = task_registry.make_runner(env, args.task, args)
     total = int(train_cfg.runner.max_iterations)
@@ -25,7 +27,8 @@ def train(args) -> None:
     if remaining <= 0:
         print(f"Run already at iteration {runner.current_learning_iteration} >= max_iterations {total}; nothing to do.")
         return
-    print(f"Training {args.task}: {env.num_envs} envs, iterations {runner.current_learning_iteration}..{total}, logs in {log_dir}")
+    per_rank = f" per rank x {rank.world_size} ranks" if rank.is_distributed else ""
+    print(f"Training {args.task}: {env.num_envs} envs{per_rank}, iterations {runner.current_learning_iteration}..{total}, logs in {log_dir}")
     try:
         runner.learn(num_learning_iterations=remaining, init_at_random_ep_len=False)
     except TrainingInterrupted as stop:

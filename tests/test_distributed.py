@@ -92,3 +92,39 @@ def test_each_rank_builds_its_own_worlds_with_its_own_seed() -> None:
         env.sim.close()
     assert seeds == [5, 6]
     assert not torch.equal(triggers[0], triggers[1])
+
+
+def test_only_rank_zero_writes_the_run_folder(monkeypatch, tmp_path) -> None:
+    """make_runner on a rank other than 0 builds the runner without a log folder: no configs, no checkpoints, no
+    tensorboard from it (rsl-rl's process group is not started here: that needs NCCL, so the rank is given to
+    ``owns_run_folder`` directly while rsl-rl sees a one-process run)."""
+    import envs  # noqa: F401
+    from legged_jump import ROOT_DIR
+    from legged_jump.planning import JumpReference
+    from legged_jump.rl import distributed
+    from legged_jump.utils.task_registry import task_registry
+
+    reference = JumpReference.load(ROOT_DIR / "resources" / "policies" / "a1_jump_flat" / "reference.npz")
+    env, _ = task_registry.make_env("a1_jump_flat", _args(num_envs=2), reference=reference)
+    monkeypatch.setattr(distributed, "dist_info", lambda environ=None: DistInfo(1, 1, 2))
+    runner, _, log_dir = task_registry.make_runner(env, "a1_jump_flat", _args(), log_root=tmp_path)
+    assert runner.logger.log_dir is None and not log_dir.exists() and not any(tmp_path.iterdir())
+    monkeypatch.setattr(distributed, "dist_info", lambda environ=None: DistInfo(0, 0, 2))
+    runner, _, log_dir = task_registry.make_runner(env, "a1_jump_flat", _args(), log_root=tmp_path)
+    assert runner.logger.log_dir == str(log_dir) and (log_dir / "env_cfg.yaml").is_file()
+    env.sim.close()
+
+
+@pytest.mark.skipif(torch.cuda.device_count() >= 2, reason="this machine has the GPUs: train.py would really start")
+def test_train_py_under_torchrun_without_gpus_fails_in_one_line(tmp_path) -> None:
+    import os
+    import subprocess
+    import sys
+
+    from legged_jump import ROOT_DIR
+
+    env = dict(os.environ, WORLD_SIZE="2", RANK="1", LOCAL_RANK="1", LEGGED_JUMP_LOGS=str(tmp_path))
+    out = subprocess.run([sys.executable, str(ROOT_DIR / "train.py"), "--task=a1_jump_flat", "--num_envs", "2",
+                          "--max_iterations", "1"], env=env, capture_output=True, text=True, timeout=300)
+    assert out.returncode != 0 and "NCCL" in out.stderr and "Traceback" not in out.stderr, out.stderr[-1500:]
+    assert not any(tmp_path.iterdir())

@@ -95,6 +95,7 @@ class TaskRegistry:
         A resume is checked before anything is written: the run must be of this task, its checkpoint must load
         into this network; a config that differs from the run's is reported (the new folder records the new one).
         """
+        from legged_jump.rl.distributed import owns_run_folder
         from legged_jump.rl.runner import make_runner, train_cfg_to_dict
 
         entry = self.get(name)
@@ -117,11 +118,13 @@ class TaskRegistry:
                 warnings.warn(f"resuming {previous.path} with a changed config ({shown}); the new run folder "
                               "records the new values", stacklevel=2)
         cfg_dict = train_cfg_to_dict(train_cfg)
-        runner = make_runner(env, cfg_dict, log_dir=str(log_dir), device=train_cfg.device)
+        owner = owns_run_folder()  # under torchrun only rank 0 writes the run folder (legged_jump/rl/distributed.py)
+        runner = make_runner(env, cfg_dict, log_dir=str(log_dir) if owner else None, device=train_cfg.device)
         if resume_path is not None:
             print(f"Resuming from {resume_path}")
             runner.load(str(resume_path))
-        RunFolder(log_dir).write(name, env.cfg, train_cfg, env.reference)
+        if owner:
+            RunFolder(log_dir).write(name, env.cfg, train_cfg, env.reference)
         return runner, train_cfg, log_dir
 
 
