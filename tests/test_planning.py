@@ -103,35 +103,32 @@ def test_forces_integrate_to_the_planned_com_path(plan):
     assert np.max(np.abs(np.array(v_out) - k["stance_com_vel"])) < 1e-4
 
 
-def test_zero_moment_about_com(plan):
-    """Constant (zero) centroidal angular momentum: the forces exert no net moment about the CoM."""
+def test_ground_moment_balances_the_legs_momentum(plan, robot):
+    """The trunk keeps its attitude: over every stance interval the ground forces' moment about the CoM (applied at
+    the contact points, a foot radius below the foot centres) changes the whole robot's angular momentum exactly as
+    the legs' motion does, by MuJoCo's multibody value (``subtree_angmom`` with the trunk level and the interval's
+    joint speeds); and at lift-off what the legs carry is within PlannerCfg.max_takeoff_angular_momentum."""
     _, ref = plan
     k = ref.knots
-    arm = k["stance_contacts"][None] - k["stance_com_pos"][:, None, :]
-    moment = np.cross(arm, k["stance_grf"]).sum(axis=1)
-    assert np.max(np.abs(moment)) < 1e-4  # N m; typical leg moments are ~20 N m
-
-
-def test_whole_body_angular_momentum_is_bounded(plan, robot):
-    """The centroidal model treats the robot as one rigid body and drops the legs' own angular momentum. MuJoCo's
-    multibody value at take-off (trunk held level, joint speeds from the plan) says how far the trunk would turn in
-    flight: a known limit of the model, guarded here against regressions. Measured: forward <= 0.18 rad of pitch
-    (1.0 m jump), jumps with a lateral part up to ~0.37 rad of roll (the hips swing the legs sideways)."""
-    name, ref = plan
-    k = ref.knots
     t, q = k["stance_t"], k["stance_q"]
-    qd = np.gradient(q, t, axis=0)
+    dt = t[1] - t[0]
+    qd = np.diff(q, axis=0) / dt
     data = mujoco.MjData(robot.model)
-    j = len(t) - 1
-    _mj_state(robot, k["stance_com_pos"][j] - robot.com_rel(q[j]), q[j], data)
-    data.qvel[:] = 0.0
-    data.qvel[robot.dof_adr] = qd[j]
-    mujoco.mj_forward(robot.model, data)
-    mujoco.mj_subtreeVel(robot.model, data)
-    h = data.subtree_angmom[robot.trunk_body_id]  # about the CoM; independent of the base's linear velocity
-    turn = np.abs(h) / np.diag(robot.inertia_home) * (ref.t_touchdown - ref.t_takeoff)
-    bound = 0.25 if TARGETS[name].lateral == 0.0 else 0.5
-    assert np.all(turn < bound), (h, turn)
+    mom = []
+    for j in range(len(t) - 1):
+        _mj_state(robot, k["stance_com_pos"][j] - robot.com_rel(q[j]), q[j], data)
+        data.qvel[:] = 0.0
+        data.qvel[robot.dof_adr] = qd[j]
+        mujoco.mj_forward(robot.model, data)
+        mujoco.mj_subtreeVel(robot.model, data)
+        mom.append(data.subtree_angmom[robot.trunk_body_id].copy())  # about the CoM
+    mom = np.array(mom)
+    points = k["stance_contacts"] - np.array([0.0, 0.0, robot.foot_radius])
+    arm = points[None] - k["stance_com_pos"][:, None, :]
+    moment = np.cross(arm, k["stance_grf"]).sum(axis=1)
+    np.testing.assert_allclose(mom[0], 0.0, atol=1e-5)
+    np.testing.assert_allclose(mom[1:] - mom[:-1], dt * moment[1 : len(t) - 1], atol=1e-5)  # kg m^2/s
+    assert np.all(np.abs(mom[-1]) <= PlannerCfg().max_takeoff_angular_momentum + 1e-6), mom[-1]
 
 
 def test_friction_cone_and_unilateral(plan):

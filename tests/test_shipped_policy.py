@@ -33,11 +33,29 @@ def shipped():
     return run, env, policy
 
 
-def test_shipped_policy_jumps_and_lands(shipped):
+def test_shipped_policy_jumps_and_lands_on_the_footholds(shipped):
+    """Issue 11: the jump the robot makes is the jump that was planned. 16 robots (the 100-trial numbers are in
+    metrics.json): no trunk contact or tilt, the planned distance within 10 cm, and the feet touching down on their
+    planned footholds (mean error <= 6 cm; evaluate.py measures 3.5 cm over 100 trials)."""
     _, env, policy = shipped
-    m = rollout_jump(env, policy)
-    assert m.survived.mean() >= 0.75, m.summary()  # landed upright; 100 robots: see metrics.json
-    assert np.mean(m.distance) >= 0.55 and np.min(m.distance[m.survived]) >= 0.4, m.summary()
+    ref = env.reference
+    planned = torch.as_tensor(ref.at(ref.t_touchdown)["foot_pos"][:, :2], dtype=torch.float)
+    touched = torch.full((env.num_envs, 4, 2), float("nan"))
+    flown = torch.zeros(env.num_envs, dtype=torch.bool)
+
+    def record(e) -> None:
+        contact = e.state.foot_contact
+        flown.logical_or_(~contact.any(dim=-1) & (e.episode_length_buf > e.trigger_step))
+        new = contact & flown.unsqueeze(-1) & torch.isnan(touched[..., 0])
+        xy = e.state.foot_pos[..., :2] - e.env_origins[:, None, :2]
+        touched[new] = xy[new]
+
+    m = rollout_jump(env, policy, on_step=record)
+    assert m.trunk_clear.mean() >= 0.9, m.summary()
+    assert abs(float(np.mean(m.distance)) - 0.8) < 0.1, m.summary()
+    err = torch.linalg.norm(touched - planned, dim=-1)
+    assert torch.isfinite(err).float().mean() >= 0.9
+    assert float(np.nanmean(err.numpy())) <= 0.06, err
 
 
 def test_shipped_exports_match_the_checkpoint(shipped):
@@ -51,7 +69,9 @@ def test_shipped_exports_match_the_checkpoint(shipped):
 
 
 def test_shipped_metrics_are_the_claim():
+    """Issue 11's claim, measured by evaluate.py --suite flat over 100 trials (metrics.json)."""
     metrics = json.loads((POLICY_DIR / "metrics.json").read_text())
-    assert metrics["num_trials"] == 100
-    assert metrics["landed_beyond_rate"] >= 0.8 and metrics["min_distance"] == 0.6  # the jump-task issue's claim
-    assert metrics["survival_rate"] >= 0.8 and metrics["distance_mean"] >= 0.6
+    ev = metrics["evaluate_flat"]
+    assert ev["num_trials"] == 100 and ev["S"] >= 95
+    assert ev["foot_error_touchdown_mean"] <= 0.05 and ev["feet_within_8cm"] >= 0.9
+    assert metrics["trunk_clear_rate"] >= 0.95  # play.py, 100 robots

@@ -133,10 +133,10 @@ class IpoptCfg:
     max_iter: int = 300
     tol: float = 1e-6
     acceptable_tol: float = 1e-4
-    # 2 = AMF. AMD (0) was ~8x faster than MUMPS's default on the first formulation (DESIGN.md), but once the torque
-    # rows carry armature x qdd (coupling neighbouring knots) AMD took 4.1 s CPU for the 0.8 m jump and AMF 0.83 s
-    # (23 iterations either way; 3/4/7: 1.14 s, 6: 3.9 s; measured 2026-12-15, docs/benchmarks.md).
-    mumps_pivot_order: int = 2
+    # 0 = AMD: ~8x faster per iteration than MUMPS's default on the first formulation (DESIGN.md). AMF (2) was 2-5x
+    # faster on the 0.8 m jump once the torque rows carried armature x qdd and the legs' momentum, but with it the
+    # 0.4 m jump stalled (Error_In_Step_Computation / 60 s CPU limit after 36 iterations) where AMD solves it in 41.
+    mumps_pivot_order: int = 0
     mumps_scaling: int = 0  # no MUMPS row/column scaling: ~20 % less time per factorisation, same iterations
     mumps_permuting_scaling: int = 0
     nlp_scaling_method: str = "none"  # the NLP is scaled by construction (body weights, radians, metres)

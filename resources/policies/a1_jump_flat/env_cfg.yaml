@@ -3,8 +3,10 @@ control:
   action_scale: 0.25
   clip_actions: 10.0
   feedforward: true
+  feedforward_model: inverse_dynamics
   kd: 0.8
   kp: 20.0
+  reference_sampling: physics_rate
 domain_rand:
   friction_range:
   - 0.5
@@ -63,19 +65,23 @@ rewards:
     base_collision: -10.0
     base_pos: 5.0
     base_rot: 2.0
+    feet_landing: 10.0
     joint_pos: 2.0
     joint_power: -2.0e-05
     joint_torque: -1.0e-05
   sigmas:
     base_pos: 0.02
     base_rot: 0.01
+    feet_landing: 0.1
     joint_pos: 0.2
     joint_pos_landing: 2.0
   tracking_form: legged_gym
 sim:
   backend: mujoco
+  cone: elliptic
   decimation: 4
   dt: 0.005
+  impratio: 10.0
   nthread: 1
 termination:
   base_collision: true

@@ -1,2 +1,22 @@
 task: a1_jump_flat
-note: written after training (run H4 predates run.yaml); lets play/evaluate check the task
+created: '2026-12-15T02:56:38'
+argv:
+- train.py
+- --task=a1_jump_flat
+- --num_envs=512
+- --max_iterations=650
+- --seed
+- '1'
+- --resume
+- --load_run
+- Dec15_02-20-14_i11b_flat_s1
+- --checkpoint
+- '300'
+- --run_name
+- i11c_s1_sig10w10
+- --set
+- sim.nthread=1
+- --set
+- rewards.sigmas.feet_landing=0.10
+- --set
+- rewards.scales.feet_landing=10.0

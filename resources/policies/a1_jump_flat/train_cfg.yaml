@@ -36,7 +36,7 @@ runner:
   check_for_nan: true
   experiment_name: a1_jump_flat
   logger: tensorboard
-  max_iterations: 3000
+  max_iterations: 650
   num_steps_per_env: 24
   obs_groups:
     actor:
@@ -44,6 +44,6 @@ runner:
     critic:
     - policy
     - privileged
-  run_name: tilt_window_from_E3_150
+  run_name: i11c_s1_sig10w10
   save_interval: 50
 seed: 1

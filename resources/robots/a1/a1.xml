@@ -11,7 +11,10 @@
 -->
 <mujoco model="a1">
   <compiler angle="radian" autolimits="true"/>
-  <option timestep="0.005" integrator="implicitfast"/>
+  <!-- Contact model chosen by measurement (docs/benchmarks.md "Contact model"): the elliptic friction cone with
+       impratio 10 holds a loaded foot where the soft pyramidal cone let it creep 21-50 mm during the push and
+       landed the open-loop replay's feet up to 10 cm off; same speed on flat ground. -->
+  <option timestep="0.005" integrator="implicitfast" cone="elliptic" impratio="10"/>
 
   <default>
     <joint armature="0.01" damping="0.01" frictionloss="0.2"/>
