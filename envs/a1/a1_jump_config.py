@@ -34,9 +34,9 @@ class A1JumpCfg(JumpTaskCfg):
         tracking_form = "legged_gym"
 
         class scales(JumpTaskCfg.rewards.scales):
-            # the jump the robot makes is the jump that was planned: without it the policies learnt to land 8-18 cm
-            # short of the footholds (docs/training.md)
-            feet_landing = 5.0
+            # the jump the robot makes is the jump that was planned: without it the policies learnt to land 10-14 cm
+            # off the footholds; with weight 10 and sigma 0.10 m the shipped one lands 3.5 cm off (docs/training.md)
+            feet_landing = 10.0
 
     class termination(JumpTaskCfg.termination):
         # 0.25 m: at 0.5 m (or none) the policy learnt to land by jumping shorter (0.86 -> 0.50 m in 100 iterations)

@@ -146,7 +146,7 @@ class JumpTaskCfg(BaseConfig):
             base_rot = 0.01
             joint_pos = 0.2  # stance and flight
             joint_pos_landing = 2.0  # landing, only with relaxation on
-            feet_landing = 0.05  # m, the foothold term (always the paper's kernel form)
+            feet_landing = 0.10  # m, the foothold term (always the paper's kernel form; 0.05 gave no gradient at 10 cm)
 
     class termination:
         base_collision = True  # end the episode when the trunk touches anything
