@@ -13,7 +13,6 @@ from __future__ import annotations
 
 import os
 import signal
-import tempfile
 from pathlib import Path
 from typing import Any
 
@@ -21,6 +20,7 @@ import torch
 from rsl_rl.runners import OnPolicyRunner
 
 from legged_jump.utils.config import class_to_dict
+from legged_jump.utils.io import atomic_target
 
 
 class TrainingInterrupted(KeyboardInterrupt):
@@ -55,8 +55,7 @@ class JumpRunner(OnPolicyRunner):
         saved = self.alg.save()
         saved["iter"] = self.current_learning_iteration
         saved["infos"] = infos
-        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-        os.close(fd)
+        tmp = atomic_target(path)
         try:
             torch.save(saved, tmp)
             os.replace(tmp, path)
