@@ -137,7 +137,7 @@ def test_trial_jitter_moves_planks_a_little_and_seed_fixes_it(task):
 
 
 # -------------------------------------------------------------------------------- scoring with physics
-def _drop_trials(ref, specs):
+def _drop_trials(ref, specs, friction=0.9):
     """Cells and trials that drop the robot (zero policy) from ``z`` onto planks under its *start* stance."""
     start = planned_start_feet(ref)
     cells, trials = [], []
@@ -145,7 +145,7 @@ def _drop_trials(ref, specs):
         sc = parse_scenario(name)
         cells.append(Cell("drop", sc, height))
         planks = make_planks(sc, height, start) if sc.groups else []
-        trials.append(Trial(k, 0, 0.9, 0.02, np.zeros((len(sc.groups), 2)), planks, None, z))
+        trials.append(Trial(k, 0, friction, 0.02, np.zeros((len(sc.groups), 2)), planks, None, z))
     return cells, trials
 
 
@@ -165,7 +165,9 @@ def test_scripted_physics_outcomes(task):
 
     limp = eval_env_cfg(env_cfg, 1, 1)
     limp.control.kp, limp.control.kd = 0.0, 0.0
-    cells, trials = _drop_trials(ref, [("flat", 0.0, 0.10)])
+    # on slippery ground: with the MJCF's elliptic cone the limp robot's feet stick at friction 0.9 and it folds onto
+    # its legs with the trunk clear (scored S); at 0.3 they slide out as they did with the pyramidal cone
+    cells, trials = _drop_trials(ref, [("flat", 0.0, 0.10)], friction=0.3)
     run = evaluate(zero_policy, JumpEnv, limp, ref, cells, _small_cfg(num_trials=1), trials=trials)
     assert run.cells[0]["trials"][0]["outcome"] == FAIL
     assert run.cells[0]["trials"][0]["reason"] == "base_collision"

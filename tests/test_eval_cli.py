@@ -114,11 +114,11 @@ def test_cuda_device_on_a_cpu_only_torch_is_refused_clearly(tmp_path, no_simulat
         main(FAST + ["--device", "gpu", "--out", str(tmp_path / "res")])
 
 
-@pytest.mark.parametrize("name", ["garbage.onnx", "garbage.pt", "model_250.pt"])
+@pytest.mark.parametrize("name", ["garbage.onnx", "garbage.pt", "model_450.pt"])
 def test_unloadable_policy_file_is_refused_by_name(tmp_path, no_simulation, name):
     """Garbage bytes, and a training checkpoint passed as an exported policy."""
     path = tmp_path / name
-    path.write_bytes((SHIPPED / "model_250.pt").read_bytes() if name == "model_250.pt" else b"not a policy\n")
+    path.write_bytes((SHIPPED / "model_450.pt").read_bytes() if name == "model_450.pt" else b"not a policy\n")
     with pytest.raises(PolicyFileError, match=rf"--policy {path}: not a loadable") as exc:
         main(["--task", "a1_jump_flat", "--policy", str(path), "--out", str(tmp_path / "res")])
     if name.endswith(".pt"):

@@ -53,7 +53,9 @@ def test_state_layout(model: mujoco.MjModel) -> None:
 
 
 def test_matches_sequential_mj_step(model: mujoco.MjModel) -> None:
-    """K worlds through the rollout pool == K independent mj_step loops, to 1e-9 over 1 s of changing targets."""
+    """K worlds through the rollout pool == K independent mj_step loops, to 1e-9 over 1 s of changing targets. The
+    rollout starts every call with a zeroed solver warm start, so the loops do too: with the pyramidal cone it made
+    no difference at 1e-9, with the MJCF's elliptic cone the state drifts by 1e-5 within 1 s without it."""
     k, dec, steps = 4, 4, 50
     qpos, qvel = _random_starts(model, k, seed=1)
     rng = np.random.default_rng(2)
@@ -70,6 +72,7 @@ def test_matches_sequential_mj_step(model: mujoco.MjModel) -> None:
         sim.step(torch.tensor(targets[t]))
         for i, d in enumerate(datas):
             d.ctrl[:] = targets[t, i]
+            d.qacc_warmstart[:] = 0.0
             for _ in range(dec):
                 mujoco.mj_step(model, d)
         np.testing.assert_allclose(sim.state.qpos.numpy(), [d.qpos for d in datas], atol=1e-9, rtol=0)

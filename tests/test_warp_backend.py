@@ -118,12 +118,12 @@ def test_open_loop_push_of_the_shipped_plan_matches_rollout() -> None:
         cfg.sim.backend, cfg.sim.nthread = backend, 1
         cfg.observations.add_noise = False
         cfg.init_state.reference_init_prob = 0.0
-        cfg.trigger.time_range = [0.1, 0.1]  # trigger at step 5; planned lift-off 0.4 s later, at step 25
+        cfg.trigger.time_range = [0.1, 0.1]  # trigger at step 5; lift-off t_takeoff later (0.49 s: step 30)
         env, _ = task_registry.make_env("a1_jump_flat", env_cfg=cfg, reference=reference)
         assert type(env.sim).__name__ == {"mujoco": "MujocoBackend", "warp": "WarpBackend"}[backend]
         trace, rewards = [], []
         with torch.inference_mode():
-            for _ in range(25):
+            for _ in range(5 + int(reference.t_takeoff / env.step_dt)):
                 _, rew, done, _ = env.step(torch.zeros(env.num_envs, 12))
                 assert not done.any()
                 trace.append(torch.cat([env.state.base_pos, env.state.joint_pos, env.state.base_lin_vel], dim=-1))
@@ -240,8 +240,9 @@ def test_contact_buffer_overflow_is_reported(model: mujoco.MjModel) -> None:
     with pytest.warns(RuntimeWarning, match="overflow"):
         assert sim.check_overflow() == 2
     assert sim.overflow_count == 4
-    roomy = WarpBackend(model, num_worlds=1)  # defaults: 48 contacts, 4 rows each plus 2 per dof
-    assert (roomy.nconmax, roomy.njmax) == (48, 48 * 4 + 2 * model.nv)
+    roomy = WarpBackend(model, num_worlds=1)  # defaults: 48 contacts, 4 rows each (3: elliptic cone) plus 2 per dof
+    rows = 3 if model.opt.cone == mujoco.mjtCone.mjCONE_ELLIPTIC else 4
+    assert (roomy.nconmax, roomy.njmax) == (48, 48 * rows + 2 * model.nv)
 
 
 def test_divergence_is_flagged_and_cleared_by_reset(model: mujoco.MjModel) -> None:
