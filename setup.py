@@ -26,7 +26,7 @@ setup(
     package_data={"": ["*.xml", "*.npz", "*.yaml"]},
     install_requires=[
         "torch>=2.3,<3",
-        "rsl-rl-lib>=5.5,<5.6",  # the 5.5 API (MLPModel, obs_groups); 5.5.0-5.5.2 tested, 6.x changed it
+        "rsl-rl-lib>=5.5,<5.6",  # the 5.5 API (MLPModel, obs_groups); 5.5.0-5.5.2 tested, 6.x not tested
         "mujoco>=4.0,<5",  # MjSpec, rollout with control_spec; tested with 4.0.1
         "casadi>=3.6,<4",
         "numpy>=1.24,<3",
