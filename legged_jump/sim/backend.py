@@ -106,11 +106,17 @@ class SimBackend(ABC):
     num_worlds: int
     decimation: int
     state: SimState
+    models: list[mujoco.MjModel]  # the model variants worlds choose from (friction bank); all share one structure
 
     @property
-    @abstractmethod
+    def model(self) -> mujoco.MjModel:
+        """The first model (for name look-ups and rendering)."""
+        return self.models[0]
+
+    @property
     def dt(self) -> float:
         """Physics timestep in seconds."""
+        return float(self.models[0].opt.timestep)
 
     @property
     def step_dt(self) -> float:
@@ -177,16 +183,6 @@ class MujocoBackend(SimBackend):
         shapes = SimState.shapes(self.num_worlds, m.nq, m.nv, m.nu, self.decimation)
         self.state, self._host, self._shared = _allocate_state(shapes, dtype, self.device)
         self._reset_all_to_home(m)
-
-    # ------------------------------------------------------------------ properties
-    @property
-    def model(self) -> mujoco.MjModel:
-        """The first model (for name look-ups and rendering)."""
-        return self.models[0]
-
-    @property
-    def dt(self) -> float:
-        return float(self.models[0].opt.timestep)
 
     # ------------------------------------------------------------------ hot path
     def step(self, targets: torch.Tensor) -> None:

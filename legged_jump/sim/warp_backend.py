@@ -296,16 +296,6 @@ class WarpBackend(SimBackend):
         self.overflow_count = 0  # worlds found overflowing since construction
         self._reset_all_to_home(m)
 
-    # ------------------------------------------------------------------ properties
-    @property
-    def model(self) -> mujoco.MjModel:
-        """The first host model (for name look-ups and rendering)."""
-        return self.models[0]
-
-    @property
-    def dt(self) -> float:
-        return float(self.models[0].opt.timestep)
-
     @property
     def diverged(self) -> torch.Tensor:
         """(N,) bool: worlds whose last published state was non-finite or beyond ``max_abs_state``."""
