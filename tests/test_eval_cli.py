@@ -16,6 +16,7 @@ from pathlib import Path
 import pytest
 import torch
 
+import envs  # noqa: F401  (registers the tasks, as evaluate.py does)
 from legged_jump import RESOURCES_DIR, ROOT_DIR
 from legged_jump.eval import OutputDirError, PolicyFileError
 from legged_jump.eval import suite as suite_mod

@@ -887,7 +887,6 @@ def _resolve_policy(args: argparse.Namespace) -> tuple[PolicySource, Any, Any, d
     The env config and reference are the run's own when there is a run (a checkpoint, or an export inside a run
     folder), else the task's; ``--set`` overrides apply to the config before the task's reference is loaded.
     """
-    import envs  # noqa: F401  (registers the tasks)
     from legged_jump.planning import JumpReference
     from legged_jump.rl.playback import load_run
     from legged_jump.utils.task_registry import task_registry
