@@ -16,7 +16,7 @@ from __future__ import annotations
 import sys
 
 import envs  # noqa: F401  (registers the tasks: the scripts join the task package and the library)
-from legged_jump.eval.suite import main
+from legged_jump.eval.cli import main
 from legged_jump.utils.helpers import run_cli
 
 if __name__ == "__main__":

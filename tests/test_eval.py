@@ -49,9 +49,10 @@ from legged_jump.eval import (
     write_outputs,
     zero_policy,
 )
+from legged_jump.eval.cli import main
 from legged_jump.eval.runner import _trial_model, eval_env_cfg
 from legged_jump.eval.scenarios import planned_start_feet
-from legged_jump.eval.suite import main, sample_all_trials
+from legged_jump.eval.suite import sample_all_trials
 from legged_jump.planning import JumpReference
 from legged_jump.sim import Box
 from legged_jump.utils.task_registry import task_registry
@@ -284,7 +285,7 @@ def test_cell_score_counts_misses_apart_and_reports_the_miss_rate():
 
 def test_landing_accuracy_against_the_plan():
     """Feet landing 3 cm behind their planned spots (narrow plan), trunk 5 cm short: errors 0.03 and 0.05 m."""
-    from legged_jump.eval.suite import landing_accuracy
+    from legged_jump.eval.records import landing_accuracy
 
     ref = JumpReference.load(REFERENCES_DIR / "jump_narrow_0.8.npz")
     spots = planned_touchdown_feet(ref)

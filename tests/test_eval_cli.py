@@ -19,8 +19,9 @@ import torch
 import envs  # noqa: F401  (registers the tasks, as evaluate.py does)
 from legged_jump import RESOURCES_DIR, ROOT_DIR
 from legged_jump.eval import OutputDirError, PolicyFileError
-from legged_jump.eval import suite as suite_mod
-from legged_jump.eval.suite import main, staged_out_dir
+from legged_jump.eval import cli as cli_mod
+from legged_jump.eval.cli import main
+from legged_jump.eval.report import staged_out_dir
 
 SHIPPED = RESOURCES_DIR / "policies" / "a1_jump_flat"
 FAST = ["--task", "a1_jump_flat", "--policy", "zero", "--suite", "flat", "--trials", "1", "--nthread", "1",
@@ -33,7 +34,7 @@ def no_simulation(monkeypatch):
     def forbidden(*args, **kwargs):
         raise AssertionError("the evaluation ran although the input was bad")
 
-    monkeypatch.setattr(suite_mod, "evaluate", forbidden)
+    monkeypatch.setattr(cli_mod, "evaluate", forbidden)
 
 
 def _cli(args: list[str], tmp_path: Path) -> subprocess.CompletedProcess:
@@ -183,7 +184,7 @@ def test_rescore_turns_an_old_missed_plank_ws_into_a_miss(tmp_path, monkeypatch)
     old.mkdir()
     (old / "results.json").write_text(json.dumps(res))
 
-    monkeypatch.setattr(suite_mod, "evaluate", lambda *a, **k: pytest.fail("rescoring must not simulate"))
+    monkeypatch.setattr(cli_mod, "evaluate", lambda *a, **k: pytest.fail("rescoring must not simulate"))
     paths = main(["--rescore", str(old), "--out", str(tmp_path / "re"), "--no_figures"])
     got = json.loads(paths["json"].read_text())
     c = got["cells"][0]

@@ -245,7 +245,8 @@ def test_trial_recorder_follows_robot_zero_against_the_plan():
 @needs_gl
 def test_evaluate_video_writes_one_clip_per_cell(tmp_path):
     """evaluate.py --video: a clip per cell next to the results, rendered from the kept traces after scoring."""
-    from legged_jump.eval.suite import main
+    import envs  # noqa: F401  (registers the tasks, as evaluate.py does)
+    from legged_jump.eval.cli import main
 
     out = tmp_path / "ev"
     paths = main(["--task=a1_jump_flat", "--policy", "zero", "--scenarios", "hind", "--heights", "0.05",

@@ -6,11 +6,18 @@
 * :mod:`~legged_jump.eval.scoring`: S / WS / M (missed the plank) / F with every threshold in :class:`Thresholds`;
 * :mod:`~legged_jump.eval.energy`: per-leg joint energy at the physics rate;
 * :mod:`~legged_jump.eval.runner`: batched rollouts on the jump task, the elastic band, policy loading;
-* :mod:`~legged_jump.eval.suite`: suites, results (JSON, Markdown), figures, the ``evaluate.py`` CLI;
-* :mod:`~legged_jump.eval.plots`: the paper's figures (imported lazily: it loads matplotlib).
+* :mod:`~legged_jump.eval.suite`: suites and cells, the batch loop over trials;
+* :mod:`~legged_jump.eval.records`: the per-trial and per-cell result records, scoring them again;
+* :mod:`~legged_jump.eval.report`: results.json, the Markdown report, clips, comparison, staged output folders;
+* :mod:`~legged_jump.eval.traces`: kept trial traces on disk (traces.npz);
+* :mod:`~legged_jump.eval.plots`: the paper's figures (imported lazily: it loads matplotlib);
+* :mod:`~legged_jump.eval.cli`: the ``evaluate.py`` command line.
 """
 
+from legged_jump.eval.cli import main
 from legged_jump.eval.energy import cumulative_energy, energy_between, joint_power, leg_energy
+from legged_jump.eval.records import rescore
+from legged_jump.eval.report import OutputDirError, compare_results, staged_out_dir, write_outputs
 from legged_jump.eval.runner import (
     BandCfg,
     PolicyFileError,
@@ -47,19 +54,7 @@ from legged_jump.eval.scoring import (
     TrialTrace,
     score_trial,
 )
-from legged_jump.eval.suite import (
-    SUITES,
-    EvalCfg,
-    EvalRun,
-    OutputDirError,
-    PolicySource,
-    build_cells,
-    compare_results,
-    evaluate,
-    main,
-    rescore,
-    write_outputs,
-)
+from legged_jump.eval.suite import SUITES, EvalCfg, EvalRun, PolicySource, build_cells, evaluate
 
 __all__ = [
     "FAIL",
@@ -105,6 +100,7 @@ __all__ = [
     "sample_trials",
     "rescore",
     "score_trial",
+    "staged_out_dir",
     "write_outputs",
     "zero_policy",
 ]

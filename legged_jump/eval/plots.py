@@ -6,6 +6,7 @@
   flight / landing bands (Fig. 3, Fig. 5).
 * :func:`plot_energy`: cumulative energy per leg and the landing-recovery totals (Fig. 8).
 * :func:`plot_roll_pitch`: base roll and pitch over time with the landing-recovery period shaded (Fig. 9, 10).
+* :func:`draw_figures`: all of them for one or several evaluated policies, from their results and kept traces.
 
 Every function writes one file (its format from the suffix) and returns its path; a figure is closed after saving
 so long suites do not pile figures up in memory.
@@ -26,8 +27,9 @@ import numpy as np  # noqa: E402
 from legged_jump.eval.energy import cumulative_energy  # noqa: E402
 from legged_jump.eval.scenarios import FEET  # noqa: E402
 from legged_jump.eval.scoring import TrialTrace, roll_pitch  # noqa: E402
+from legged_jump.utils.io import safe_name  # noqa: E402
 
-__all__ = ["Phases", "plot_energy", "plot_joint_tracking", "plot_roll_pitch", "plot_success_polar"]
+__all__ = ["Phases", "draw_figures", "plot_energy", "plot_joint_tracking", "plot_roll_pitch", "plot_success_polar"]
 
 JOINT_NAMES = ("hip", "thigh", "calf")
 _BANDS = {"stance": "#f4a6a6", "flight": "#a6dba0", "landing": "#f7e08a"}
@@ -199,3 +201,70 @@ def plot_roll_pitch(traces: Mapping[str, tuple[TrialTrace, Phases]], path: str |
     axes[0].legend(fontsize=7)
     fig.suptitle(title, y=1.02)
     return _save(fig, path)
+
+
+# ---------------------------------------------------------------------------------------- all figures
+def _phases(ph: dict) -> Phases:
+    """The phases of a kept trace, as :func:`~legged_jump.eval.records.trial_phases` stored them."""
+    return Phases(ph["trigger"], ph["takeoff"], ph["touchdown"], ph["recovery_end"], bool(ph["measured"]))
+
+
+def draw_figures(runs: dict[str, tuple[dict, dict]], fig_dir: str | Path, joint_tracking: bool = True
+                 ) -> dict[str, Path]:
+    """The paper's figures for one or several policies: ``{label: (results dict, traces)}``.
+
+    Joint tracking (one figure per suite and policy) is skipped with ``joint_tracking=False``: a comparison only
+    draws the figures that overlay policies (polar, energy, roll / pitch).
+    """
+    fig_dir = Path(fig_dir)
+    paths: dict[str, Path] = {}
+    first_res = next(iter(runs.values()))[0]
+    land = [c for c in first_res["cells"] if c["suite"] == "landing" and c["groups"]]
+    if land:
+        scen = list(dict.fromkeys(c["scenario"] for c in land))
+        heights = sorted({c["height"] for c in land})
+        def per_cell(res: dict, key: str) -> dict:
+            return {(c["scenario"], c["height"]): c[key] for c in res["cells"]
+                    if c["suite"] == "landing" and c.get(key) is not None}
+
+        rates = {label: per_cell(res, "success_rate") for label, (res, _) in runs.items()}
+        misses = {label: per_cell(res, "miss_rate") for label, (res, _) in runs.items()}
+        paths["polar"] = plot_success_polar(rates, scen, heights, fig_dir / "success_polar.png",
+                                                  miss_rates=misses)
+    for label, (res, traces) in runs.items() if joint_tracking else ():
+        tag = safe_name(label) if len(runs) > 1 else ""
+        seen: set[str] = set()
+        for c in res["cells"]:
+            key = f"{c['key']}#0"
+            if c["suite"] in seen or key not in traces:
+                continue
+            seen.add(c["suite"])
+            tr, ph = traces[key]
+            leg = c["feet"][0] if c["feet"] else "RL"
+            name = f"joint_tracking_{c['suite']}{'_' + tag if tag else ''}.png"
+            paths[f"joint_tracking_{c['suite']}{tag}"] = plot_joint_tracking(
+                tr, _phases(ph), fig_dir / name, leg=leg, title=f"{label}: {c['key']}, {leg} leg")
+    energy_key = _pick_cell(first_res, ("landing/right@0.10", "landing/"), require_trace=runs)
+    if energy_key:
+        sel = {label: (tr[energy_key][0], _phases(tr[energy_key][1])) for label, (_, tr) in runs.items()
+               if energy_key in tr}
+        paths["energy"] = plot_energy(sel, fig_dir / "energy.png", legs=FEET,
+                                            title=f"Cumulative joint energy: {energy_key.split('#')[0]}")
+    for suite in ("slippery", "band", "flat"):
+        key = _pick_cell(first_res, (f"{suite}/",), require_trace=runs)
+        if key:
+            sel = {label: (tr[key][0], _phases(tr[key][1])) for label, (_, tr) in runs.items() if key in tr}
+            paths[f"roll_pitch_{suite}"] = plot_roll_pitch(sel, fig_dir / f"roll_pitch_{suite}.png",
+                                                                 title=f"Base roll and pitch: {key.split('#')[0]}")
+    return paths
+
+
+def _pick_cell(res: dict, prefixes: Sequence[str], require_trace: dict) -> str | None:
+    """The first kept trace key whose cell key starts with one of ``prefixes`` (in preference order)."""
+    keys = [f"{c['key']}#0" for c in res["cells"]]
+    for p in prefixes:
+        for k in keys:
+            if k.startswith(p) and all(k in tr for _, tr in require_trace.values()):
+                return k
+    return None
+

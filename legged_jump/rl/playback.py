@@ -18,6 +18,7 @@ import torch
 from legged_jump import RESOURCES_DIR, logs_dir
 from legged_jump.utils.helpers import get_load_path
 from legged_jump.utils.run_folder import RunFolder
+from legged_jump.utils.task_registry import TaskRegistry, task_registry
 
 Policy = Callable[[torch.Tensor], torch.Tensor]
 
@@ -35,32 +36,29 @@ class LoadedRun:
 
 
 def load_run(task: str, load_run: str | None = None, checkpoint: int | None = None,
-             experiment: str | None = None) -> LoadedRun:
+             experiment: str | None = None, registry: TaskRegistry = task_registry) -> LoadedRun:
     """Find a run (latest by default) of ``task`` and rebuild its env config, train config and reference.
 
+    ``registry`` holds the task (by default the one the task package registers into when a script imports it).
     Raises ValueError naming the file when the run belongs to another task or its files are unreadable.
     """
-    from legged_jump.utils.task_registry import task_registry
-
-    _, train_cfg = task_registry.get_cfgs(task)
+    _, train_cfg = registry.get_cfgs(task)
     root = logs_dir() / (experiment or train_cfg.runner.experiment_name)
     ckpt = get_load_path(root, load_run, checkpoint)
-    env_cfg, train_cfg, reference = read_run_dir(task, ckpt.parent)
+    env_cfg, train_cfg, reference = read_run_dir(task, ckpt.parent, registry)
     return LoadedRun(task, ckpt.parent, ckpt, env_cfg, reference, train_cfg)
 
 
-def read_run_dir(task: str, run_dir: Path) -> tuple[Any, Any, Any]:
+def read_run_dir(task: str, run_dir: Path, registry: TaskRegistry = task_registry) -> tuple[Any, Any, Any]:
     """(env_cfg, train_cfg, reference) of a run folder: the task's configs updated from the run's YAML files,
     and the run's ``reference.npz`` (the task's reference loader where the run has none)."""
-    from legged_jump.utils.task_registry import task_registry
-
     folder = RunFolder(Path(run_dir))
     folder.check_task(task)
-    env_cfg, train_cfg = task_registry.get_cfgs(task)
+    env_cfg, train_cfg = registry.get_cfgs(task)
     folder.read_configs(env_cfg, train_cfg)
     reference = folder.reference()
     if reference is None:
-        reference = task_registry.get(task).reference_loader(env_cfg)
+        reference = registry.get(task).reference_loader(env_cfg)
     return env_cfg, train_cfg, reference
 
 

@@ -1,4 +1,5 @@
-"""Files that are either whole or absent: write to a temporary name in the same folder, then rename.
+"""Files that are either whole or absent (write to a temporary name in the same folder, then rename), and the two
+conversions every result file goes through: plain JSON types, file-name-safe labels.
 
 A crash, a full disk or Ctrl-C in the middle of a write must never leave a half-written checkpoint, config or
 result that a later command would read as valid. ``os.replace`` within one folder is atomic on POSIX and Windows.
@@ -12,6 +13,8 @@ from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
 from typing import IO, Any
+
+import numpy as np
 
 
 @contextmanager
@@ -66,3 +69,23 @@ def _umask() -> int:
     mask = os.umask(0)
     os.umask(mask)
     return mask
+
+
+def jsonable(x: Any) -> Any:
+    """Plain JSON types: numpy scalars to Python, NaN and inf to None (JSON has neither), tuples to lists."""
+    if isinstance(x, dict):
+        return {str(k): jsonable(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [jsonable(v) for v in x]
+    if isinstance(x, (np.floating, float)):
+        return None if not np.isfinite(x) else float(x)
+    if isinstance(x, np.integer):
+        return int(x)
+    if isinstance(x, np.bool_):
+        return bool(x)
+    return x
+
+
+def safe_name(label: str) -> str:
+    """``label`` as a file-name part: anything but letters, digits and ``-_.`` becomes ``_``."""
+    return "".join(ch if ch.isalnum() or ch in "-_." else "_" for ch in label)

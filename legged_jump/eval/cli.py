@@ -1,0 +1,288 @@
+"""The ``evaluate.py`` command line: flags -> suites, policy, run config and output folder -> results.
+
+:func:`main` resolves everything a user can get wrong (flags, scenario names, the run, the policy file, the output
+folder) before anything is simulated; ``evaluate.py`` calls it through :func:`legged_jump.utils.helpers.run_cli`,
+which turns those errors into one line. The tasks come from the registry (``legged_jump.utils.task_registry``),
+which the calling script fills by importing its task package; ``registry`` names another one.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import subprocess
+import sys
+from collections.abc import Sequence
+from dataclasses import asdict
+from pathlib import Path
+from typing import Any
+
+from legged_jump.eval.records import SCORING, rescore
+from legged_jump.eval.report import (
+    compare_results,
+    markdown_report,
+    moved_paths,
+    staged_out_dir,
+    write_cell_clips,
+    write_outputs,
+)
+from legged_jump.eval.runner import BandCfg, eval_env_cfg, open_exported_policy
+from legged_jump.eval.scenarios import PAPER_HEIGHTS, PAPER_SCENARIOS, PlankCfg
+from legged_jump.eval.suite import EvalCfg, EvalRun, PolicySource, build_cells, evaluate, sample_all_trials
+from legged_jump.eval.traces import load_traces
+from legged_jump.utils.task_registry import TaskRegistry, task_registry
+
+__all__ = ["BUILTIN_POLICIES", "build_parser", "main"]
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """legged_gym-style flags (``--task``, ``--load_run``, ``--checkpoint``) plus the protocol's own."""
+    p = argparse.ArgumentParser(description="Evaluate a jump policy: landing scenarios, scores, energy, plots")
+    p.add_argument("--task", default="a1_jump_rough", help="registered task (its config and reference)")
+    p.add_argument("--load_run", default=None, help="run folder name or path (default: the latest)")
+    p.add_argument("--checkpoint", type=int, default=None, help="checkpoint iteration (default: the latest)")
+    p.add_argument("--experiment_name", default=None, help="log folder under logs/ (default: the task's)")
+    p.add_argument("--policy", default=None,
+                   help="exported policy (.onnx / .pt), 'zero' (zero actions: home posture, or the plan in residual mode), 'init' (fresh actor) or "
+                        "'reference' (open-loop replay of the plan's joint angles); "
+                        "default: the run's checkpoint")
+    p.add_argument("--reference", default=None, help="a JumpReference .npz instead of the run's / task's")
+    p.add_argument("--suite", default="landing", help="landing, slippery, band, flat (comma-separated) or all")
+    p.add_argument("--scenarios", default=",".join(PAPER_SCENARIOS),
+                   help="landing scenarios: names or feet like FR+FL (one plank) / FR/RL (two planks)")
+    p.add_argument("--heights", default=",".join(f"{h:.2f}" for h in PAPER_HEIGHTS), help="plank heights (m)")
+    p.add_argument("--trials", type=int, default=20, help="trials per cell")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--sim_dt", type=float, default=None, help="physics dt (s); 0.001 = PD at 1 kHz, policy 50 Hz")
+    p.add_argument("--max_envs", type=int, default=256, help="worlds per batch")
+    p.add_argument("--nthread", type=int, default=None, help="rollout threads (default: all cores)")
+    p.add_argument("--start_platform", type=float, default=None,
+                   help="start platform height for hind-foot scenarios (m; the paper's 0.10; 0 disables)")
+    p.add_argument("--band_stiffness", type=float, default=None, help="elastic band stiffness (N/m)")
+    p.add_argument("--band_rest_length", type=float, default=None, help="elastic band rest length (m)")
+    p.add_argument("--band_anchor", default=None, help="band anchor x,y,z in the start frame (m)")
+    p.add_argument("--set", dest="overrides", action="append", default=[], metavar="SECTION.FIELD=VALUE",
+                   help="override a task config field, e.g. --set control.kd=0.8 (repeatable)")
+    p.add_argument("--label", default=None, help="policy name in tables and legends")
+    p.add_argument("--out", default=None,
+                   help="output folder, must not exist yet or be empty (default: <run>/eval/<suite> for a run "
+                        "under logs/, else logs/eval/<task>_<name>/<suite>)")
+    p.add_argument("--overwrite", action="store_true", help="replace the results in an existing --out folder")
+    p.add_argument("--device", default="cpu",
+                   help="torch device; the evaluation runs on the CPU (MuJoCo C backend), so only 'cpu'")
+    p.add_argument("--rescore", default=None, metavar="DIR",
+                   help="score an earlier result folder again under today's rules (no simulation) into --out")
+    p.add_argument("--no_figures", action="store_true", help="skip the figures")
+    p.add_argument("--video", action="store_true",
+                   help="also write one clip per cell (its first trial) to <out>/videos/ (needs MUJOCO_GL=egl)")
+    p.add_argument("--camera", default="side", choices=("side", "track", "follow"), help="camera of the --video clips")
+    p.add_argument("--compare", default=None,
+                   help="comma-separated result folders to combine (no evaluation): tables and figures")
+    p.add_argument("--labels", default=None, help="comma-separated labels for --compare")
+    return p
+
+
+def _eval_cfg_from_args(args: argparse.Namespace) -> EvalCfg:
+    if args.sim_dt is not None and not (math.isfinite(args.sim_dt) and args.sim_dt > 0):
+        raise ValueError(f"--sim_dt must be a positive number of seconds (e.g. 0.001 for the PD at 1 kHz), "
+                         f"got {args.sim_dt:g}")
+    cfg = EvalCfg(num_trials=args.trials, seed=args.seed, max_envs=args.max_envs, nthread=args.nthread,
+                  sim_dt=args.sim_dt)
+    if args.start_platform is not None:
+        cfg.planks = PlankCfg(start_platform_height=float(args.start_platform))
+    band = asdict(cfg.band)
+    if args.band_stiffness is not None:
+        band["stiffness"] = args.band_stiffness
+    if args.band_rest_length is not None:
+        band["rest_length"] = args.band_rest_length
+    if args.band_anchor is not None:
+        xyz = [float(v) for v in args.band_anchor.split(",")]
+        if len(xyz) != 3:
+            raise ValueError(f"--band_anchor needs x,y,z, got {args.band_anchor!r}")
+        band["anchor"] = tuple(xyz)
+    cfg.band = BandCfg(**band)
+    return cfg
+
+
+def _resolve_policy(args: argparse.Namespace, registry: TaskRegistry) -> tuple[PolicySource, Any, Any, dict]:
+    """(policy source, env config, reference, metadata) from the flags: a run, an exported file, or a built-in.
+
+    The env config and reference are the run's own when there is a run (a checkpoint, or an export inside a run
+    folder), else the task's; ``--set`` overrides apply to the config before the task's reference is loaded.
+    """
+    from legged_jump.planning import JumpReference
+    from legged_jump.rl.playback import load_run
+
+    entry = registry.get(args.task)
+    env_cfg, train_cfg = registry.get_cfgs(args.task)
+    meta: dict = {"task": args.task}
+    reference = None
+    if args.policy is None:
+        run = load_run(args.task, args.load_run, args.checkpoint, args.experiment_name, registry=registry)
+        env_cfg, reference, train_cfg = run.env_cfg, run.reference, run.train_cfg
+        source = PolicySource("checkpoint", train_cfg, run.checkpoint)
+        meta.update(run_dir=str(run.run_dir), checkpoint=str(run.checkpoint))
+    else:
+        if args.policy not in BUILTIN_POLICIES:
+            env_cfg, train_cfg, reference = _exported_run_config(args.task, Path(args.policy), env_cfg, train_cfg,
+                                                                 meta, registry)
+        source = PolicySource(args.policy, train_cfg)
+    _apply_overrides(env_cfg, entry.task_cfg(), args.overrides, meta)
+    if args.reference:
+        reference = JumpReference.load(args.reference)
+        meta["reference_file"] = str(args.reference)
+    if reference is None:
+        reference = entry.reference_loader(env_cfg)
+    return source, env_cfg, reference, meta
+
+
+BUILTIN_POLICIES = ("zero", "init", "reference")
+
+
+def _exported_run_config(task: str, path: Path, env_cfg: Any, train_cfg: Any, meta: dict, registry: TaskRegistry):
+    """For an export inside a run folder (``<run>/exported/policy.onnx``): that run's configs and reference;
+    for a file standing alone: the task's configs and no reference (the task's plan is used)."""
+    from legged_jump.rl.playback import read_run_dir
+
+    if not path.is_file():
+        raise FileNotFoundError(f"--policy {path}: no such file (an exported .onnx / .pt, or one of "
+                                f"{', '.join(BUILTIN_POLICIES)})")
+    open_exported_policy(path)  # a file that does not load fails here, before any output folder or simulation
+    run_dir = next((d for d in (path.parent, path.parent.parent) if (d / "env_cfg.yaml").is_file()), None)
+    if run_dir is None:
+        return env_cfg, train_cfg, None
+    meta["run_dir"] = str(run_dir)
+    return read_run_dir(task, run_dir, registry=registry)
+
+
+def _apply_overrides(env_cfg: Any, schema: Any, overrides: Sequence[str], meta: dict) -> None:
+    """``--set SECTION.FIELD=VALUE`` on the env config, validated against the task's config class."""
+    if not overrides:
+        return
+    from legged_jump.utils.config import update_from_dict, validate_config
+    from legged_jump.utils.helpers import parse_overrides
+
+    update_from_dict(env_cfg, parse_overrides(list(overrides)))
+    validate_config(env_cfg, schema, open_sections=("rewards.scales",))
+    meta["overrides"] = list(overrides)
+
+
+def _default_out(args: argparse.Namespace, meta: dict) -> Path:
+    from legged_jump import logs_dir
+
+    tag = args.suite.replace(",", "+") + (f"_dt{args.sim_dt:g}" if args.sim_dt else "")
+    run_dir = Path(meta["run_dir"]).resolve() if "run_dir" in meta else None
+    if run_dir is not None and run_dir.is_relative_to(logs_dir().resolve()):
+        return run_dir / "eval" / tag  # a training run's own results, next to its checkpoints
+    # a shipped policy (resources/policies/...) or a file standing alone: results go under logs/, never next to it
+    name = run_dir.name if run_dir is not None else Path(args.policy or "policy").stem
+    return logs_dir() / "eval" / f"{args.task}_{name}" / tag
+
+
+def check_device(spec: str) -> None:
+    """Only the CPU is supported; say why a CUDA device is refused (a CPU-only torch, or this script's backend)."""
+    import torch
+
+    try:
+        dev = torch.device(spec)
+    except (RuntimeError, ValueError):
+        raise ValueError(f"--device {spec!r} is not a torch device; use --device cpu") from None
+    if dev.type == "cpu":
+        return
+    if dev.type == "cuda" and not torch.cuda.is_available():
+        raise ValueError(f"--device {spec}: this torch ({torch.__version__}) has no usable CUDA "
+                         f"(torch.cuda.is_available() is False); use --device cpu")
+    raise ValueError(f"--device {spec}: evaluate.py runs the policy and the MuJoCo C backend on the CPU; "
+                     f"use --device cpu")
+
+
+def _git_commit() -> str | None:
+    try:
+        return subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True,
+                              check=True, cwd=Path(__file__).parent).stdout.strip()
+    except (OSError, subprocess.CalledProcessError):
+        return None
+
+
+def main(argv: Sequence[str] | None = None, registry: TaskRegistry = task_registry) -> dict[str, Path]:
+    """Run the CLI; returns the written paths (and prints where they are). ``--task`` names a task of ``registry``.
+
+    Every user error (a bad flag value, an unknown scenario, a policy file that does not load or fit, a taken or
+    unwritable ``--out``) raises ``ValueError`` / ``FileNotFoundError`` / ``KeyError`` *before* any simulation;
+    ``evaluate.py`` turns them into one line through :func:`legged_jump.utils.helpers.run_cli`.
+    """
+    argv = list(sys.argv[1:] if argv is None else argv)
+    args = build_parser().parse_args(argv)
+    if args.compare or args.rescore:
+        return _main_offline(args)
+    check_device(args.device)
+    if args.video:
+        from legged_jump.sim.render import egl_available
+
+        if not egl_available():  # before the suite runs, not after it
+            raise ValueError("--video: no off-screen OpenGL here; install libegl1 libegl-mesa0 libgl1-mesa-dri and "
+                             "set MUJOCO_GL=egl, or drop --video")
+    cfg = _eval_cfg_from_args(args)
+    cells = build_cells(args.suite, args.scenarios, args.heights, cfg)  # bad names fail here, before any loading
+    source, env_cfg, reference, meta = _resolve_policy(args, registry)
+    if cfg.sim_dt is not None:  # the policy period must be a whole number of physics steps
+        eval_env_cfg(env_cfg, 1, 1, cfg.sim_dt)
+    env_class = registry.get(args.task).env_class
+    meta.update(git_commit=_git_commit(), command="python evaluate.py " + " ".join(argv))
+    out = Path(args.out) if args.out else _default_out(args, meta)
+    label = args.label or (args.policy and Path(args.policy).stem) or Path(meta.get("run_dir", args.task)).name
+    with staged_out_dir(out, args.overwrite) as stage:
+        run = evaluate(source, env_class, env_cfg, reference, cells, cfg, meta=meta)
+        written = write_outputs(run, stage, label=label, figures=not args.no_figures)
+        if args.video:
+            written.update(write_cell_clips(run, cells, sample_all_trials(cells, reference, cfg), reference,
+                                            stage / "videos", camera=args.camera))
+        paths = moved_paths(written, stage, out)
+    print(markdown_report({label: run.to_dict()}).split("## Reasons")[0])
+    print(f"Results written to {out.resolve()}")
+    for k, v in paths.items():
+        print(f"  {k}: {v}")
+    return paths
+
+
+def _main_offline(args: argparse.Namespace) -> dict[str, Path]:
+    """``--compare`` (several result folders in one table and figures) and ``--rescore`` (one folder scored again)."""
+    from legged_jump import logs_dir
+
+    if args.compare and args.rescore:
+        raise ValueError("--compare and --rescore do not go together: give one")
+    if args.compare:
+        out = Path(args.out) if args.out else logs_dir() / "eval" / "compare"
+        labels = args.labels.split(",") if args.labels else None
+        with staged_out_dir(out, args.overwrite) as stage:
+            paths = moved_paths(compare_results([d for d in args.compare.split(",") if d], stage, labels,
+                                           figures=not args.no_figures), stage, out)
+        print(f"Comparison written to {out.resolve()}")
+    else:
+        src = Path(args.rescore)
+        if not (src / "results.json").is_file():
+            raise FileNotFoundError(f"--rescore {src}: no results.json there")
+        if not args.out:
+            raise ValueError("--rescore needs --out (a new folder: the original results are kept as they are)")
+        out = Path(args.out)
+        if out.resolve() == src.resolve():
+            raise ValueError("--rescore: --out must differ from the folder being scored again")
+        try:
+            res = rescore(json.loads((src / "results.json").read_text()))
+        except (json.JSONDecodeError, KeyError, TypeError, AttributeError) as exc:
+            raise ValueError(f"{src / 'results.json'} is not a results.json written by evaluate.py "
+                             f"({type(exc).__name__}: {exc})") from None
+        label = args.label or res["meta"].get("label", src.name)
+        traces = load_traces(src / "traces.npz") if (src / "traces.npz").is_file() else {}
+        with staged_out_dir(out, args.overwrite) as stage:
+            run = EvalRun(res["meta"], res["cells"], traces)
+            paths = moved_paths(write_outputs(run, stage, label=label, figures=not args.no_figures and bool(traces)),
+                           stage, out)
+        print(markdown_report({label: run.to_dict()}).split("## Reasons")[0])
+        print(f"Results scored again ({res['meta'].get('rescored_from', SCORING)} -> {SCORING}) written to "
+              f"{out.resolve()}")
+    for k, v in paths.items():
+        print(f"  {k}: {v}")
+    return paths
+
