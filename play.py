@@ -11,7 +11,14 @@ import os
 
 import envs  # noqa: F401  (registers the tasks)
 from legged_jump.rl.export import export_policy
-from legged_jump.rl.playback import VideoRecorder, load_run, output_dir, policy_from_checkpoint, rollout_jump
+from legged_jump.rl.playback import (
+    VideoRecorder,
+    deployment_cfg,
+    load_run,
+    output_dir,
+    policy_from_checkpoint,
+    rollout_jump,
+)
 from legged_jump.utils.helpers import get_args, run_cli
 from legged_jump.utils.io import atomic_write, check_writable
 from legged_jump.utils.task_registry import task_registry
@@ -22,11 +29,8 @@ def play(args) -> dict:
         check_writable(args.json)  # before the rollout, not after it
     render_cfg = None if args.no_video else _render_cfg(args)  # a bad --video_size / --camera fails here
     run = load_run(args.task, args.load_run, args.checkpoint, args.experiment_name)
-    cfg = run.env_cfg
+    cfg = deployment_cfg(run.env_cfg)  # training aids off, as the evaluation runs it
     cfg.env.num_envs = args.num_envs or 16
-    cfg.observations.add_noise = False
-    cfg.init_state.reference_init_prob = 0.0  # training aids off: every robot starts standing and jumps on trigger
-    cfg.termination.max_base_pos_error = 0.0
     env, _ = task_registry.make_env(args.task, args, env_cfg=cfg, reference=run.reference)
     policy, runner = policy_from_checkpoint(env, run.train_cfg, run.checkpoint)
     out = output_dir(run.run_dir)

@@ -12,7 +12,6 @@ episode is long enough for the whole protocol (trigger, jump, 1 s to stabilise, 
 
 from __future__ import annotations
 
-import copy
 import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
@@ -25,6 +24,7 @@ import torch
 
 from legged_jump.eval.scenarios import FEET, Trial
 from legged_jump.eval.scoring import Thresholds, TrialTrace
+from legged_jump.rl.playback import deployment_cfg, policy_from_checkpoint
 from legged_jump.sim import Box, MujocoBackend, Terrain, build_model
 
 __all__ = [
@@ -95,11 +95,12 @@ def episode_steps(reference, step_dt: float, latest_trigger: float, th: Threshol
 
 
 def eval_env_cfg(env_cfg: Any, num_envs: int, num_steps: int, sim_dt: float | None = None) -> Any:
-    """A copy of the task config for evaluation: no noise, no env-owned randomisation, no early ends.
+    """A copy of the task config for evaluation: its deployment form (training aids off, as play runs it:
+    :func:`legged_jump.rl.playback.deployment_cfg`), plus no env-owned randomisation and no early ends.
 
     ``sim_dt`` changes the physics step and keeps the policy period (sim-to-sim: dt 1 ms, decimation 20).
     """
-    cfg = copy.deepcopy(env_cfg)
+    cfg = deployment_cfg(env_cfg)
     policy_dt = cfg.sim.dt * cfg.sim.decimation
     if sim_dt is not None:
         if not (math.isfinite(sim_dt) and sim_dt > 0):
@@ -110,17 +111,9 @@ def eval_env_cfg(env_cfg: Any, num_envs: int, num_steps: int, sim_dt: float | No
         cfg.sim.dt, cfg.sim.decimation = float(sim_dt), dec
     cfg.env.num_envs = int(num_envs)
     cfg.env.episode_length_s = (num_steps + 2) * policy_dt  # never time out inside a trial
-    cfg.observations.add_noise = False
     cfg.init_state.joint_noise = 0.0  # a trial is defined by its Trial record alone, whatever batch it runs in
     cfg.domain_rand.randomize_friction = False
     cfg.termination.base_collision = False  # record it, do not reset the robot
-    # training aids that would end or shortcut a trial (absent from older run configs)
-    if hasattr(cfg.termination, "max_base_pos_error"):
-        cfg.termination.max_base_pos_error = 0.0
-    if hasattr(cfg.termination, "max_tilt"):
-        cfg.termination.max_tilt = 0.0  # a tilted robot is scored, not reset (a reset would read as diverged)
-    if hasattr(cfg.init_state, "reference_init_prob"):
-        cfg.init_state.reference_init_prob = 0.0
     return cfg
 
 
@@ -336,8 +329,6 @@ def load_policy(spec: str, env, train_cfg: Any, checkpoint: Path | None = None) 
 
 
 def _checkpoint_policy(env, train_cfg: Any, checkpoint: Path | None) -> Policy:
-    from legged_jump.rl.playback import policy_from_checkpoint
-
     if checkpoint is None:
         raise ValueError("no checkpoint given")
     try:

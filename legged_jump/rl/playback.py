@@ -6,6 +6,7 @@ the run folder's own ``env_cfg.yaml`` and ``reference.npz`` (what it was trained
 
 from __future__ import annotations
 
+import copy
 import os
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -60,6 +61,34 @@ def read_run_dir(task: str, run_dir: Path, registry: TaskRegistry = task_registr
     if reference is None:
         reference = registry.get(task).reference_loader(env_cfg)
     return env_cfg, train_cfg, reference
+
+
+def deployment_cfg(env_cfg: Any) -> Any:
+    """A copy of a task config in its deployment form: the training aids off, the task itself unchanged.
+
+    Play and the evaluation both run a policy as it would run on the robot, so both start here:
+
+    * no observation noise (``observations.add_noise``): it models sensor noise for robustness in training;
+    * every robot starts standing (``init_state.reference_init_prob = 0``): reference-state initialisation drops
+      robots mid-plan, which a deployed policy never sees;
+    * no episode end for leaving the plan (``termination.max_base_pos_error``) or for tilting
+      (``termination.max_tilt``): both cut hopeless training episodes short, but a deployed robot that tilts or
+      drifts keeps going, and it must be *measured* doing so (the evaluation scores a tilted robot; a reset would
+      hide it). Play used to leave ``max_tilt`` on and so ended a tilting robot's episode where the evaluation
+      went on: one helper makes the two read the same policy the same way.
+
+    Fields an older run's config lacks are left alone. What only the evaluation needs on top (no start-posture
+    noise or friction draws, base collisions recorded instead of ending the episode) is in
+    :func:`legged_jump.eval.runner.eval_env_cfg`.
+    """
+    cfg = copy.deepcopy(env_cfg)
+    cfg.observations.add_noise = False
+    if hasattr(cfg.init_state, "reference_init_prob"):
+        cfg.init_state.reference_init_prob = 0.0
+    for name in ("max_base_pos_error", "max_tilt"):
+        if hasattr(cfg.termination, name):
+            setattr(cfg.termination, name, 0.0)
+    return cfg
 
 
 def output_dir(run_dir: Path) -> Path:
