@@ -15,7 +15,7 @@ from legged_jump.utils.config import BaseConfig
 
 
 class JumpTaskCfg(BaseConfig):
-    """The environment side: robot, terrain, reference, observations, rewards."""
+    """The environment side: robot (``asset``), terrain, reference, observations, rewards."""
 
     _open_sections = ("rewards.scales",)  # a new reward term is a new key there (validate_config)
 
@@ -24,6 +24,13 @@ class JumpTaskCfg(BaseConfig):
         episode_length_s = 3.0  # paper: 3 s episodes
         send_timeouts = True  # report time-outs to PPO for value bootstrapping
         seed_terrain = 0
+
+    class asset:
+        """The robot. Its MJCF is the one source of its masses, inertia, geometry, joint limits, PD actuators and
+        sensors; the env takes its sizes (joints, qpos, qvel) from the compiled model. A second robot is a new
+        ``envs/<robot>/`` config that names its own file (with the same joint, site and sensor names)."""
+
+        file = "resources/robots/a1/a1.xml"  # relative to the repository root, or absolute
 
     class sim:
         dt = 0.005  # physics step (s)

@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import replace
+from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
@@ -22,15 +23,44 @@ from rsl_rl.env import VecEnv
 from tensordict import TensorDict
 
 from envs.base.jump_config import JumpTaskCfg
-from legged_jump.sim import MujocoBackend, SimBackend, Terrain, build_model, friction_bank
+from legged_jump.sim import MujocoBackend, SimBackend, Terrain, build_model, friction_bank, robot_file
 from legged_jump.utils.config import class_to_dict, validate_config
 from legged_jump.utils.math import quat_error, quat_rotate_inverse, quat_to_euler_xyz
 
 if TYPE_CHECKING:
     from legged_jump.planning import JumpReference
 
-NUM_JOINTS = 12
-NUM_FEET = 4
+#: The policy's observation, term by term in order: (name, size); "joints" is the robot's joint count (the model's
+#: actuators). The layout is spelled here only: the env builds the vector, its noise and its size from it.
+POLICY_OBS: tuple[tuple[str, int | str], ...] = (
+    ("ang_vel", 3),  # base angular velocity, body frame
+    ("gravity", 3),  # gravity direction, body frame
+    ("joint_pos", "joints"),  # joint angles minus the homing posture
+    ("joint_vel", "joints"),
+    ("actions", "joints"),  # the previous action
+    ("ref_joint_pos", "joints"),  # the plan's joint angles now, minus the homing posture
+    ("trigger", 1),  # 1 once the jump is triggered
+)
+#: The critic's extra (privileged) observation, in the same form; "feet" is the robot's foot count.
+PRIVILEGED_OBS: tuple[tuple[str, int | str], ...] = (
+    ("lin_vel", 3),  # base linear velocity, body frame
+    ("height", 1),  # trunk height above the spawn point
+    ("base_pos_error", 3),  # plan's trunk position minus the trunk's (world frame)
+    ("phase", 1),  # reference clock / plan length
+    ("friction", 1),
+    ("foot_contact", "feet"),
+)
+
+
+def obs_layout(terms: tuple[tuple[str, int | str], ...], sizes: dict[str, int]) -> dict[str, slice]:
+    """Each term's slice of the observation vector, in order (``sizes`` gives the symbolic sizes)."""
+    out: dict[str, slice] = {}
+    start = 0
+    for name, size in terms:
+        n = sizes[size] if isinstance(size, str) else int(size)
+        out[name] = slice(start, start + n)
+        start += n
+    return out
 
 
 def as_tensor(a: np.ndarray, device: torch.device) -> torch.Tensor:
@@ -60,7 +90,7 @@ def make_terrain(cfg: JumpTaskCfg) -> Terrain:
 
 
 class JumpEnv(VecEnv):
-    """A batch of A1s each tracking the same planned jump."""
+    """A batch of robots (the task's ``asset.file``: the A1) each tracking the same planned jump."""
 
     def __init__(
         self,
@@ -89,7 +119,6 @@ class JumpEnv(VecEnv):
         self.cfg = cfg
         self.device = torch.device(device)
         self.num_envs = int(cfg.env.num_envs)
-        self.num_actions = NUM_JOINTS
         self.step_dt = cfg.sim.dt * cfg.sim.decimation
         self.max_episode_length = int(math.ceil(cfg.env.episode_length_s / self.step_dt))
         self._rng = np.random.default_rng(seed)
@@ -97,37 +126,54 @@ class JumpEnv(VecEnv):
 
         self.terrain = terrain if terrain is not None else make_terrain(cfg)
         self.frictions = np.linspace(*cfg.domain_rand.friction_range, cfg.domain_rand.num_friction_variants)
-        self.sim = backend if backend is not None else self._make_backend(seed)
+        self.sim = backend if backend is not None else self._make_backend()
         self.state = self.sim.state
+        self._init_sizes()
         self._init_reference(reference)
         self._init_buffers()
         self._prepare_reward_functions()
         self.reset()
 
     # ------------------------------------------------------------------ setup
-    def _make_backend(self, seed: int) -> SimBackend:
+    def _make_backend(self) -> SimBackend:
         if self.cfg.sim.backend not in ("mujoco", "warp"):
             raise ValueError(f"unknown sim.backend '{self.cfg.sim.backend}': use 'mujoco' (CPU rollout) or 'warp' "
                              "(MuJoCo Warp, GPU or warp's CPU device)")
         model = build_model(terrain=self.terrain, kp=self.cfg.control.kp, kd=self.cfg.control.kd, timestep=self.cfg.sim.dt,
-                            cone=self.cfg.sim.cone or None, impratio=self.cfg.sim.impratio or None)
+                            xml_path=robot_file(self.cfg.asset.file), cone=self.cfg.sim.cone or None,
+                            impratio=self.cfg.sim.impratio or None)
         models = friction_bank(model, [float(f) for f in self.frictions])
         if self.cfg.sim.backend == "warp":  # physics and state on the env's device (legged_jump.sim.warp_backend)
             from legged_jump.sim.warp_backend import WarpBackend
 
             return WarpBackend(models, num_worlds=self.num_envs, decimation=self.cfg.sim.decimation,
-                               device=str(self.device), seed=seed)
+                               device=str(self.device))
         nthread = self.cfg.sim.nthread or None
         return MujocoBackend(
             models, num_worlds=self.num_envs, decimation=self.cfg.sim.decimation, nthread=nthread,
-            device=str(self.device), seed=seed,
+            device=str(self.device),
         )
+
+    def _init_sizes(self) -> None:
+        """The robot's sizes from its compiled model: joints (one actuator each), qpos / qvel (a free base first),
+        feet; and the observation layouts built from them."""
+        m = self.sim.model
+        self.num_actions = int(m.nu)
+        self.nq, self.nv = int(m.nq), int(m.nv)
+        if self.nq != 7 + self.num_actions or self.nv != 6 + self.num_actions:
+            raise ValueError(f"the robot model must be a free base plus one actuated hinge per joint: nq {self.nq}, "
+                             f"nv {self.nv} for {self.num_actions} actuators")
+        sizes = {"joints": self.num_actions, "feet": int(self.state.foot_contact.shape[1])}
+        self.policy_obs_layout = obs_layout(POLICY_OBS, sizes)
+        self.privileged_obs_layout = obs_layout(PRIVILEGED_OBS, sizes)
+        self.num_obs = list(self.policy_obs_layout.values())[-1].stop
+        self.num_privileged_obs = list(self.privileged_obs_layout.values())[-1].stop
 
     def _init_reference(self, reference: JumpReference) -> None:
         """Resample the plan to the policy step and keep it as lookup tables indexed by reference step."""
         self.reference = reference
         ref = reference.resample(self.step_dt)
-        as_t = lambda a: torch.as_tensor(np.asarray(a), dtype=torch.float, device=self.device)  # noqa: E731
+        as_t = lambda a: as_tensor(a, self.device)  # noqa: E731
         self.ref_base_pos = as_t(ref.base_pos)
         self.ref_base_quat = as_t(ref.base_quat)
         self.ref_joint_pos = as_t(ref.joint_pos)
@@ -174,21 +220,23 @@ class JumpEnv(VecEnv):
             tau = torque_ref.interval_mean("joint_tau", ts, dt_sim)
             stand = reference.at(0.0)["joint_pos"][None]
             self.sub_joint_pos = as_tensor(np.concatenate([stand, q0]), self.device)
-            self.sub_joint_vel = as_tensor(np.concatenate([np.zeros((1, NUM_JOINTS)), (q1 - q0) / dt_sim]), self.device)
+            self.sub_joint_vel = as_tensor(np.concatenate([np.zeros((1, self.num_actions)), (q1 - q0) / dt_sim]), self.device)
             self.sub_joint_tau = as_tensor(np.concatenate([torque_ref.joint_tau[:1], tau]), self.device)
             self.sub_offsets = torch.arange(dec, device=self.device)
 
     def _plan_torques(self, ref: JumpReference) -> np.ndarray:
-        """The plan's feedforward joint torques per sample of ``ref`` (12 per sample).
+        """The plan's feedforward joint torques per sample of ``ref`` (one per joint).
 
         ``quasi_static``: -J(q*)^T f* at the foot centres (the centroidal model's torques); after touch-down the
         standing forces of the start. ``inverse_dynamics``: the reference's ``joint_tau`` (``mj_inverse`` on the
         MJCF along the plan with its forces at the real contact points: armature, legs' inertia, damping); a
         reference written before that field existed gets it computed here.
         """
-        from legged_jump.planning import default_robot
+        from legged_jump.planning import RobotModel, default_robot
 
-        robot = default_robot()
+        robot, xml = default_robot(), robot_file(self.cfg.asset.file)
+        if xml.resolve() != Path(robot.xml_path).resolve():  # the task's own robot, not the A1
+            robot = RobotModel.from_mjcf(xml)
         if self.cfg.control.feedforward_model == "inverse_dynamics":
             if ref.joint_tau is not None:
                 return np.asarray(ref.joint_tau, dtype=float)
@@ -203,11 +251,12 @@ class JumpEnv(VecEnv):
         n, dev = self.num_envs, self.device
         f = lambda *shape: torch.zeros(*shape, dtype=torch.float, device=dev)  # noqa: E731
         self.default_joint_pos = torch.tensor(self.cfg.init_state.default_joint_angles, dtype=torch.float, device=dev)
-        if self.default_joint_pos.shape != (NUM_JOINTS,):
-            raise ValueError(f"init_state.default_joint_angles must have {NUM_JOINTS} entries")
-        self.actions = f(n, NUM_JOINTS)
-        self.last_actions = f(n, NUM_JOINTS)
-        self.last_last_actions = f(n, NUM_JOINTS)
+        if self.default_joint_pos.shape != (self.num_actions,):
+            raise ValueError(f"init_state.default_joint_angles must have {self.num_actions} entries (the robot's "
+                             f"joints), got {tuple(self.default_joint_pos.shape)}")
+        self.actions = f(n, self.num_actions)
+        self.last_actions = f(n, self.num_actions)
+        self.last_last_actions = f(n, self.num_actions)
         self.rew_buf = f(n)
         self.reset_buf = torch.zeros(n, dtype=torch.bool, device=dev)
         self.time_out_buf = torch.zeros(n, dtype=torch.bool, device=dev)
@@ -243,20 +292,19 @@ class JumpEnv(VecEnv):
         }
 
     # --------------------------------------------------------- observations
-    num_obs = 3 + 3 + NUM_JOINTS * 4 + 1
-    num_privileged_obs = 3 + 1 + 3 + 1 + 1 + NUM_FEET
-
     def _noise_vector(self) -> torch.Tensor:
+        """Uniform noise amplitude per policy observation entry (zero for the terms that carry none)."""
         n = self.cfg.observations.noise
         s = self.cfg.observations.scales
         vec = torch.zeros(self.num_obs, device=self.device)
         if not self.cfg.observations.add_noise:
             return vec
         lvl = self.cfg.observations.noise_level
-        vec[0:3] = n.ang_vel * s.ang_vel * lvl
-        vec[3:6] = n.gravity * lvl
-        vec[6:18] = n.joint_pos * s.joint_pos * lvl
-        vec[18:30] = n.joint_vel * s.joint_vel * lvl
+        at = self.policy_obs_layout
+        vec[at["ang_vel"]] = n.ang_vel * s.ang_vel * lvl
+        vec[at["gravity"]] = n.gravity * lvl
+        vec[at["joint_pos"]] = n.joint_pos * s.joint_pos * lvl
+        vec[at["joint_vel"]] = n.joint_vel * s.joint_vel * lvl
         return vec
 
     def _compute_observations(self) -> None:
@@ -265,37 +313,31 @@ class JumpEnv(VecEnv):
         ref_q = self.ref_joint_pos[self.ref_step]
         triggered = (self.episode_length_buf >= self.trigger_step).float().unsqueeze(-1)
         policy = self._obs["policy"]
-        torch.cat(
-            [
-                st.base_ang_vel * s.ang_vel,
-                self.gravity_b,
-                (st.joint_pos - self.default_joint_pos) * s.joint_pos,
-                st.joint_vel * s.joint_vel,
-                self.actions,
-                (ref_q - self.default_joint_pos) * s.joint_pos,
-                triggered,
-            ],
-            dim=-1,
-            out=policy,
-        )
+        terms = {
+            "ang_vel": st.base_ang_vel * s.ang_vel,
+            "gravity": self.gravity_b,
+            "joint_pos": (st.joint_pos - self.default_joint_pos) * s.joint_pos,
+            "joint_vel": st.joint_vel * s.joint_vel,
+            "actions": self.actions,
+            "ref_joint_pos": (ref_q - self.default_joint_pos) * s.joint_pos,
+            "trigger": triggered,
+        }
+        torch.cat([terms[name] for name in self.policy_obs_layout], dim=-1, out=policy)
         if self.cfg.observations.add_noise:
             noise = torch.rand(policy.shape, generator=self._torch_gen).to(self.device) * 2 - 1
             policy.add_(noise * self.obs_noise)
         base_lin_vel_b = quat_rotate_inverse(st.base_quat, st.base_lin_vel)
         pos_err = self.ref_base_pos[self.ref_step] + self.env_origins - st.base_pos
         phase = (self.ref_step.float() / max(self.ref_len - 1, 1)).unsqueeze(-1)
-        torch.cat(
-            [
-                base_lin_vel_b * s.lin_vel,
-                (st.base_pos[:, 2:3] - self.env_origins[:, 2:3]),
-                pos_err,
-                phase,
-                self.friction.unsqueeze(-1),
-                st.foot_contact.float(),
-            ],
-            dim=-1,
-            out=self._obs["privileged"],
-        )
+        terms = {
+            "lin_vel": base_lin_vel_b * s.lin_vel,
+            "height": st.base_pos[:, 2:3] - self.env_origins[:, 2:3],
+            "base_pos_error": pos_err,
+            "phase": phase,
+            "friction": self.friction.unsqueeze(-1),
+            "foot_contact": st.foot_contact.float(),
+        }
+        torch.cat([terms[name] for name in self.privileged_obs_layout], dim=-1, out=self._obs["privileged"])
 
     def get_observations(self) -> TensorDict:
         return self._obs
@@ -343,7 +385,7 @@ class JumpEnv(VecEnv):
         ``substep_offsets()`` instead; this returns its last substep (the one ending the step)."""
         c = self.cfg.control
         if c.action_offset != "reference":
-            return self.default_joint_pos.expand(self.num_envs, NUM_JOINTS)
+            return self.default_joint_pos.expand(self.num_envs, self.num_actions)
         if c.reference_sampling == "physics_rate":
             return self.substep_offsets()[:, -1]
         nxt = torch.clamp(self.episode_length_buf + 1 - self.trigger_step, 0, self.ref_len - 1)
@@ -398,14 +440,14 @@ class JumpEnv(VecEnv):
         if log:
             self._log_episodes(env_ids)
         k = len(env_ids)
-        qpos = torch.zeros(k, 19, device=self.device)
+        qpos = torch.zeros(k, self.nq, device=self.device)
         qpos[:, :3] = self.env_origins[env_ids]
         qpos[:, 2] += self.cfg.init_state.base_height
         qpos[:, 3] = 1.0
         noise = self.cfg.init_state.joint_noise
-        jitter = (torch.rand(k, NUM_JOINTS, generator=self._torch_gen).to(self.device) * 2 - 1) * noise
+        jitter = (torch.rand(k, self.num_actions, generator=self._torch_gen).to(self.device) * 2 - 1) * noise
         qpos[:, 7:] = self.default_joint_pos + jitter
-        qvel = torch.zeros(k, 18, device=self.device)
+        qvel = torch.zeros(k, self.nv, device=self.device)
         if self.cfg.domain_rand.randomize_friction:
             bank = torch.randint(0, len(self.frictions), (k,), generator=self._torch_gen).to(self.device)
             self.sim.set_model_index(env_ids, bank)
@@ -437,7 +479,7 @@ class JumpEnv(VecEnv):
         q[:, :3] = self.env_origins[ids] + self.ref_base_pos[k]
         q[:, 3:7] = self.ref_base_quat[k]
         q[:, 7:] = self.ref_joint_pos[k]
-        v = torch.zeros(len(ids), 18, device=self.device)
+        v = torch.zeros(len(ids), self.nv, device=self.device)
         v[:, :3] = self.ref_base_vel[k]  # free joint: world-frame linear velocity; the plan keeps attitude fixed
         v[:, 6:] = self.ref_joint_vel[k]
         self.sim.reset(ids, q, v)

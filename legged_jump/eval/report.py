@@ -61,10 +61,10 @@ def write_outputs(run: EvalRun, out_dir: str | Path, label: str = "policy", figu
 
 
 def write_cell_clips(run: EvalRun, cells: Sequence[Cell], trials: Sequence[Trial], reference, out_dir: Path,
-                     camera: str = "side", fps: int = 25) -> dict[str, Path]:
+                     camera: str = "side", fps: int = 25, robot_xml: str | Path | None = None) -> dict[str, Path]:
     """One MP4 per cell from its first trial's kept trace: the trial's planks, the plan's footholds and trunk path
     drawn in (:mod:`legged_jump.sim.render`). Rendering happens after scoring, from the traces: it cannot change a
-    result, and nothing is rendered unless asked for."""
+    result, and nothing is rendered unless asked for. ``robot_xml``: the task's robot (default: the A1)."""
     from legged_jump.sim.model import build_model
     from legged_jump.sim.render import JumpOverlay, RenderCfg, colour_platform, render_trace, save_frames
 
@@ -77,7 +77,8 @@ def write_cell_clips(run: EvalRun, cells: Sequence[Cell], trials: Sequence[Trial
         boxes = trial_boxes(trial)
         overlay = JumpOverlay.from_reference(reference, tr.origin, boxes=boxes, dt=float(tr.dt))
         every = max(1, int(round(1.0 / (fps * tr.dt))))
-        model = colour_platform(build_model(boxes=boxes), len(trial.planks))
+        scene = build_model(boxes=boxes) if robot_xml is None else build_model(boxes=boxes, xml_path=robot_xml)
+        model = colour_platform(scene, len(trial.planks))
         frames = render_trace(model, tr, overlay, RenderCfg(camera=camera), every=every)
         name = safe_name(key.split("#")[0].replace("/", "_").replace("@", "_"))
         paths[f"video_{name}"] = save_frames(frames, out_dir / f"{name}.mp4", fps=1.0 / (every * tr.dt))

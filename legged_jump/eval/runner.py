@@ -25,7 +25,7 @@ import torch
 from legged_jump.eval.scenarios import FEET, Trial
 from legged_jump.eval.scoring import Thresholds, TrialTrace
 from legged_jump.rl.playback import deployment_cfg, policy_from_checkpoint
-from legged_jump.sim import Box, MujocoBackend, Terrain, build_model
+from legged_jump.sim import Box, MujocoBackend, Terrain, build_model, robot_file
 
 __all__ = [
     "BandCfg",
@@ -137,7 +137,8 @@ def _trial_model(cfg: Any, trial: Trial, num_boxes: int | None = None) -> mujoco
     if n < len(boxes):
         raise ValueError(f"num_boxes {n} is less than the trial's {len(boxes)} boxes")
     model = build_model(terrain=Terrain.flat(), boxes=boxes + [_PARKED_BOX] * (n - len(boxes)), kp=cfg.control.kp,
-                        kd=cfg.control.kd, timestep=cfg.sim.dt, friction=trial.friction)
+                        kd=cfg.control.kd, timestep=cfg.sim.dt, friction=trial.friction,
+                        xml_path=robot_file(cfg.asset.file))
     if trial.plank_friction is not None:
         for i in range(len(boxes)):
             model.geom(f"box_{i}").friction[0] = trial.plank_friction
@@ -155,8 +156,7 @@ def make_eval_env(env_class: type, env_cfg: Any, reference, trials: Sequence[Tri
     if num_boxes is None:
         num_boxes = max(len(trial_boxes(t)) for t in trials)
     models = [_trial_model(env_cfg, t, num_boxes) for t in trials]
-    backend = MujocoBackend(models, num_worlds=len(trials), decimation=int(env_cfg.sim.decimation), nthread=nthread,
-                            seed=seed)
+    backend = MujocoBackend(models, num_worlds=len(trials), decimation=int(env_cfg.sim.decimation), nthread=nthread)
     ids = torch.arange(len(trials))
     backend.set_model_index(ids, ids)
     env = env_class(env_cfg, reference, device="cpu", seed=seed, backend=backend, terrain=Terrain.flat())
@@ -220,11 +220,12 @@ def rollout_batch(env, policy: Policy, trials: Sequence[Trial], num_steps: int, 
     st = env.state
     rec: dict[str, np.ndarray] = {k: np.zeros((num_steps, *getattr(st, k).shape), dtype=_dtype(getattr(st, k)))
                                   for k in _STEP_FIELDS}
-    rec["joint_target"] = np.zeros((num_steps, n, 12), np.float32)
-    rec["ref_joint_pos"] = np.zeros((num_steps, n, 12), np.float32)
+    nj = env.num_actions
+    rec["joint_target"] = np.zeros((num_steps, n, nj), np.float32)
+    rec["ref_joint_pos"] = np.zeros((num_steps, n, nj), np.float32)
     rec["finite"] = np.zeros((num_steps, n), bool)
-    rec["substep_torque"] = np.zeros((num_steps * dec, n, 12), np.float32)
-    rec["substep_joint_vel"] = np.zeros((num_steps * dec, n, 12), np.float32)
+    rec["substep_torque"] = np.zeros((num_steps * dec, n, nj), np.float32)
+    rec["substep_joint_vel"] = np.zeros((num_steps * dec, n, nj), np.float32)
     anchor = None
     if band is not None:
         rec["band_force"] = np.zeros((num_steps, n), np.float32)

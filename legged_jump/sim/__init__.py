@@ -8,7 +8,14 @@ Public API::
 """
 
 from legged_jump.sim.backend import LEGS, MujocoBackend, SimBackend, SimState
-from legged_jump.sim.model import build_model, environment_geoms, friction_bank, load_robot_spec, set_pd_gains
+from legged_jump.sim.model import (
+    build_model,
+    environment_geoms,
+    friction_bank,
+    load_robot_spec,
+    robot_file,
+    set_pd_gains,
+)
 from legged_jump.sim.terrain import Box, Terrain, boxes_height_at
 from legged_jump.sim.warp_backend import WarpBackend, warp_available
 
@@ -22,6 +29,7 @@ __all__ = [
     "WarpBackend",
     "boxes_height_at",
     "build_model",
+    "robot_file",
     "environment_geoms",
     "friction_bank",
     "load_robot_spec",

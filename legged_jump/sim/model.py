@@ -17,7 +17,7 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
-from legged_jump import A1_XML
+from legged_jump import A1_XML, ROOT_DIR
 from legged_jump.sim.terrain import Box, Terrain
 
 __all__ = [
@@ -27,6 +27,7 @@ __all__ = [
     "environment_geoms",
     "friction_bank",
     "load_robot_spec",
+    "robot_file",
     "set_pd_gains",
 ]
 
@@ -35,6 +36,15 @@ TERRAIN_GEOM = "terrain"
 ENV_PRIORITY = 1
 # Names of the actuator-force sensors added at load time: the backend reads applied torques per substep from them.
 ACTUATOR_FORCE_SENSORS = "{}_torque"
+
+
+def robot_file(path: str | Path) -> Path:
+    """A task's robot MJCF (``cfg.asset.file``) as a path: relative names are taken from the repository root, so a
+    run folder's config means the same file whatever directory a script runs in."""
+    if not str(path).strip():
+        raise ValueError("asset.file is empty: name the robot's MJCF (e.g. resources/robots/a1/a1.xml)")
+    path = Path(path)
+    return path if path.is_absolute() else ROOT_DIR / path
 
 
 def load_robot_spec(xml_path: str | Path = A1_XML) -> mujoco.MjSpec:
