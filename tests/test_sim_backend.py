@@ -86,7 +86,7 @@ def test_deterministic_across_thread_counts(model: mujoco.MjModel) -> None:
     qpos, qvel = _random_starts(model, 16, seed=4)
     runs = []
     for nthread in (1, 2):
-        sim = MujocoBackend(model, num_worlds=16, decimation=4, nthread=nthread, dtype=torch.float64, seed=0)
+        sim = MujocoBackend(model, num_worlds=16, decimation=4, nthread=nthread, dtype=torch.float64)
         sim.reset(torch.arange(16), torch.tensor(qpos), torch.tensor(qvel))
         for _ in range(20):
             sim.step(torch.tensor(model.key_ctrl[0]).repeat(16, 1))

@@ -31,6 +31,8 @@ from legged_jump.eval.runner import BandCfg, eval_env_cfg, open_exported_policy
 from legged_jump.eval.scenarios import PAPER_HEIGHTS, PAPER_SCENARIOS, PlankCfg
 from legged_jump.eval.suite import EvalCfg, EvalRun, PolicySource, build_cells, evaluate, sample_all_trials
 from legged_jump.eval.traces import load_traces
+from legged_jump.sim.model import robot_file
+from legged_jump.utils.helpers import check_torch_device
 from legged_jump.utils.task_registry import TaskRegistry, task_registry
 
 __all__ = ["BUILTIN_POLICIES", "build_parser", "main"]
@@ -180,23 +182,6 @@ def _default_out(args: argparse.Namespace, meta: dict) -> Path:
     return logs_dir() / "eval" / f"{args.task}_{name}" / tag
 
 
-def check_device(spec: str) -> None:
-    """Only the CPU is supported; say why a CUDA device is refused (a CPU-only torch, or this script's backend)."""
-    import torch
-
-    try:
-        dev = torch.device(spec)
-    except (RuntimeError, ValueError):
-        raise ValueError(f"--device {spec!r} is not a torch device; use --device cpu") from None
-    if dev.type == "cpu":
-        return
-    if dev.type == "cuda" and not torch.cuda.is_available():
-        raise ValueError(f"--device {spec}: this torch ({torch.__version__}) has no usable CUDA "
-                         f"(torch.cuda.is_available() is False); use --device cpu")
-    raise ValueError(f"--device {spec}: evaluate.py runs the policy and the MuJoCo C backend on the CPU; "
-                     f"use --device cpu")
-
-
 def _git_commit() -> str | None:
     try:
         return subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True,
@@ -216,7 +201,7 @@ def main(argv: Sequence[str] | None = None, registry: TaskRegistry = task_regist
     args = build_parser().parse_args(argv)
     if args.compare or args.rescore:
         return _main_offline(args)
-    check_device(args.device)
+    check_torch_device(args.device, cpu_only="evaluate.py runs the policy and the MuJoCo C backend on the CPU")
     if args.video:
         from legged_jump.sim.render import egl_available
 
@@ -237,7 +222,8 @@ def main(argv: Sequence[str] | None = None, registry: TaskRegistry = task_regist
         written = write_outputs(run, stage, label=label, figures=not args.no_figures)
         if args.video:
             written.update(write_cell_clips(run, cells, sample_all_trials(cells, reference, cfg), reference,
-                                            stage / "videos", camera=args.camera))
+                                            stage / "videos", camera=args.camera,
+                                            robot_xml=robot_file(env_cfg.asset.file)))
         paths = moved_paths(written, stage, out)
     print(markdown_report({label: run.to_dict()}).split("## Reasons")[0])
     print(f"Results written to {out.resolve()}")

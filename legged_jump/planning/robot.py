@@ -24,7 +24,8 @@ import casadi as ca
 import mujoco
 import numpy as np
 
-LEGS: tuple[str, ...] = ("FR", "FL", "RR", "RL")
+from legged_jump.conventions import LEGS
+
 JOINTS_PER_LEG: tuple[str, ...] = ("hip", "thigh", "calf")
 
 #: A1 motor speed limit [rad/s]. It is not part of the MJCF (MuJoCo has no joint speed limit), so it lives here as a

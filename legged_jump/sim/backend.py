@@ -30,11 +30,11 @@ import numpy as np
 import torch
 from mujoco import rollout as mj_rollout
 
+from legged_jump.conventions import LEGS, quat_to_mat
 from legged_jump.sim.model import ACTUATOR_FORCE_SENSORS
 
 __all__ = ["LEGS", "MujocoBackend", "SimBackend", "SimState"]
 
-LEGS = ("FR", "FL", "RR", "RL")
 _STATE_SPEC = mujoco.mjtState.mjSTATE_FULLPHYSICS.value
 _CTRL_SPEC = mujoco.mjtState.mjSTATE_CTRL.value
 _CTRL_XFRC_SPEC = _CTRL_SPEC | mujoco.mjtState.mjSTATE_XFRC_APPLIED.value
@@ -145,19 +145,14 @@ class MujocoBackend(SimBackend):
 
     Physics is deterministic: each world starts every call from its own stored state with a zeroed solver warm
     start, so results do not depend on the thread count or on how worlds are chunked across threads. (Zeroing the
-    warm start changes trajectories by ~1e-13 relative to one long ``mj_step`` run, see the tests.) ``seed`` seeds
-    ``self.generator`` / ``self.rng`` for callers that want backend-owned randomness; the physics itself draws none.
+    warm start changes trajectories by ~1e-13 relative to one long ``mj_step`` run, see the tests.) The physics
+    draws no random numbers, so a backend takes no seed: randomness (start noise, friction draws) is the task's.
     """
 
     def __init__(self, models: mujoco.MjModel | Sequence[mujoco.MjModel], num_worlds: int, decimation: int = 4,
-                 nthread: int | None = None, device: str | torch.device = "cpu", seed: int = 0,
+                 nthread: int | None = None, device: str | torch.device = "cpu",
                  dtype: torch.dtype = torch.float32) -> None:
-        self.models = [models] if isinstance(models, mujoco.MjModel) else list(models)
-        _check_models(self.models)
-        if not isinstance(num_worlds, (int, np.integer)) or num_worlds < 1:
-            raise ValueError(f"num_worlds must be a positive integer, got {num_worlds}")
-        if not isinstance(decimation, (int, np.integer)) or decimation < 1:
-            raise ValueError(f"decimation must be a positive integer, got {decimation}")
+        self.models = _backend_models(models, num_worlds, decimation)
         m = self.models[0]
         self.num_worlds, self.decimation = int(num_worlds), int(decimation)
         self.device, self.dtype = torch.device(device), dtype
@@ -171,8 +166,6 @@ class MujocoBackend(SimBackend):
         self._pool = mj_rollout.Rollout(nthread=self.nthread if self.nthread > 1 else 0)
         self._datas = [mujoco.MjData(m) for _ in range(self.nthread)]
         self._scratch = mujoco.MjData(m)  # for resets (mj_forward on the reset worlds only)
-        self.generator = torch.Generator().manual_seed(seed)
-        self.rng = np.random.default_rng(seed)
         self.diverged_count = 0  # worlds found blown up since construction (each reset by MuJoCo, then by the task)
 
         self.model_index = np.zeros(self.num_worlds, dtype=np.int64)
@@ -434,7 +427,7 @@ class _FootKinematics:
         if np.any((joints >= 0) != (joints[:1] >= 0)):
             raise ValueError("all legs must have their joints at the same depth")
         self.body_pos = np.array([[m.body_pos[b] for b in c[0]] for c in chains])  # (4, D, 3)
-        self.body_rot = np.array([[_quat_to_mat(m.body_quat[b]) for b in c[0]] for c in chains])  # (4, D, 3, 3)
+        self.body_rot = np.array([[quat_to_mat(m.body_quat[b]) for b in c[0]] for c in chains])  # (4, D, 3, 3)
         self.rotated = [not np.array_equal(self.body_rot[:, k], np.broadcast_to(np.eye(3), (4, 3, 3)))
                         for k in range(depth)]
         self.axis = np.array([[m.jnt_axis[j] if j >= 0 else np.zeros(3) for j in c[1]] for c in chains])
@@ -496,12 +489,6 @@ def _quat_rotate(q: np.ndarray, v: np.ndarray) -> np.ndarray:
     return v + w * t + _cross(u, t)
 
 
-def _quat_to_mat(q: np.ndarray) -> np.ndarray:
-    mat = np.zeros(9)
-    mujoco.mju_quat2Mat(mat, np.asarray(q, dtype=float))
-    return mat.reshape(3, 3)
-
-
 def _as_numpy(x: torch.Tensor | np.ndarray, shape: tuple[int, ...], name: str,
               dtype: type = np.float64) -> np.ndarray:
     """Contiguous numpy copy/view of ``x`` with the expected ``shape``; a wrong shape raises ValueError."""
@@ -513,6 +500,19 @@ def _as_numpy(x: torch.Tensor | np.ndarray, shape: tuple[int, ...], name: str,
     if arr.shape != shape:
         raise ValueError(f"{name} must have shape {shape}, got {arr.shape}")
     return np.ascontiguousarray(arr, dtype=dtype)
+
+
+def _backend_models(models: mujoco.MjModel | Sequence[mujoco.MjModel], num_worlds: int,
+                    decimation: int) -> list[mujoco.MjModel]:
+    """The arguments every backend takes, checked: ``models`` (one, or variants of one scene) as a list, a positive
+    whole number of worlds and of physics substeps per step."""
+    models = [models] if isinstance(models, mujoco.MjModel) else list(models)
+    _check_models(models)
+    if not isinstance(num_worlds, (int, np.integer)) or num_worlds < 1:
+        raise ValueError(f"num_worlds must be a positive integer, got {num_worlds}")
+    if not isinstance(decimation, (int, np.integer)) or decimation < 1:
+        raise ValueError(f"decimation must be a positive integer, got {decimation}")
+    return models
 
 
 def _check_models(models: list[mujoco.MjModel]) -> None:

@@ -40,8 +40,9 @@ import mujoco
 import numpy as np
 import torch
 
+from legged_jump.conventions import LEGS
 from legged_jump.sim import backend as _cpu
-from legged_jump.sim.backend import LEGS, SimBackend, SimState, _check_models, _SensorLayout
+from legged_jump.sim.backend import SimBackend, SimState, _backend_models, _SensorLayout
 
 __all__ = ["WarpBackend", "env_device", "warp_available", "warp_device"]
 
@@ -217,7 +218,6 @@ class WarpBackend(SimBackend):
         num_worlds, decimation: as :class:`~legged_jump.sim.backend.MujocoBackend`.
         device: torch device of the state tensors, which is also where the physics runs: ``cuda[:N]`` or ``cpu``
             (warp's CPU device: slow, single-threaded kernels, for tests and laptops without a GPU).
-        seed: seeds ``self.generator`` for callers that want backend-owned randomness (the physics draws none).
         nconmax, njmax: contacts / constraint rows allocated per world. Defaults: MuJoCo Warp's heuristic for
             ``nconmax`` (48 on flat ground, 128 with a heightfield) and room for every one of those contacts
             plus friction-loss and limit rows for ``njmax`` (its own heuristic, 64 on flat ground, is overrun by
@@ -229,7 +229,7 @@ class WarpBackend(SimBackend):
     """
 
     def __init__(self, models: mujoco.MjModel | Sequence[mujoco.MjModel], num_worlds: int, decimation: int = 4,
-                 device: str | torch.device = "cpu", seed: int = 0, dtype: torch.dtype = torch.float32,
+                 device: str | torch.device = "cpu", dtype: torch.dtype = torch.float32,
                  nconmax: int | None = None, njmax: int | None = None, graph: bool | None = None,
                  check_interval: int = 50, max_abs_state: float = _MAX_ABS_STATE, on_overflow: str = "warn") -> None:
         reason = warp_available()
@@ -238,12 +238,7 @@ class WarpBackend(SimBackend):
         import mujoco_warp as mjw
         import warp as wp
 
-        self.models = [models] if isinstance(models, mujoco.MjModel) else list(models)
-        _check_models(self.models)
-        if not isinstance(num_worlds, (int, np.integer)) or num_worlds < 1:
-            raise ValueError(f"num_worlds must be a positive integer, got {num_worlds}")
-        if not isinstance(decimation, (int, np.integer)) or decimation < 1:
-            raise ValueError(f"decimation must be a positive integer, got {decimation}")
+        self.models = _backend_models(models, num_worlds, decimation)
         if dtype != torch.float32:
             raise ValueError(f"the warp backend computes in float32; dtype {dtype} is not supported")
         if check_interval < 1:
@@ -262,7 +257,6 @@ class WarpBackend(SimBackend):
             self.device = torch.device("cuda", torch.cuda.current_device())
         self.dtype = dtype
         self.wp_device = wp.get_device(warp_device(self.device))
-        self.generator = torch.Generator().manual_seed(seed)
         self.check_interval, self.max_abs_state = int(check_interval), float(max_abs_state)
         self._friction_bank = _friction_table(self.models)  # (B, ngeom, 3)
         self._layout = _SensorLayout(m)

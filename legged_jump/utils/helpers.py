@@ -52,15 +52,22 @@ def get_args(description: str = "legged_jump", extra: list[dict] | None = None) 
     return p.parse_args()
 
 
-def check_torch_device(spec: str) -> None:
-    """Refuse a device this torch cannot use, in one line, before any world is built."""
+def check_torch_device(spec: str, cpu_only: str | None = None) -> None:
+    """Refuse a device this torch cannot use, in one line, before any world is built.
+
+    ``cpu_only``: why the caller runs on the CPU alone (e.g. evaluate.py's MuJoCo C backend); any other device is
+    then refused with that reason, after the checks that say what is wrong with the device itself.
+    """
     try:
         dev = torch.device(spec)
     except (RuntimeError, ValueError):
-        raise ValueError(f"--device {spec!r} is not a torch device (e.g. cpu, cuda:0)") from None
+        example = "cpu" if cpu_only else "cpu, cuda:0"
+        raise ValueError(f"--device {spec!r} is not a torch device (e.g. {example})") from None
     if dev.type == "cuda" and not torch.cuda.is_available():
         raise ValueError(f"--device {spec}: this torch ({torch.__version__}) has no usable CUDA "
                          "(torch.cuda.is_available() is False); use --device cpu")
+    if cpu_only and dev.type != "cpu":
+        raise ValueError(f"--device {spec}: {cpu_only}; use --device cpu")
     if dev.type == "cuda" and dev.index is not None and dev.index >= torch.cuda.device_count():
         raise ValueError(f"--device {spec}: only {torch.cuda.device_count()} CUDA device(s) visible")
 
