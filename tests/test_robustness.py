@@ -18,6 +18,7 @@ from pathlib import Path
 
 import pytest
 import torch
+import yaml
 
 import envs  # noqa: F401  (registers the tasks)
 from legged_jump import RESOURCES_DIR
@@ -34,7 +35,7 @@ SHIPPED = RESOURCES_DIR / "policies" / "a1_jump_flat"
 def _args(**kw) -> argparse.Namespace:
     base = dict(task=TASK, num_envs=8, max_iterations=2, seed=3, headless=True, resume=False, load_run=None,
                 checkpoint=None, experiment_name=None, run_name="robust", device="cpu", no_video=True, viewer=False,
-                json="", min_distance=0.6, overrides=[])
+                json="", min_distance=0.6, overrides=[], init_from=None)
     base.update(kw)
     return argparse.Namespace(**base)
 
@@ -204,6 +205,27 @@ def test_resume_into_another_task_is_refused(logs, tmp_path):
     assert out.returncode == 1 and "was trained as task 'a1_jump_flat'" in out.stderr
     assert "Traceback" not in out.stderr
     assert not (tmp_path / "a1_jump_rough").exists()  # nothing written for a refused resume
+
+
+def test_init_from_another_task_fine_tunes_from_its_weights(logs, tmp_path):
+    """--init_from is the fine-tune a refused cross-task resume points to: weights only, a new run at iteration 0."""
+    import train
+
+    source = get_load_path(logs / "a1_jump_flat", str(_run_dir(logs)), None)
+    os.environ["LEGGED_JUMP_LOGS"] = str(tmp_path)
+    try:
+        train.train(_args(task="a1_jump_rough", num_envs=4, max_iterations=1, run_name="tuned",
+                          init_from=str(_run_dir(logs))))
+    finally:
+        os.environ["LEGGED_JUMP_LOGS"] = str(logs)
+    run = next((tmp_path / "a1_jump_rough").iterdir())
+    info = yaml.safe_load((run / "run.yaml").read_text())
+    assert info["task"] == "a1_jump_rough" and info["init_from"] == str(source)
+    assert sorted(p.name for p in run.glob("model_*.pt")) == ["model_0.pt"]  # counted from 0, not from the source
+    with pytest.raises(ValueError, match="pass one of them"):
+        train.train(_args(resume=True, init_from=str(source)))
+    with pytest.raises(FileNotFoundError, match="--init_from .*no such run folder"):
+        train.train(_args(init_from=str(tmp_path / "nowhere")))
 
 
 def test_resume_with_a_changed_config_warns(logs, monkeypatch):

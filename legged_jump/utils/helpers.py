@@ -37,6 +37,9 @@ def get_args(description: str = "legged_jump", extra: list[dict] | None = None) 
     p.add_argument("--resume", action="store_true", help="resume training from a checkpoint")
     p.add_argument("--load_run", type=str, default=None, help="run folder name (default: the latest)")
     p.add_argument("--checkpoint", type=int, default=None, help="checkpoint iteration (default: the latest)")
+    p.add_argument("--init_from", type=str, default=None, metavar="RUN_OR_CHECKPOINT",
+                   help="fine-tune: start a new run (iteration 0) from the actor/critic weights of another run, "
+                        "of any task with the same network (a run folder = its latest checkpoint, or a model_<it>.pt)")
     p.add_argument("--experiment_name", type=str, default=None, help="log folder name under logs/")
     p.add_argument("--run_name", type=str, default=None, help="suffix of the run folder")
     p.add_argument("--device", type=str, default=None, help="torch device, e.g. cpu or cuda:0")

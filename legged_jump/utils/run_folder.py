@@ -40,10 +40,13 @@ class RunFolder:
     path: Path
 
     # ------------------------------------------------------------------ writing (train)
-    def write(self, task: str, env_cfg: Any, train_cfg: Any, reference: Any) -> None:
-        """Record the task, the resolved configs and the reference, each file atomically."""
+    def write(self, task: str, env_cfg: Any, train_cfg: Any, reference: Any, init_from: str | None = None) -> None:
+        """Record the task, the resolved configs and the reference, each file atomically (``init_from``: the
+        checkpoint a fine-tune started from, so the chain behind a policy can be read from its folder)."""
         self.path.mkdir(parents=True, exist_ok=True)
         info = {"task": task, "created": datetime.now().isoformat(timespec="seconds"), "argv": list(sys.argv)}
+        if init_from:
+            info["init_from"] = init_from
         for name, data in ((RUN_FILE, info), (ENV_CFG_FILE, class_to_dict(env_cfg)),
                            (TRAIN_CFG_FILE, class_to_dict(train_cfg))):
             with atomic_write(self.path / name) as f:

@@ -16,7 +16,13 @@ from typing import Any
 
 from legged_jump import logs_dir
 from legged_jump.utils.config import update_from_dict, validate_config
-from legged_jump.utils.helpers import check_torch_device, get_load_path, parse_overrides, set_seed
+from legged_jump.utils.helpers import (
+    check_torch_device,
+    checkpoint_problem,
+    get_load_path,
+    parse_overrides,
+    set_seed,
+)
 from legged_jump.utils.run_folder import RunFolder
 
 
@@ -111,21 +117,49 @@ class TaskRegistry:
         if args is not None and getattr(args, "resume", False):
             resume_path = get_load_path(root, getattr(args, "load_run", None), getattr(args, "checkpoint", None))
             previous = RunFolder(resume_path.parent)
-            previous.check_task(name)
+            try:
+                previous.check_task(name)
+            except ValueError as exc:
+                raise ValueError(f"{exc}; to fine-tune a '{name}' policy from it, start a new run with "
+                                 f"--init_from {previous.path}") from None
             changed = [f for f in previous.changed_fields(env.cfg, train_cfg) if f not in _RESUME_FREE]
             if changed:
                 shown = ", ".join(changed[:10]) + (f" and {len(changed) - 10} more" if len(changed) > 10 else "")
                 warnings.warn(f"resuming {previous.path} with a changed config ({shown}); the new run folder "
                               "records the new values", stacklevel=2)
+        init_path = None
+        if args is not None and getattr(args, "init_from", None):
+            if resume_path is not None:
+                raise ValueError("--init_from starts a new run from another run's weights; --resume continues a run: "
+                                 "pass one of them")
+            init_path = init_checkpoint(args.init_from)
         cfg_dict = train_cfg_to_dict(train_cfg)
         owner = owns_run_folder()  # under torchrun only rank 0 writes the run folder (legged_jump/rl/distributed.py)
         runner = make_runner(env, cfg_dict, log_dir=str(log_dir) if owner else None, device=train_cfg.device)
         if resume_path is not None:
             print(f"Resuming from {resume_path}")
             runner.load(str(resume_path))
+        if init_path is not None:
+            # weights only: the optimizer's state and the iteration count belong to the other task's run
+            print(f"Initialising the actor and critic from {init_path}")
+            runner.load(str(init_path), load_cfg={"actor": True, "critic": True})
         if owner:
-            RunFolder(log_dir).write(name, env.cfg, train_cfg, env.reference)
+            RunFolder(log_dir).write(name, env.cfg, train_cfg, env.reference,
+                                     init_from=str(init_path) if init_path is not None else None)
         return runner, train_cfg, log_dir
+
+
+def init_checkpoint(path: str | Path) -> Path:
+    """The checkpoint ``--init_from`` names: a ``model_<it>.pt`` file, or a run folder's latest readable one."""
+    p = Path(path)
+    if p.is_dir():
+        return get_load_path(p.parent, str(p), None)
+    if not p.is_file():
+        raise FileNotFoundError(f"--init_from {path}: no such run folder or checkpoint file")
+    problem = checkpoint_problem(p)
+    if problem:
+        raise ValueError(f"--init_from {path}: {problem}")
+    return p
 
 
 #: Fields a resume is expected to change (the new target length, the new folder's name).
