@@ -13,7 +13,7 @@ import sys
 
 import envs  # noqa: F401  (registers the tasks)
 from legged_jump.rl import distributed
-from legged_jump.rl.runner import TrainingInterrupted
+from legged_jump.rl.runner import TrainingInterrupted, make_task_runner
 from legged_jump.utils.helpers import get_args, run_cli
 from legged_jump.utils.task_registry import task_registry
 
@@ -21,7 +21,7 @@ from legged_jump.utils.task_registry import task_registry
 def train(args) -> None:
     rank = distributed.configure(args)  # torchrun: this rank's GPU, seed + rank (legged_jump/rl/distributed.py)
     env, _ = task_registry.make_env(args.task, args)
-    runner, train_cfg, log_dir = task_registry.make_runner(env, args.task, args)
+    runner, train_cfg, log_dir = make_task_runner(env, args.task, args)
     total = int(train_cfg.runner.max_iterations)
     remaining = total - runner.current_learning_iteration
     if remaining <= 0:

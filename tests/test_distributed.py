@@ -75,7 +75,8 @@ def test_each_rank_builds_its_own_worlds_with_its_own_seed() -> None:
     import envs  # noqa: F401
     from legged_jump import ROOT_DIR
     from legged_jump.planning import JumpReference
-    from legged_jump.utils.task_registry import _apply_train_args, task_registry
+    from legged_jump.rl.runner import _apply_train_args
+    from legged_jump.utils.task_registry import task_registry
 
     reference = JumpReference.load(ROOT_DIR / "resources" / "policies" / "a1_jump_flat" / "reference.npz")
     triggers, seeds = [], []
@@ -95,22 +96,23 @@ def test_each_rank_builds_its_own_worlds_with_its_own_seed() -> None:
 
 
 def test_only_rank_zero_writes_the_run_folder(monkeypatch, tmp_path) -> None:
-    """make_runner on a rank other than 0 builds the runner without a log folder: no configs, no checkpoints, no
+    """make_task_runner on a rank other than 0 builds the runner without a log folder: no configs, no checkpoints, no
     tensorboard from it (rsl-rl's process group is not started here: that needs NCCL, so the rank is given to
     ``owns_run_folder`` directly while rsl-rl sees a one-process run)."""
     import envs  # noqa: F401
     from legged_jump import ROOT_DIR
     from legged_jump.planning import JumpReference
     from legged_jump.rl import distributed
+    from legged_jump.rl.runner import make_task_runner
     from legged_jump.utils.task_registry import task_registry
 
     reference = JumpReference.load(ROOT_DIR / "resources" / "policies" / "a1_jump_flat" / "reference.npz")
     env, _ = task_registry.make_env("a1_jump_flat", _args(num_envs=2), reference=reference)
     monkeypatch.setattr(distributed, "dist_info", lambda environ=None: DistInfo(1, 1, 2))
-    runner, _, log_dir = task_registry.make_runner(env, "a1_jump_flat", _args(), log_root=tmp_path)
+    runner, _, log_dir = make_task_runner(env, "a1_jump_flat", _args(), log_root=tmp_path)
     assert runner.logger.log_dir is None and not log_dir.exists() and not any(tmp_path.iterdir())
     monkeypatch.setattr(distributed, "dist_info", lambda environ=None: DistInfo(0, 0, 2))
-    runner, _, log_dir = task_registry.make_runner(env, "a1_jump_flat", _args(), log_root=tmp_path)
+    runner, _, log_dir = make_task_runner(env, "a1_jump_flat", _args(), log_root=tmp_path)
     assert runner.logger.log_dir == str(log_dir) and (log_dir / "env_cfg.yaml").is_file()
     env.sim.close()
 

@@ -54,6 +54,7 @@ from legged_jump.eval.runner import _trial_model, eval_env_cfg
 from legged_jump.eval.scenarios import planned_start_feet
 from legged_jump.eval.suite import sample_all_trials
 from legged_jump.planning import JumpReference
+from legged_jump.rl.runner import make_task_runner
 from legged_jump.sim import Box
 from legged_jump.utils.task_registry import task_registry
 
@@ -434,7 +435,7 @@ def test_cli_on_a_trained_run_checkpoint_export_and_sim_to_sim(tmp_path, monkeyp
     cfg, _ = task_registry.get_cfgs(task)
     cfg.env.num_envs = 2
     env, _ = task_registry.make_env(task, env_cfg=cfg)
-    runner, _, log_dir = task_registry.make_runner(env, task)
+    runner, _, log_dir = make_task_runner(env, task)
     runner.save(str(log_dir / "model_0.pt"))
     onnx = export_policy(runner.alg.get_policy(), env.num_obs, log_dir / "exported")["onnx"]
 

@@ -7,20 +7,32 @@
 * Ctrl-C (SIGINT) stops at a consistent point and saves the last finished iteration: an interrupt during the
   rollout discards the half-collected batch, an interrupt during the PPO update lets the update finish first.
   ``learn`` then raises :class:`TrainingInterrupted`, which tells the caller which checkpoint to resume from.
+
+:func:`make_task_runner` is what ``train.py`` calls: a registered task's runner with a fresh run folder
+(:class:`~legged_jump.utils.run_folder.RunFolder`), resumed (``--resume``) or fine-tuned (``--init_from``) when asked,
+and only rank 0 of a torchrun job writing (:mod:`legged_jump.rl.distributed`).
 """
 
 from __future__ import annotations
 
+import argparse
 import os
 import signal
+import warnings
+from datetime import datetime
 from pathlib import Path
 from typing import Any
 
 import torch
 from rsl_rl.runners import OnPolicyRunner
 
-from legged_jump.utils.config import class_to_dict
+from legged_jump import logs_dir
+from legged_jump.rl.distributed import owns_run_folder
+from legged_jump.utils.config import class_to_dict, update_from_dict, validate_config
+from legged_jump.utils.helpers import checkpoint_problem, get_load_path
 from legged_jump.utils.io import atomic_target
+from legged_jump.utils.run_folder import RunFolder
+from legged_jump.utils.task_registry import TaskRegistry, split_overrides, task_registry
 
 
 class TrainingInterrupted(KeyboardInterrupt):
@@ -123,3 +135,93 @@ class JumpRunner(OnPolicyRunner):
 def make_runner(env: Any, cfg_dict: dict, log_dir: str | None, device: str = "cpu") -> JumpRunner:
     """JumpRunner on ``env``; ``log_dir=None`` means no checkpoints and no tensorboard."""
     return JumpRunner(env, cfg_dict, log_dir=log_dir, device=device)
+
+
+def make_task_runner(env: Any, task: str, args: argparse.Namespace | None = None, train_cfg: Any = None,
+                     log_root: str | Path | None = None, registry: TaskRegistry = task_registry,
+                     ) -> tuple[JumpRunner, Any, Path]:
+    """rsl-rl's runner for ``env`` of the registered ``task``, with a fresh run folder; resume or fine-tune if asked.
+
+    Returns (runner, train config, run folder). A resume is checked before anything is written: the run must be of
+    this task, its checkpoint must load into this network; a config that differs from the run's is reported (the new
+    folder records the new one). ``--init_from`` starts a new run from another run's actor and critic weights.
+    """
+    entry = registry.get(task)
+    if train_cfg is None:
+        train_cfg = entry.train_cfg()
+    _apply_train_args(train_cfg, args)
+    validate_config(train_cfg, entry.train_cfg())
+    root = Path(log_root) if log_root is not None else logs_dir() / train_cfg.runner.experiment_name
+    stamp = datetime.now().strftime("%b%d_%H-%M-%S")
+    run = f"{stamp}_{train_cfg.runner.run_name}" if train_cfg.runner.run_name else stamp
+    log_dir = root / run
+    resume_path = None
+    if args is not None and getattr(args, "resume", False):
+        resume_path = get_load_path(root, getattr(args, "load_run", None), getattr(args, "checkpoint", None))
+        previous = RunFolder(resume_path.parent)
+        try:
+            previous.check_task(task)
+        except ValueError as exc:
+            raise ValueError(f"{exc}; to fine-tune a '{task}' policy from it, start a new run with "
+                             f"--init_from {previous.path}") from None
+        changed = [f for f in previous.changed_fields(env.cfg, train_cfg) if f not in _RESUME_FREE]
+        if changed:
+            shown = ", ".join(changed[:10]) + (f" and {len(changed) - 10} more" if len(changed) > 10 else "")
+            warnings.warn(f"resuming {previous.path} with a changed config ({shown}); the new run folder "
+                          "records the new values", stacklevel=2)
+    init_path = None
+    if args is not None and getattr(args, "init_from", None):
+        if resume_path is not None:
+            raise ValueError("--init_from starts a new run from another run's weights; --resume continues a run: "
+                             "pass one of them")
+        init_path = init_checkpoint(args.init_from)
+    cfg_dict = train_cfg_to_dict(train_cfg)
+    owner = owns_run_folder()  # under torchrun only rank 0 writes the run folder (legged_jump/rl/distributed.py)
+    runner = make_runner(env, cfg_dict, log_dir=str(log_dir) if owner else None, device=train_cfg.device)
+    if resume_path is not None:
+        print(f"Resuming from {resume_path}")
+        runner.load(str(resume_path))
+    if init_path is not None:
+        # weights only: the optimizer's state and the iteration count belong to the other task's run
+        print(f"Initialising the actor and critic from {init_path}")
+        runner.load(str(init_path), load_cfg={"actor": True, "critic": True})
+    if owner:
+        RunFolder(log_dir).write(task, env.cfg, train_cfg, env.reference,
+                                 init_from=str(init_path) if init_path is not None else None)
+    return runner, train_cfg, log_dir
+
+
+def init_checkpoint(path: str | Path) -> Path:
+    """The checkpoint ``--init_from`` names: a ``model_<it>.pt`` file, or a run folder's latest readable one."""
+    p = Path(path)
+    if p.is_dir():
+        return get_load_path(p.parent, str(p), None)
+    if not p.is_file():
+        raise FileNotFoundError(f"--init_from {path}: no such run folder or checkpoint file")
+    problem = checkpoint_problem(p)
+    if problem:
+        raise ValueError(f"--init_from {path}: {problem}")
+    return p
+
+
+#: Fields a resume is expected to change (the new target length, the new folder's name).
+_RESUME_FREE = frozenset({"train.runner.max_iterations", "train.runner.run_name"})
+
+
+def _apply_train_args(train_cfg: Any, args: argparse.Namespace | None) -> None:
+    """The train.py flags that set train config fields (``--set train.<...>`` included)."""
+    if args is None:
+        return
+    r = train_cfg.runner
+    if getattr(args, "max_iterations", None):
+        r.max_iterations = int(args.max_iterations)
+    if getattr(args, "experiment_name", None):
+        r.experiment_name = args.experiment_name
+    if getattr(args, "run_name", None):
+        r.run_name = args.run_name
+    if getattr(args, "seed", None) is not None:
+        train_cfg.seed = int(args.seed)
+    if getattr(args, "device", None):
+        train_cfg.device = args.device
+    if getattr(args, "overrides", None):
+        update_from_dict(train_cfg, split_overrides(args.overrides)[1])
