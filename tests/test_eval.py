@@ -109,6 +109,22 @@ def _ray_hit_z(model, data, xy) -> float:
     return float(1.0 - dist)
 
 
+def test_planks_reach_back_where_early_feet_touch_down():
+    """A plank makes the feet touch down early, so short of their spots: the plank reaches PlankCfg.approach
+    further against the jump's direction (and only there), so an early foot lands on its top, not its edge."""
+    ref = JumpReference.load(REFERENCES_DIR / "jump_forward_0.8.npz")
+    spots = planned_touchdown_feet(ref)
+    cfg = PlankCfg()
+    (front,) = make_planks(parse_scenario("front"), 0.16, spots, cfg)
+    lo_x, hi_x = front.pos[0] - front.size[0], front.pos[0] + front.size[0]
+    assert lo_x == pytest.approx(spots[:2, 0].min() - cfg.half_x - cfg.approach)
+    assert hi_x == pytest.approx(spots[:2, 0].max() + cfg.half_x)
+    assert front.size[1] == pytest.approx((spots[:2, 1].max() - spots[:2, 1].min()) / 2 + cfg.half_y)
+    (side,) = make_planks(parse_scenario("front_left"), 0.16, spots, cfg, approach_dir=(0.0, -2.0))
+    assert side.pos[1] + side.size[1] == pytest.approx(spots[1, 1] + cfg.half_y + cfg.approach)  # a jump rightward
+    assert side.pos[0] - side.size[0] == pytest.approx(spots[1, 0] - cfg.half_x)
+
+
 def test_scenario_groups_and_custom_placements():
     assert parse_scenario("front").feet == ("FR", "FL")
     assert parse_scenario("hind_right").feet == ("RR",)

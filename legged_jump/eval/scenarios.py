@@ -160,6 +160,12 @@ class PlankCfg:
 
     half_x: float = 0.10
     half_y: float = 0.07
+    # Extra length toward the take-off side. A plank makes the feet touch down early, and early is short: a foot
+    # that descends at ~1.7 m/s while moving forward at ~1.6 m/s meets a 10 cm top ~9 cm (16 cm: ~15 cm) before its
+    # planned spot (measured: 8-10 cm at 10 cm). With only ``half_x`` behind the spot the feet met the plank's edge,
+    # slid off in front of it and the trunk came down on the plank: a trip, not the early touch-down the paper's
+    # planks test. Its wooden planks were boards, not foot-sized blocks.
+    approach: float = 0.15
     clearance: float = 0.05
     start_platform_height: float = 0.10
     start_platform_margin: float = 0.08  # around the four start feet
@@ -192,6 +198,7 @@ def make_planks(
     origin: Sequence[float] = (0.0, 0.0, 0.0),
     offsets: np.ndarray | None = None,
     ground: float = 0.0,
+    approach_dir: Sequence[float] = (1.0, 0.0),
 ) -> list[Box]:
     """One plank per foot group of ``scenario``, standing on ``ground`` with its top at ``ground + height``.
 
@@ -199,17 +206,22 @@ def make_planks(
         landing_feet: planned touch-down foot positions (4, 3), reference frame (see planned_touchdown_feet).
         origin: the world position of the reference frame (the robot's env origin).
         offsets: (num_groups, 2) xy shift of each plank (the trial's jitter); zero by default.
+        approach_dir: the jump's horizontal direction; the plank reaches ``cfg.approach`` further against it,
+            where the feet come from (planks are axis-aligned: each axis gets its share of the extension).
 
     Raises:
         ValueError: a plank would cover the planned spot of a foot that is not in its group.
     """
     spots = np.asarray(landing_feet, dtype=float)[:, :2] + np.asarray(origin, dtype=float)[:2]
     offsets = np.zeros((len(scenario.groups), 2)) if offsets is None else np.asarray(offsets, dtype=float)
+    direction = np.asarray(approach_dir, dtype=float)[:2]
+    norm = float(np.linalg.norm(direction))
+    direction = direction / norm if norm > 1e-9 else np.zeros(2)
     boxes = []
     for k, group in enumerate(scenario.groups):
         idx = [FEET.index(f) for f in group]
-        lo = spots[idx].min(axis=0) - (cfg.half_x, cfg.half_y)
-        hi = spots[idx].max(axis=0) + (cfg.half_x, cfg.half_y)
+        lo = spots[idx].min(axis=0) - (cfg.half_x, cfg.half_y) - cfg.approach * np.maximum(direction, 0.0)
+        hi = spots[idx].max(axis=0) + (cfg.half_x, cfg.half_y) + cfg.approach * np.maximum(-direction, 0.0)
         centre = (lo + hi) / 2 + offsets[k]
         half = (hi - lo) / 2
         _check_clearance(scenario, group, spots, centre, half, cfg.clearance)
@@ -287,6 +299,7 @@ def sample_trials(cell: Cell, cell_index: int, num_trials: int, reference, rng: 
         raise ValueError(f"num_trials must be at least 1, got {num_trials}")
     landing = planned_touchdown_feet(reference)
     start = planned_start_feet(reference)
+    direction = landing[:, :2].mean(axis=0) - start[:, :2].mean(axis=0)  # the jump's way: planks reach back along it
     f_lo, f_hi = cell.friction_range or rand.friction_range
     own_plank_friction = cell.friction_range is not None  # low-friction ground, ordinary (wooden) planks
     t_lo, t_hi = rand.trigger_range
@@ -297,7 +310,8 @@ def sample_trials(cell: Cell, cell_index: int, num_trials: int, reference, rng: 
         friction = float(rng.uniform(f_lo, f_hi))
         trigger = float(rng.uniform(t_lo, t_hi))
         plank_mu = float(rng.uniform(*rand.friction_range)) if own_plank_friction else None
-        boxes = make_planks(cell.scenario, cell.height, landing, planks, offsets=offsets) if n_groups else []
+        boxes = (make_planks(cell.scenario, cell.height, landing, planks, offsets=offsets, approach_dir=direction)
+                 if n_groups else [])
         platform = start_platform(start, cell.start_height, planks) if cell.start_height > 0 else None
         if platform is not None and platform.covers(landing[:, :2]).any():
             raise ValueError(f"cell {cell.key}: the start platform reaches under a planned landing spot; "
