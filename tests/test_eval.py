@@ -120,6 +120,11 @@ def test_planks_reach_back_where_early_feet_touch_down():
     assert lo_x == pytest.approx(spots[:2, 0].min() - cfg.half_x - cfg.approach)
     assert hi_x == pytest.approx(spots[:2, 0].max() + cfg.half_x)
     assert front.size[1] == pytest.approx((spots[:2, 1].max() - spots[:2, 1].min()) / 2 + cfg.half_y)
+    narrow = planned_touchdown_feet(JumpReference.load(REFERENCES_DIR / "jump_narrow_0.8.npz"))
+    (short,) = make_planks(parse_scenario("front"), 0.16, narrow, cfg)  # rear feet 6 cm closer: a shorter reach
+    gap = narrow[:2, 0].min() - cfg.half_x - (short.pos[0] - short.size[0])
+    assert 0.0 <= gap < cfg.approach
+    assert narrow[2:, 0].max() <= short.pos[0] - short.size[0] - cfg.clearance + 1e-9
     (side,) = make_planks(parse_scenario("front_left"), 0.16, spots, cfg, approach_dir=(0.0, -2.0))
     assert side.pos[1] + side.size[1] == pytest.approx(spots[1, 1] + cfg.half_y + cfg.approach)  # a jump rightward
     assert side.pos[0] - side.size[0] == pytest.approx(spots[1, 0] - cfg.half_x)

@@ -160,12 +160,15 @@ class PlankCfg:
 
     half_x: float = 0.10
     half_y: float = 0.07
-    # Extra length toward the take-off side. A plank makes the feet touch down early, and early is short: a foot
-    # that descends at ~1.7 m/s while moving forward at ~1.6 m/s meets a 10 cm top ~9 cm (16 cm: ~15 cm) before its
-    # planned spot (measured: 8-10 cm at 10 cm). With only ``half_x`` behind the spot the feet met the plank's edge,
-    # slid off in front of it and the trunk came down on the plank: a trip, not the early touch-down the paper's
-    # planks test. Its wooden planks were boards, not foot-sized blocks.
-    approach: float = 0.15
+    # Extra length toward the take-off side. A plank makes the feet touch down early, and early is short: along the
+    # shipped 0.8 m plan the feet peak at 0.166 m (foot centre) mid-flight and come down at a shallow angle, so a
+    # 10 cm top is met 8-10 cm and a 13 cm top ~20 cm before the planned spot (measured). With only ``half_x``
+    # behind the spot the feet hit the plank's side, slid off in front of it and the trunk came down on it: a
+    # trip, not the early touch-down the paper's planks test (its wooden planks were boards, not foot-sized
+    # blocks). The reach is cut short where it would come within ``clearance`` of another foot's spot (the
+    # narrow landing's rear feet). A 16 cm plank is taller than the plan's feet ever are: the feet meet its face
+    # in flight whatever its length (docs/results.md).
+    approach: float = 0.20
     clearance: float = 0.05
     start_platform_height: float = 0.10
     start_platform_margin: float = 0.08  # around the four start feet
@@ -220,14 +223,27 @@ def make_planks(
     boxes = []
     for k, group in enumerate(scenario.groups):
         idx = [FEET.index(f) for f in group]
-        lo = spots[idx].min(axis=0) - (cfg.half_x, cfg.half_y) - cfg.approach * np.maximum(direction, 0.0)
-        hi = spots[idx].max(axis=0) + (cfg.half_x, cfg.half_y) + cfg.approach * np.maximum(-direction, 0.0)
+        lo0 = spots[idx].min(axis=0) - (cfg.half_x, cfg.half_y)
+        hi0 = spots[idx].max(axis=0) + (cfg.half_x, cfg.half_y)
+        _check_clearance(scenario, group, spots, (lo0 + hi0) / 2 + offsets[k], (hi0 - lo0) / 2, cfg.clearance)
+        # the longest reach back (in 1 cm steps) that keeps the clearance to the other feet's spots
+        for reach in np.arange(cfg.approach, -1e-9, -0.01):
+            lo = lo0 - reach * np.maximum(direction, 0.0)
+            hi = hi0 + reach * np.maximum(-direction, 0.0)
+            if _clear_of_others(group, spots, (lo + hi) / 2 + offsets[k], (hi - lo) / 2, cfg.clearance):
+                break
         centre = (lo + hi) / 2 + offsets[k]
         half = (hi - lo) / 2
-        _check_clearance(scenario, group, spots, centre, half, cfg.clearance)
         boxes.append(Box.on_ground(float(centre[0]), float(centre[1]), float(half[0]), float(half[1]), height,
                                    ground=ground))
     return boxes
+
+
+def _clear_of_others(group: tuple[str, ...], spots: np.ndarray, centre: np.ndarray, half: np.ndarray,
+                     clearance: float) -> bool:
+    """True when the footprint keeps ``clearance`` (L-inf) from the planned spot of every foot outside ``group``."""
+    return all(np.max(np.abs(spots[j] - centre) - half) >= clearance
+               for j, foot in enumerate(FEET) if foot not in group)
 
 
 def _check_clearance(scenario: Scenario, group: tuple[str, ...], spots: np.ndarray, centre: np.ndarray,
