@@ -57,17 +57,14 @@ def shipped_policies(root: Path = RESOURCES_DIR / "policies") -> list[tuple[str,
 
 def jump_clip(task: str, folder: Path, out: Path) -> dict[str, Path]:
     """Roll one robot of the policy out as play.py does (training aids off), write its GIF and trial-vs-plan plot."""
-    from legged_jump.rl.playback import VideoRecorder, load_run, policy_from_checkpoint, rollout_jump
+    from legged_jump.rl.playback import VideoRecorder, deployment_cfg, load_run, policy_from_checkpoint, rollout_jump
     from legged_jump.rl.trial_plot import TrialRecorder, plot_trial_vs_plan
     from legged_jump.sim.render import RenderCfg, save_frames
     from legged_jump.utils.task_registry import task_registry
 
     run = load_run(task, str(folder))
-    cfg = run.env_cfg
+    cfg = deployment_cfg(run.env_cfg)  # the training aids off, exactly as play.py and the evaluation
     cfg.env.num_envs = 1
-    cfg.observations.add_noise = False
-    cfg.init_state.reference_init_prob = 0.0
-    cfg.termination.max_base_pos_error = 0.0
     env, _ = task_registry.make_env(task, env_cfg=cfg, reference=run.reference)
     with contextlib.redirect_stdout(io.StringIO()):  # rsl-rl prints the networks
         policy, _ = policy_from_checkpoint(env, run.train_cfg, run.checkpoint)
