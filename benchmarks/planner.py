@@ -3,7 +3,9 @@
     python benchmarks/planner.py [--repeats 5] [--targets default,diagonal,platform,forward_1.0]
 
 The NLP is built once (its build time is reported separately); every run solves from the analytic initial guess, so
-the runs are independent (no warm start from the previous solution). Wall and process-CPU times are both reported: on
+the runs are independent (no warm start from the previous solution). "guess" says which guess the plan came from:
+``balanced`` when the run from the plain guess failed and the retry (``SpeedCfg``) solved it; its times and
+iterations are those of both attempts. Wall and process-CPU times are both reported: on
 a shared machine the wall clock includes time spent waiting for a core.
 """
 
@@ -36,7 +38,7 @@ def bench(names: list[str], repeats: int) -> list[dict]:
     rows = []
     for name in names:
         target = TARGETS[name]
-        walls, cpus, iters, status = [], [], [], set()
+        walls, cpus, iters, status, guesses = [], [], [], set(), set()
         for _ in range(repeats):
             ref = planner.solve(target)
             s = ref.meta["solver"]
@@ -44,6 +46,7 @@ def bench(names: list[str], repeats: int) -> list[dict]:
             cpus.append(s["cpu_time"])
             iters.append(s["iterations"])
             status.add(s["status"])
+            guesses.add(s.get("initial_guess", "analytic").split(" ")[0])
         rows.append(
             {
                 "name": name,
@@ -52,6 +55,7 @@ def bench(names: list[str], repeats: int) -> list[dict]:
                 "cpu": statistics.median(cpus),
                 "iters": statistics.median(iters),
                 "status": "/".join(sorted(status)),
+                "guess": "/".join(sorted(guesses)),
                 "t_stance": ref.meta["summary"]["t_stance"],
                 "t_flight": ref.meta["summary"]["t_flight"],
             }
@@ -72,11 +76,11 @@ def main() -> None:
         f"load average at start {load:.1f}; NLP {header['n_w']} variables, {header['n_g']} constraints, "
         f"built once in {header['build']:.2f} s"
     )
-    print("| jump | target | median wall [s] | median CPU [s] | IPOPT iterations | status | T_s / T_f [s] |")
-    print("|---|---|---|---|---|---|---|")
+    print("| jump | target | median wall [s] | median CPU [s] | IPOPT iterations | status | guess | T_s / T_f [s] |")
+    print("|---|---|---|---|---|---|---|---|")
     for r in rows:
         print(
-            f"| {r['name']} | {r['target']} | {r['wall']:.2f} | {r['cpu']:.2f} | {r['iters']:.0f} | {r['status']} | "
+            f"| {r['name']} | {r['target']} | {r['wall']:.2f} | {r['cpu']:.2f} | {r['iters']:.0f} | {r['status']} | {r['guess']} | "
             f"{r['t_stance']:.3f} / {r['t_flight']:.3f} |"
         )
 

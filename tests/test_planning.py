@@ -47,11 +47,10 @@ def planner():
     return JumpPlanner(PlannerCfg())
 
 
-#: Targets the planner does not solve today, with why. Measured 2026-12-15 on the 2-core CI machine, alone: the
-#: 0.6 m platform-up jump stops at IPOPT's 60 s CPU budget after 30 iterations since issue 11's momentum and
-#: torque rows (the default 0.8 m jump: 5 s). Listed, not dropped: the tests below xfail on it and pass again by
-#: themselves once it solves (open in issue 11, "default jump <= 2 s").
-KNOWN_UNSOLVED = {"platform_up_0.1": "exceeds IPOPT's 60 s CPU budget since issue 11's momentum rows"}
+#: Targets the planner does not solve today, with why (the tests below xfail on them). Empty since the retry from
+#: the balanced guess (SpeedCfg): the 0.6 m platform-up jump, which diverged from the plain guess to IPOPT's 60 s
+#: CPU budget, solves in 28 iterations from it.
+KNOWN_UNSOLVED: dict[str, str] = {}
 
 
 @pytest.fixture(scope="module")
@@ -344,3 +343,43 @@ def test_cli_writes_plan_and_plots(tmp_path, planner):
     ref = JumpReference.load(out)
     assert ref.target["distance"] == 0.4
     assert len(list(tmp_path.glob("*.png"))) >= 1
+
+
+def test_platform_up_solves_by_the_balanced_retry(plans):
+    """The plain guess diverges on the platform-up jump; the retry from the balanced guess solves it. Jumps that
+    solve from the plain guess never reach the retry (their plans, and the shipped files, do not depend on it)."""
+    assert plans["platform_up_0.1"].meta["solver"]["initial_guess"].startswith("balanced (retry after ")
+    for name in ("forward_0.8", "narrow", "wide"):
+        assert plans[name].meta["solver"]["initial_guess"] == "analytic", name
+
+
+def test_balanced_guess_satisfies_the_momentum_rows(planner, robot):
+    """The retry guess: same net force per knot as the plain guess, and a ground moment about the CoM (at the
+    contact points) equal to the legs' momentum change along the guess's joint path."""
+    geo = planner.geometry(JumpTarget(distance=0.6, height=0.1))
+    plain = planner.nlp.unpack(planner.initial_guess(geo)[0])
+    bal = planner.nlp.unpack(planner.initial_guess(geo, balanced=True)[0])
+    np.testing.assert_array_equal(bal["q"], plain["q"])
+    n, weight = planner.cfg.n_stance, robot.mass * 9.81
+    dt = bal["t_stance"] / (n - 1)
+    u = bal["u"].reshape(n, 4, 3)
+    np.testing.assert_allclose(u.sum(axis=1)[1:-1], plain["u"].reshape(n, 4, 3).sum(axis=1)[1:-1], atol=1e-9)
+    qd = np.vstack([np.diff(bal["q"], axis=0) / dt, np.zeros((1, 12))])
+    ang = np.array([np.asarray(robot.angular_momentum_fn(q, v)).ravel() for q, v in zip(bal["q"], qd, strict=True)])
+    points = geo.contacts - np.array([0.0, 0.0, robot.foot_radius])
+    for k in range(1, n - 1):
+        if np.min(u[k, :, 2]) <= 0.0:
+            continue  # a normal force clipped at zero (the guess only has to be close)
+        moment = np.cross(points - bal["r"][k], u[k]).sum(axis=0) * weight
+        np.testing.assert_allclose(moment, (ang[k] - ang[k - 1]) / dt, atol=1e-6)
+
+
+def test_speed_options_are_not_in_the_plan_hash(robot):
+    """SpeedCfg decides only what happens after a failed run, so it must not make the shipped plans stale."""
+    from legged_jump.planning.config import SpeedCfg, plan_hash
+
+    off = PlannerCfg(speed=SpeedCfg(retry_balanced_guess=False))
+    assert plan_hash(JumpTarget(), off, robot.fingerprint()) == plan_hash(
+        JumpTarget(), PlannerCfg(), robot.fingerprint()
+    )
+    assert off.structure_key() != PlannerCfg().structure_key()  # a different solver instance (its CPU budget)

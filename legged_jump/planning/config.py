@@ -146,6 +146,22 @@ class IpoptCfg:
 
 
 @dataclass(frozen=True)
+class SpeedCfg:
+    """How the planner gets to a plan, not which plan: kept out of ``plan_hash`` on purpose.
+
+    A target that solves from the analytic guess gets the same IPOPT run, bit for bit, whatever these say, so the
+    shipped and cached plans (and their hashes) stay valid; they only decide what happens after a failed run.
+    """
+
+    # When IPOPT fails from the analytic guess (not an out-of-reach target, not Ctrl-C), solve once more from the
+    # same guess with its forces moved to satisfy the momentum rows (``JumpPlanner._balance_moments``). The 0.6 m
+    # platform-up jump diverges from the plain guess (Hessian regularisation up to 1e19, 60 s CPU after 30
+    # iterations) and solves from the balanced one in 28; the 0.8 m jump takes 55 iterations from it instead of 40,
+    # so it is the second try, not the first. IpoptCfg.max_cpu_time is then shared: each attempt gets half.
+    retry_balanced_guess: bool = True
+
+
+@dataclass(frozen=True)
 class PlannerCfg:
     """Everything that defines a plan besides the target and the robot (hashed for the plan cache)."""
 
@@ -185,6 +201,7 @@ class PlannerCfg:
     flight_swing_fraction: float = 0.8  # joints reach the landing posture after this fraction of the flight
     weights: CostWeights = field(default_factory=CostWeights)
     ipopt: IpoptCfg = field(default_factory=IpoptCfg)
+    speed: SpeedCfg = field(default_factory=SpeedCfg)  # not hashed (see SpeedCfg)
 
     def validate(self) -> None:
         """Reject configurations that cannot define a problem, before building or solving anything."""
@@ -231,9 +248,11 @@ def _digest(obj) -> str:
 
 
 def plan_hash(target: JumpTarget, cfg: PlannerCfg, robot_fingerprint: dict) -> str:
-    """Cache key of a plan: target, config (all but IPOPT's verbosity), robot numbers and the formulation version."""
+    """Cache key of a plan: target, config (all but IPOPT's verbosity and ``SpeedCfg``, which do not change a plan
+    that solves), robot numbers and the formulation version."""
     cfg_dict = cfg.to_dict()
     cfg_dict["ipopt"].pop("print_level")
+    cfg_dict.pop("speed")
     return _digest(
         {"version": PLANNER_VERSION, "target": target.to_dict(), "cfg": cfg_dict, "robot": robot_fingerprint}
     )

@@ -247,10 +247,17 @@ class JumpNLP:
             "ipopt.acceptable_tol": ip.acceptable_tol,
             "ipopt.constr_viol_tol": 1e-7,
             "ipopt.mu_strategy": ip.mu_strategy,
-            "ipopt.max_cpu_time": ip.max_cpu_time,
+            # with a retry from the balanced guess (SpeedCfg) the budget is shared: half per attempt
+            "ipopt.max_cpu_time": ip.max_cpu_time * (0.5 if cfg.speed.retry_balanced_guess else 1.0),
         }
-        self.solver = ca.nlpsol("jump", "ipopt", {"x": w, "p": p, "f": cost, "g": ca.vertcat(*g)}, opts)
+        self._problem = {"x": w, "p": p, "f": cost, "g": ca.vertcat(*g)}
+        self._opts = opts
+        self.solver = self.make_solver()
         self.n_g = int(self._lbg.size)
+
+    def make_solver(self, extra: dict | None = None):
+        """An IPOPT instance of this problem, with ``extra`` nlpsol/IPOPT options on top of the configured ones."""
+        return ca.nlpsol("jump", "ipopt", self._problem, self._opts | (extra or {}))
 
     def bounds(self, params: NLPParams) -> tuple[np.ndarray, np.ndarray]:
         """Variable bounds; the first knot (homing at rest) and the take-off forces (zero) are fixed here."""

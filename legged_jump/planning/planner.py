@@ -100,8 +100,11 @@ class JumpPlanner:
         speed = np.sum(v**2, axis=1) + np.where(v[:, 2] - GRAVITY * ts >= 0.0, 1e3, 0.0)  # must descend at landing
         return float(ts[np.argmin(speed)])
 
-    def initial_guess(self, geo: JumpGeometry) -> tuple[np.ndarray, float]:
-        """Analytic guess: cubic (Hermite) CoM path from rest to a ballistic take-off state; IK for the joints."""
+    def initial_guess(self, geo: JumpGeometry, balanced: bool = False) -> tuple[np.ndarray, float]:
+        """Analytic guess: cubic (Hermite) CoM path from rest to a ballistic take-off state; IK for the joints.
+
+        ``balanced``: the forces also satisfy the legs' momentum rows (``_balance_moments``; the retry guess).
+        """
         cfg, n = self.cfg, self.cfg.n_stance
         delta = geo.com_land - geo.com_start
         horiz = delta[:2] / max(np.linalg.norm(delta[:2]), 1e-9) if np.linalg.norm(delta[:2]) > 1e-6 else np.zeros(2)
@@ -120,8 +123,38 @@ class JumpPlanner:
         u[0] = np.tile([0.0, 0.0, 0.25], 4)
         u[-1] = 0.0
         q = self._batch.stance_ik(r, geo.contacts, geo.q_start)
+        if balanced and cfg.leg_momentum:
+            u = self._balance_moments(r, q, u, geo.contacts, t_s)
         w0 = self.nlp.pack(r, v, q, u, t_s, t_f, 0.0)
         return w0, t_f
+
+    def _balance_moments(
+        self, r: np.ndarray, q: np.ndarray, u: np.ndarray, contacts: np.ndarray, t_s: float
+    ) -> np.ndarray:
+        """The guess's forces, moved (least change per knot) so that they satisfy the momentum rows exactly.
+
+        The even split of ``m (a - g)`` over the feet leaves the ground's moment about the CoM unrelated to the rate
+        of change of the legs' momentum along the IK joint path; each knot's 12 forces are corrected by the
+        minimum-norm change that keeps their sum and gives the moment ``(L_k - L_{k-1}) / dt``.
+        """
+        robot, n = self.robot, self.cfg.n_stance
+        dt = t_s / (n - 1)
+        qd = np.vstack([np.diff(q, axis=0) / dt, np.zeros((1, 12))])
+        ang = np.asarray(robot.angular_momentum_fn.map(n)(q.T, qd.T)).T  # (n,3)
+        offset = np.array([0.0, 0.0, -robot.foot_radius]) if self.cfg.contact_point_torque else np.zeros(3)
+        weight = robot.mass * GRAVITY
+        out = u.copy()
+        for k in range(1, n - 1):
+            lever = contacts + offset - r[k]  # (4,3)
+            a = np.zeros((6, 12))
+            for i in range(4):
+                a[0:3, 3 * i : 3 * i + 3] = np.eye(3)
+                lx, ly, lz = lever[i]
+                a[3:6, 3 * i : 3 * i + 3] = np.array([[0.0, -lz, ly], [lz, 0.0, -lx], [-ly, lx, 0.0]])
+            target = np.concatenate([a[0:3] @ u[k], (ang[k] - ang[k - 1]) / (dt * weight)])
+            out[k] = u[k] + np.linalg.lstsq(a, target - a @ u[k], rcond=None)[0]
+        out[:, 2::3] = np.maximum(out[:, 2::3], 0.0)
+        return out
 
     # ------------------------------------------------------------------ solve
     def solve(self, target: JumpTarget, w0: np.ndarray | None = None) -> JumpReference:
@@ -143,15 +176,16 @@ class JumpPlanner:
             com_land=geo.com_land,
             t_flight_ref=t_f_ref,
         )
-        with sigint_guard() as guard:
-            try:
-                sol = self.nlp.solve(params, guess if w0 is None else w0)
-            except Exception as exc:  # an interrupt can surface from CasADi as another error
-                if guard.interrupted:
-                    raise KeyboardInterrupt(f"planning {target} interrupted") from exc
-                raise
-        if guard.interrupted:
-            raise KeyboardInterrupt(f"planning {target} interrupted after {sol.iterations} IPOPT iterations")
+        sol = self._run_ipopt(target, params, guess if w0 is None else w0)
+        guess_kind = "analytic" if w0 is None else "given"
+        if not sol.success and w0 is None and self.cfg.speed.retry_balanced_guess and self.cfg.leg_momentum:
+            # see SpeedCfg: a target that fails from the plain guess gets one more try from the balanced one
+            first = sol
+            sol = self._run_ipopt(target, params, self.initial_guess(geo, balanced=True)[0])
+            sol.iterations += first.iterations
+            sol.solve_time += first.solve_time
+            sol.cpu_time += first.cpu_time
+            guess_kind = f"balanced (retry after {first.status})"
         stats = {"iterations": sol.iterations, "solve_time": sol.solve_time, "slack": sol.slack}
         if not sol.success:
             raise InfeasibleJumpError(
@@ -169,9 +203,23 @@ class JumpPlanner:
                 stats=stats,
             )
         ref = self._assemble(target, geo, sol, params)
+        ref.meta["solver"]["initial_guess"] = guess_kind
         check_ground(ref, self.robot, target)
         ref.meta["solver"]["total_time"] = time.perf_counter() - t_start
         return ref
+
+    def _run_ipopt(self, target: JumpTarget, params: NLPParams, w0: np.ndarray) -> NLPSolution:
+        """One IPOPT run under the Ctrl-C guard (KeyboardInterrupt within about one iteration)."""
+        with sigint_guard() as guard:
+            try:
+                sol = self.nlp.solve(params, w0)
+            except Exception as exc:  # an interrupt can surface from CasADi as another error
+                if guard.interrupted:
+                    raise KeyboardInterrupt(f"planning {target} interrupted") from exc
+                raise
+        if guard.interrupted:
+            raise KeyboardInterrupt(f"planning {target} interrupted after {sol.iterations} IPOPT iterations")
+        return sol
 
     # ------------------------------------------------------------------ record
     def _flight_joints(self, q_to: np.ndarray, q_land: np.ndarray, tau: np.ndarray, t_f: float) -> np.ndarray:
