@@ -51,7 +51,7 @@ from legged_jump.eval import (
 )
 from legged_jump.eval.cli import main
 from legged_jump.eval.runner import _trial_model, eval_env_cfg
-from legged_jump.eval.scenarios import planned_start_feet
+from legged_jump.eval.scenarios import planned_first_contact, planned_start_feet
 from legged_jump.eval.suite import sample_all_trials
 from legged_jump.planning import JumpReference
 from legged_jump.rl.runner import make_task_runner
@@ -110,24 +110,28 @@ def _ray_hit_z(model, data, xy) -> float:
 
 
 def test_planks_reach_back_where_early_feet_touch_down():
-    """A plank makes the feet touch down early, so short of their spots: the plank reaches PlankCfg.approach
-    further against the jump's direction (and only there), so an early foot lands on its top, not its edge."""
+    """A plank makes the feet touch down early, so short of their spots: it reaches back over the point where the
+    planned foot first meets its top (the plan's feet peak at 0.166 m, so a 16 cm top is never cleared: no reach),
+    but never within the clearance of another foot's spot."""
     ref = JumpReference.load(REFERENCES_DIR / "jump_forward_0.8.npz")
     spots = planned_touchdown_feet(ref)
     cfg = PlankCfg()
-    (front,) = make_planks(parse_scenario("front"), 0.16, spots, cfg)
-    lo_x, hi_x = front.pos[0] - front.size[0], front.pos[0] + front.size[0]
-    assert lo_x == pytest.approx(spots[:2, 0].min() - cfg.half_x - cfg.approach)
-    assert hi_x == pytest.approx(spots[:2, 0].max() + cfg.half_x)
-    assert front.size[1] == pytest.approx((spots[:2, 1].max() - spots[:2, 1].min()) / 2 + cfg.half_y)
-    narrow = planned_touchdown_feet(JumpReference.load(REFERENCES_DIR / "jump_narrow_0.8.npz"))
-    (short,) = make_planks(parse_scenario("front"), 0.16, narrow, cfg)  # rear feet 6 cm closer: a shorter reach
-    gap = narrow[:2, 0].min() - cfg.half_x - (short.pos[0] - short.size[0])
-    assert 0.0 <= gap < cfg.approach
-    assert narrow[2:, 0].max() <= short.pos[0] - short.size[0] - cfg.clearance + 1e-9
-    (side,) = make_planks(parse_scenario("front_left"), 0.16, spots, cfg, approach_dir=(0.0, -2.0))
-    assert side.pos[1] + side.size[1] == pytest.approx(spots[1, 1] + cfg.half_y + cfg.approach)  # a jump rightward
-    assert side.pos[0] - side.size[0] == pytest.approx(spots[1, 0] - cfg.half_x)
+    early = {h: planned_first_contact(ref, h) for h in (0.05, 0.10, 0.13, 0.16)}
+    short = {h: spots[0, 0] - early[h][0, 0] for h in early}
+    assert 0.03 < short[0.05] < short[0.10] < short[0.13] < 0.30 and short[0.16] == 0.0
+    peak = max(float(np.asarray(ref.at(float(t))["foot_pos"]).reshape(4, 3)[0, 2])
+               for t in np.linspace(ref.t_takeoff, ref.t_touchdown, 50))
+    assert peak - spots[0, 2] < 0.16  # why: the foot's bottom never rises above a 16 cm top
+    for h in (0.10, 0.13):
+        (front,) = make_planks(parse_scenario("front"), h, spots, cfg, first_contact=early[h])
+        assert front.pos[0] - front.size[0] == pytest.approx(early[h][:2, 0].min() - cfg.half_x)
+        assert front.pos[0] + front.size[0] == pytest.approx(spots[:2, 0].max() + cfg.half_x)
+    (flat16,) = make_planks(parse_scenario("front"), 0.16, spots, cfg, first_contact=early[0.16])
+    assert flat16.pos[0] - flat16.size[0] == pytest.approx(spots[:2, 0].min() - cfg.half_x)
+    narrow_ref = JumpReference.load(REFERENCES_DIR / "jump_narrow_0.8.npz")
+    narrow = planned_touchdown_feet(narrow_ref)
+    (cut,) = make_planks(parse_scenario("front"), 0.13, narrow, cfg, first_contact=planned_first_contact(narrow_ref, 0.13))
+    assert narrow[2:, 0].max() <= cut.pos[0] - cut.size[0] - cfg.clearance + 1e-9  # cut short before the rear feet
 
 
 def test_scenario_groups_and_custom_placements():

@@ -160,15 +160,6 @@ class PlankCfg:
 
     half_x: float = 0.10
     half_y: float = 0.07
-    # Extra length toward the take-off side. A plank makes the feet touch down early, and early is short: along the
-    # shipped 0.8 m plan the feet peak at 0.166 m (foot centre) mid-flight and come down at a shallow angle, so a
-    # 10 cm top is met 8-10 cm and a 13 cm top ~20 cm before the planned spot (measured). With only ``half_x``
-    # behind the spot the feet hit the plank's side, slid off in front of it and the trunk came down on it: a
-    # trip, not the early touch-down the paper's planks test (its wooden planks were boards, not foot-sized
-    # blocks). The reach is cut short where it would come within ``clearance`` of another foot's spot (the
-    # narrow landing's rear feet). A 16 cm plank is taller than the plan's feet ever are: the feet meet its face
-    # in flight whatever its length (docs/results.md).
-    approach: float = 0.20
     clearance: float = 0.05
     start_platform_height: float = 0.10
     start_platform_margin: float = 0.08  # around the four start feet
@@ -188,6 +179,25 @@ def planned_touchdown_feet(reference) -> np.ndarray:
     return np.asarray(reference.at(float(reference.t_touchdown))["foot_pos"], dtype=float).reshape(4, 3)
 
 
+def planned_first_contact(reference, height: float, samples: int = 400) -> np.ndarray:
+    """Where each foot (4, 2), following the plan, first meets a top ``height`` above the landing ground.
+
+    The foot's lowest point is its centre minus its height at the planned touch-down (the foot radius); going back
+    from the touch-down, the first sample at or above ``height`` is where the descending foot meets the top. A foot
+    that never clears ``height`` in flight meets the plank's side whatever its length: its planned spot is
+    returned (no reach back)."""
+    t_off, t_td = float(reference.t_takeoff), float(reference.t_touchdown)
+    ts = np.linspace(t_off, t_td, samples)
+    feet = np.stack([np.asarray(reference.at(float(t))["foot_pos"], dtype=float).reshape(4, 3) for t in ts])
+    bottom = feet[..., 2] - feet[-1, :, 2]
+    out = feet[-1, :, :2].copy()
+    for f in range(4):
+        above = np.flatnonzero(bottom[:, f] >= height)
+        if above.size:
+            out[f] = feet[above[-1], f, :2]
+    return out
+
+
 def planned_start_feet(reference) -> np.ndarray:
     """Planned foot positions (4, 3) at the jump trigger (the stance the robot starts from)."""
     return np.asarray(reference.at(0.0)["foot_pos"], dtype=float).reshape(4, 3)
@@ -201,7 +211,7 @@ def make_planks(
     origin: Sequence[float] = (0.0, 0.0, 0.0),
     offsets: np.ndarray | None = None,
     ground: float = 0.0,
-    approach_dir: Sequence[float] = (1.0, 0.0),
+    first_contact: np.ndarray | None = None,
 ) -> list[Box]:
     """One plank per foot group of ``scenario``, standing on ``ground`` with its top at ``ground + height``.
 
@@ -209,27 +219,33 @@ def make_planks(
         landing_feet: planned touch-down foot positions (4, 3), reference frame (see planned_touchdown_feet).
         origin: the world position of the reference frame (the robot's env origin).
         offsets: (num_groups, 2) xy shift of each plank (the trial's jitter); zero by default.
-        approach_dir: the jump's horizontal direction; the plank reaches ``cfg.approach`` further against it,
-            where the feet come from (planks are axis-aligned: each axis gets its share of the extension).
+        first_contact: (4, 2) where each foot, following the plan, first meets a top at this height
+            (:func:`planned_first_contact`); the plank reaches back to cover it. A plank makes the feet touch
+            down early, and along the plan early means short: the shipped 0.8 m plan's feet peak at 0.166 m
+            mid-flight and descend at a shallow angle, so they meet a 10 cm top 8-10 cm and a 13 cm top about
+            20 cm before the planned spot. A foot-sized plank was hit on its side: the feet slid off in front of
+            it and the trunk came down on it, a trip rather than the early touch-down the paper's planks test
+            (its planks were wooden boards). The reach is cut short where it would come within ``clearance`` of
+            another foot's planned spot. None: foot-sized planks.
 
     Raises:
         ValueError: a plank would cover the planned spot of a foot that is not in its group.
     """
-    spots = np.asarray(landing_feet, dtype=float)[:, :2] + np.asarray(origin, dtype=float)[:2]
+    landing_xy = np.asarray(landing_feet, dtype=float)[:, :2]
+    spots = landing_xy + np.asarray(origin, dtype=float)[:2]
     offsets = np.zeros((len(scenario.groups), 2)) if offsets is None else np.asarray(offsets, dtype=float)
-    direction = np.asarray(approach_dir, dtype=float)[:2]
-    norm = float(np.linalg.norm(direction))
-    direction = direction / norm if norm > 1e-9 else np.zeros(2)
+    early = spots if first_contact is None else np.asarray(first_contact, dtype=float)[:, :2] + (spots - landing_xy)
     boxes = []
     for k, group in enumerate(scenario.groups):
         idx = [FEET.index(f) for f in group]
         lo0 = spots[idx].min(axis=0) - (cfg.half_x, cfg.half_y)
         hi0 = spots[idx].max(axis=0) + (cfg.half_x, cfg.half_y)
         _check_clearance(scenario, group, spots, (lo0 + hi0) / 2 + offsets[k], (hi0 - lo0) / 2, cfg.clearance)
-        # the longest reach back (in 1 cm steps) that keeps the clearance to the other feet's spots
-        for reach in np.arange(cfg.approach, -1e-9, -0.01):
-            lo = lo0 - reach * np.maximum(direction, 0.0)
-            hi = hi0 + reach * np.maximum(-direction, 0.0)
+        # reach toward the first-contact points, as far (in 5 % steps) as the clearance to other feet allows
+        for frac in np.linspace(1.0, 0.0, 21):
+            pts = spots[idx] + frac * (early[idx] - spots[idx])
+            lo = np.minimum(lo0, pts.min(axis=0) - (cfg.half_x, cfg.half_y))
+            hi = np.maximum(hi0, pts.max(axis=0) + (cfg.half_x, cfg.half_y))
             if _clear_of_others(group, spots, (lo + hi) / 2 + offsets[k], (hi - lo) / 2, cfg.clearance):
                 break
         centre = (lo + hi) / 2 + offsets[k]
@@ -315,7 +331,7 @@ def sample_trials(cell: Cell, cell_index: int, num_trials: int, reference, rng: 
         raise ValueError(f"num_trials must be at least 1, got {num_trials}")
     landing = planned_touchdown_feet(reference)
     start = planned_start_feet(reference)
-    direction = landing[:, :2].mean(axis=0) - start[:, :2].mean(axis=0)  # the jump's way: planks reach back along it
+    early = planned_first_contact(reference, cell.height)
     f_lo, f_hi = cell.friction_range or rand.friction_range
     own_plank_friction = cell.friction_range is not None  # low-friction ground, ordinary (wooden) planks
     t_lo, t_hi = rand.trigger_range
@@ -326,7 +342,7 @@ def sample_trials(cell: Cell, cell_index: int, num_trials: int, reference, rng: 
         friction = float(rng.uniform(f_lo, f_hi))
         trigger = float(rng.uniform(t_lo, t_hi))
         plank_mu = float(rng.uniform(*rand.friction_range)) if own_plank_friction else None
-        boxes = (make_planks(cell.scenario, cell.height, landing, planks, offsets=offsets, approach_dir=direction)
+        boxes = (make_planks(cell.scenario, cell.height, landing, planks, offsets=offsets, first_contact=early)
                  if n_groups else [])
         platform = start_platform(start, cell.start_height, planks) if cell.start_height > 0 else None
         if platform is not None and platform.covers(landing[:, :2]).any():
