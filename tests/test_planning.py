@@ -362,16 +362,19 @@ def test_balanced_guess_satisfies_the_momentum_rows(planner, robot):
     np.testing.assert_array_equal(bal["q"], plain["q"])
     n, weight = planner.cfg.n_stance, robot.mass * 9.81
     dt = bal["t_stance"] / (n - 1)
-    u = bal["u"].reshape(n, 4, 3)
-    np.testing.assert_allclose(u.sum(axis=1)[1:-1], plain["u"].reshape(n, 4, 3).sum(axis=1)[1:-1], atol=1e-9)
+    u, u_plain = bal["u"].reshape(n, 4, 3), plain["u"].reshape(n, 4, 3)
     qd = np.vstack([np.diff(bal["q"], axis=0) / dt, np.zeros((1, 12))])
     ang = np.array([np.asarray(robot.angular_momentum_fn(q, v)).ravel() for q, v in zip(bal["q"], qd, strict=True)])
     points = geo.contacts - np.array([0.0, 0.0, robot.foot_radius])
+    checked = 0
     for k in range(1, n - 1):
         if np.min(u[k, :, 2]) <= 0.0:
-            continue  # a normal force clipped at zero (the guess only has to be close)
+            continue  # a normal force clipped at zero changes sum and moment (the guess only has to be close)
+        np.testing.assert_allclose(u[k].sum(axis=0), u_plain[k].sum(axis=0), atol=1e-9)
         moment = np.cross(points - bal["r"][k], u[k]).sum(axis=0) * weight
         np.testing.assert_allclose(moment, (ang[k] - ang[k - 1]) / dt, atol=1e-6)
+        checked += 1
+    assert checked > n // 2
 
 
 def test_speed_options_are_not_in_the_plan_hash(robot):
