@@ -24,7 +24,7 @@ import casadi as ca
 import mujoco
 import numpy as np
 
-from legged_jump.conventions import LEGS
+from legged_jump.conventions import LEGS, quat_to_mat
 
 JOINTS_PER_LEG: tuple[str, ...] = ("hip", "thigh", "calf")
 
@@ -34,13 +34,6 @@ JOINT_SPEED_LIMIT_DEFAULT = 21.0
 
 #: Name of the keyframe that defines the homing posture.
 HOME_KEY = "home"
-
-
-def _quat_to_mat(quat: np.ndarray) -> np.ndarray:
-    """Rotation matrix of a wxyz unit quaternion (numpy, for the fixed body offsets of the MJCF)."""
-    mat = np.zeros(9)
-    mujoco.mju_quat2Mat(mat, np.asarray(quat, dtype=float))
-    return mat.reshape(3, 3)
 
 
 def _axis_rotation(axis: np.ndarray, angle):
@@ -186,7 +179,7 @@ class RobotModel:
                     body_id=b,
                     parent=index[parent],
                     pos=model.body_pos[b].copy(),
-                    rot=_quat_to_mat(model.body_quat[b]),
+                    rot=quat_to_mat(model.body_quat[b]),
                     axis=axis,
                     qidx=qidx,
                     mass=float(model.body_mass[b]),
@@ -313,7 +306,7 @@ class RobotModel:
             c_b = pos + rot @ ca.DM(b.ipos)
             sl = slice(3 * leg, 3 * leg + 3)
             v_b = ca.jacobian(c_b, q[sl]) @ qd[sl]
-            r_in = rot @ ca.DM(_quat_to_mat(self.model.body_iquat[b.body_id]))
+            r_in = rot @ ca.DM(quat_to_mat(self.model.body_iquat[b.body_id]))
             inertia = r_in @ ca.diag(ca.DM(self.model.body_inertia[b.body_id])) @ r_in.T
             h = h + b.mass * ca.cross(c_b, v_b) + inertia @ w
             p_lin = p_lin + b.mass * v_b
