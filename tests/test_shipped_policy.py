@@ -12,25 +12,31 @@ import torch
 import envs  # noqa: F401
 from legged_jump import ROOT_DIR
 from legged_jump.rl.export import load_exported_policy
-from legged_jump.rl.playback import load_run, policy_from_checkpoint, rollout_jump
+from legged_jump.rl.playback import deployment_cfg, load_run, policy_from_checkpoint, rollout_jump
 from legged_jump.utils.task_registry import task_registry
 
-POLICY_DIR = ROOT_DIR / "resources" / "policies" / "a1_jump_flat"
-pytestmark = pytest.mark.skipif(not POLICY_DIR.is_dir(), reason="no shipped policy")
+POLICIES_DIR = ROOT_DIR / "resources" / "policies"
+POLICY_DIR = POLICIES_DIR / "a1_jump_flat"
+#: every shipped policy: a folder laid out as a run folder, named after its task
+SHIPPED = sorted(d.name for d in POLICIES_DIR.iterdir() if (d / "run.yaml").is_file()) if POLICIES_DIR.is_dir() else []
+pytestmark = pytest.mark.skipif(not SHIPPED, reason="no shipped policy")
+
+
+def _load(task: str, num_envs: int = 16):
+    """The shipped policy of ``task`` in its deployment form, on flat ground (where its footholds are measured)."""
+    run = load_run(task, str(POLICIES_DIR / task))
+    cfg = deployment_cfg(run.env_cfg)
+    cfg.env.num_envs = num_envs
+    cfg.sim.nthread = 1
+    cfg.terrain.kind = "flat"
+    env, _ = task_registry.make_env(task, env_cfg=cfg, reference=run.reference)
+    policy, _ = policy_from_checkpoint(env, run.train_cfg, run.checkpoint)
+    return run, env, policy
 
 
 @pytest.fixture(scope="module")
 def shipped():
-    run = load_run("a1_jump_flat", str(POLICY_DIR))
-    cfg = run.env_cfg
-    cfg.env.num_envs = 16
-    cfg.sim.nthread = 1
-    cfg.observations.add_noise = False
-    cfg.init_state.reference_init_prob = 0.0
-    cfg.termination.max_base_pos_error = 0.0
-    env, _ = task_registry.make_env("a1_jump_flat", env_cfg=cfg, reference=run.reference)
-    policy, _ = policy_from_checkpoint(env, run.train_cfg, run.checkpoint)
-    return run, env, policy
+    return _load("a1_jump_flat")
 
 
 def test_shipped_policy_jumps_and_lands_on_the_footholds(shipped):
@@ -58,14 +64,28 @@ def test_shipped_policy_jumps_and_lands_on_the_footholds(shipped):
     assert float(np.nanmean(err.numpy())) <= 0.06, err
 
 
-def test_shipped_exports_match_the_checkpoint(shipped):
-    run, env, policy = shipped
+@pytest.mark.parametrize("task", SHIPPED)
+def test_shipped_exports_match_the_checkpoint(task):
+    """Every shipped policy: its task is the folder's name, and the TorchScript and ONNX files are its actor."""
+    run, env, policy = _load(task, num_envs=4)
+    assert run.task == task  # load_run refuses a folder whose run.yaml names another task
     obs = env.get_observations()
     with torch.inference_mode():
         expected = policy(obs)
     for name in ("policy.pt", "policy.onnx"):
         exported = load_exported_policy(run.run_dir / "exported" / name)
         np.testing.assert_allclose(np.asarray(exported(obs["policy"])), expected.numpy(), atol=1e-5)
+
+
+@pytest.mark.parametrize("task", [t for t in SHIPPED if t != "a1_jump_flat"])
+def test_shipped_fine_tunes_still_land_on_flat_ground(task):
+    """The rough (and landing-polygon) policies, fine-tuned from the flat one, still make the planned jump on flat
+    ground: 8 robots, no trunk contact, the planned distance within 15 cm (evaluate.py's flat suite: metrics.json)."""
+    _, env, policy = _load(task, num_envs=8)
+    m = rollout_jump(env, policy)
+    assert m.trunk_clear.mean() >= 0.85, m.summary()
+    planned = float(env.reference.base_pos[-1][0])
+    assert abs(float(np.mean(m.distance)) - planned) < 0.15, m.summary()
 
 
 def test_shipped_metrics_are_the_claim():
