@@ -271,11 +271,24 @@ def actuator_torque_limit(model: mujoco.MjModel) -> float:
 
 
 # ---------------------------------------------------------------------------------------------- policies
-def zero_policy(obs: Any) -> torch.Tensor:
+class ZeroActions:
     """Zero actions: the PD target is the env's action offset. With actions around the homing posture the robot
     stands and never jumps (a pipeline check); with residual actions (the A1 tasks) it replays the plan with its
-    feedforward."""
-    return torch.zeros(obs["policy"].shape[0], 12)
+    feedforward. The action count comes from the env it is bound to (``rollout_batch`` binds it), not the A1's 12."""
+
+    def __init__(self) -> None:
+        self.num_actions: int | None = None
+
+    def bind(self, env) -> None:
+        self.num_actions = int(env.num_actions)
+
+    def __call__(self, obs: Any) -> torch.Tensor:
+        if self.num_actions is None:
+            raise RuntimeError("ZeroActions is not bound to an env")
+        return torch.zeros(obs["policy"].shape[0], self.num_actions)
+
+
+zero_policy = ZeroActions()
 
 
 class ReferenceReplay:
