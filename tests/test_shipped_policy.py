@@ -22,11 +22,15 @@ SHIPPED = sorted(d.name for d in POLICIES_DIR.iterdir() if (d / "run.yaml").is_f
 pytestmark = pytest.mark.skipif(not SHIPPED, reason="no shipped policy")
 
 
-def _load(task: str, num_envs: int = 16):
-    """The shipped policy of ``task`` in its deployment form, on flat ground (where its footholds are measured)."""
+def _load(task: str, num_envs: int = 16, still_start: bool = False):
+    """The shipped policy of ``task`` in its deployment form, on flat ground (where its footholds are measured);
+    ``still_start``: no start-posture noise and the nominal friction, as evaluate.py's trials start."""
     run = load_run(task, str(POLICIES_DIR / task))
     cfg = deployment_cfg(run.env_cfg)
     cfg.env.num_envs = num_envs
+    if still_start:
+        cfg.init_state.joint_noise = 0.0
+        cfg.domain_rand.randomize_friction = False
     cfg.sim.nthread = 1
     cfg.terrain.kind = "flat"
     env, _ = task_registry.make_env(task, env_cfg=cfg, reference=run.reference)
@@ -39,11 +43,9 @@ def shipped():
     return _load("a1_jump_flat")
 
 
-def test_shipped_policy_jumps_and_lands_on_the_footholds(shipped):
-    """Issue 11: the jump the robot makes is the jump that was planned. 16 robots (the 100-trial numbers are in
-    metrics.json): no trunk contact or tilt, the planned distance within 10 cm, and the feet touching down on their
-    planned footholds (mean error <= 6 cm; evaluate.py measures 3.5 cm over 100 trials)."""
-    _, env, policy = shipped
+def _touchdown_errors(env, policy):
+    """Roll the jump out; each foot's xy distance (N, 4) from its planned foothold where it first touches down
+    after the flight (NaN for a foot that never does), and the rollout's metrics."""
     ref = env.reference
     planned = torch.as_tensor(ref.at(ref.t_touchdown)["foot_pos"][:, :2], dtype=torch.float)
     touched = torch.full((env.num_envs, 4, 2), float("nan"))
@@ -57,9 +59,17 @@ def test_shipped_policy_jumps_and_lands_on_the_footholds(shipped):
         touched[new] = xy[new]
 
     m = rollout_jump(env, policy, on_step=record)
+    return torch.linalg.norm(touched - planned, dim=-1), m
+
+
+def test_shipped_policy_jumps_and_lands_on_the_footholds(shipped):
+    """Issue 11: the jump the robot makes is the jump that was planned. 16 robots (the 100-trial numbers are in
+    metrics.json): no trunk contact or tilt, the planned distance within 10 cm, and the feet touching down on their
+    planned footholds (mean error <= 6 cm; evaluate.py measures 3.5 cm over 100 trials)."""
+    _, env, policy = shipped
+    err, m = _touchdown_errors(env, policy)
     assert m.trunk_clear.mean() >= 0.9, m.summary()
     assert abs(float(np.mean(m.distance)) - 0.8) < 0.1, m.summary()
-    err = torch.linalg.norm(touched - planned, dim=-1)
     assert torch.isfinite(err).float().mean() >= 0.9
     assert float(np.nanmean(err.numpy())) <= 0.06, err
 
@@ -77,15 +87,26 @@ def test_shipped_exports_match_the_checkpoint(task):
         np.testing.assert_allclose(np.asarray(exported(obs["policy"])), expected.numpy(), atol=1e-5)
 
 
-@pytest.mark.parametrize("task", [t for t in SHIPPED if t != "a1_jump_flat"])
+#: Shipped fine-tunes that do not land on their footholds when rolled out as play runs them (docs/results.md,
+#: "Narrow and wide"): evaluate.py's flat suite scores them (wide 100/100 S, 3.0 cm; narrow 66/100, 6.7 cm), but
+#: in this rollout most robots lift all four feet once between the trigger and the take-off (a stutter), so the
+#: first contact after it is ~0.8 m from the footholds, and the wide jump averages 0.46 m. Strict: a fix shows.
+STUTTERS = {"a1_jump_narrow", "a1_jump_wide"}
+
+
+@pytest.mark.parametrize("task", [
+    pytest.param(t, marks=pytest.mark.xfail(strict=True, reason="stutter before the take-off (STUTTERS)"))
+    if t in STUTTERS else t for t in SHIPPED if t != "a1_jump_flat"])
 def test_shipped_fine_tunes_still_land_on_flat_ground(task):
-    """The rough (and landing-polygon) policies, fine-tuned from the flat one, still make the planned jump on flat
-    ground: 8 robots, no trunk contact, the planned distance within 15 cm (evaluate.py's flat suite: metrics.json)."""
-    _, env, policy = _load(task, num_envs=8)
-    m = rollout_jump(env, policy)
+    """The rough and landing-polygon policies, fine-tuned from the flat one, still jump onto their own planned
+    footholds on flat ground: 8 robots, no trunk contact, mean touch-down foot error <= 10 cm (evaluate.py's flat
+    suite over 100 trials measures 2.6-6.7 cm: metrics.json), started as the evaluation starts them (no
+    start-posture noise, nominal friction)."""
+    _, env, policy = _load(task, num_envs=8, still_start=True)
+    err, m = _touchdown_errors(env, policy)
     assert m.trunk_clear.mean() >= 0.85, m.summary()
-    planned = float(env.reference.base_pos[-1][0])
-    assert abs(float(np.mean(m.distance)) - planned) < 0.15, m.summary()
+    assert torch.isfinite(err).float().mean() >= 0.9
+    assert float(np.nanmean(err.numpy())) <= 0.10, err
 
 
 def test_shipped_metrics_are_the_claim():
