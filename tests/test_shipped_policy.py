@@ -100,7 +100,8 @@ STUTTERS = {"a1_jump_narrow", "a1_jump_wide"}
 def test_shipped_fine_tunes_still_land_on_flat_ground(task):
     """The rough and landing-polygon policies, fine-tuned from the flat one, still jump onto their own planned
     footholds on flat ground: 8 robots, no trunk contact, mean touch-down foot error <= 10 cm (evaluate.py's flat
-    suite over 100 trials measures 2.6-6.7 cm: metrics.json), started as the evaluation starts them (no
+    suite measures 2.6 cm for the rough ones over 20 trials, 3.0 / 6.7 cm for wide / narrow over 100: metrics.json),
+    started as the evaluation starts them (no
     start-posture noise, nominal friction)."""
     _, env, policy = _load(task, num_envs=8, still_start=True)
     err, m = _touchdown_errors(env, policy)

@@ -222,8 +222,8 @@ def make_planks(
         first_contact: (4, 2) where each foot, following the plan, first meets a top at this height
             (:func:`planned_first_contact`); the plank reaches back to cover it. A plank makes the feet touch
             down early, and along the plan early means short: the shipped 0.8 m plan's feet peak at 0.166 m
-            mid-flight and descend at a shallow angle, so they meet a 10 cm top 8-10 cm and a 13 cm top about
-            20 cm before the planned spot. A foot-sized plank was hit on its side: the feet slid off in front of
+            mid-flight and descend at a shallow angle, so they meet a 5 / 10 / 13 cm top 6 / 14 / 21 cm before
+            the planned spot. A foot-sized plank was hit on its side: the feet slid off in front of
             it and the trunk came down on it, a trip rather than the early touch-down the paper's planks test
             (its planks were wooden boards). The reach is cut short where it would come within ``clearance`` of
             another foot's planned spot. None: foot-sized planks.
@@ -231,10 +231,10 @@ def make_planks(
     Raises:
         ValueError: a plank would cover the planned spot of a foot that is not in its group.
     """
-    landing_xy = np.asarray(landing_feet, dtype=float)[:, :2]
-    spots = landing_xy + np.asarray(origin, dtype=float)[:2]
+    shift = np.asarray(origin, dtype=float)[:2]
+    spots = np.asarray(landing_feet, dtype=float)[:, :2] + shift
     offsets = np.zeros((len(scenario.groups), 2)) if offsets is None else np.asarray(offsets, dtype=float)
-    early = spots if first_contact is None else np.asarray(first_contact, dtype=float)[:, :2] + (spots - landing_xy)
+    early = spots if first_contact is None else np.asarray(first_contact, dtype=float)[:, :2] + shift
     boxes = []
     for k, group in enumerate(scenario.groups):
         idx = [FEET.index(f) for f in group]
@@ -246,7 +246,8 @@ def make_planks(
             pts = spots[idx] + frac * (early[idx] - spots[idx])
             lo = np.minimum(lo0, pts.min(axis=0) - (cfg.half_x, cfg.half_y))
             hi = np.maximum(hi0, pts.max(axis=0) + (cfg.half_x, cfg.half_y))
-            if _clear_of_others(group, spots, (lo + hi) / 2 + offsets[k], (hi - lo) / 2, cfg.clearance):
+            if min(_gaps_to_others(group, spots, (lo + hi) / 2 + offsets[k], (hi - lo) / 2).values(),
+                   default=np.inf) >= cfg.clearance:
                 break
         centre = (lo + hi) / 2 + offsets[k]
         half = (hi - lo) / 2
@@ -255,20 +256,16 @@ def make_planks(
     return boxes
 
 
-def _clear_of_others(group: tuple[str, ...], spots: np.ndarray, centre: np.ndarray, half: np.ndarray,
-                     clearance: float) -> bool:
-    """True when the footprint keeps ``clearance`` (L-inf) from the planned spot of every foot outside ``group``."""
-    return all(np.max(np.abs(spots[j] - centre) - half) >= clearance
-               for j, foot in enumerate(FEET) if foot not in group)
+def _gaps_to_others(group: tuple[str, ...], spots: np.ndarray, centre: np.ndarray,
+                    half: np.ndarray) -> dict[str, float]:
+    """L-inf distance from the footprint to the planned spot of each foot outside ``group`` (< 0: under it)."""
+    return {foot: float(np.max(np.abs(spots[j] - centre) - half)) for j, foot in enumerate(FEET) if foot not in group}
 
 
 def _check_clearance(scenario: Scenario, group: tuple[str, ...], spots: np.ndarray, centre: np.ndarray,
                      half: np.ndarray, clearance: float) -> None:
     """Refuse a plank that reaches within ``clearance`` of a foot that should land elsewhere."""
-    for j, foot in enumerate(FEET):
-        if foot in group:
-            continue
-        gap = np.max(np.abs(spots[j] - centre) - half)  # > 0: outside the footprint, by this much (L-inf)
+    for foot, gap in _gaps_to_others(group, spots, centre, half).items():
         if gap < clearance:
             raise ValueError(
                 f"scenario '{scenario.name}': the plank under {'+'.join(group)} reaches within {max(gap, 0):.3f} m "
@@ -331,7 +328,7 @@ def sample_trials(cell: Cell, cell_index: int, num_trials: int, reference, rng: 
         raise ValueError(f"num_trials must be at least 1, got {num_trials}")
     landing = planned_touchdown_feet(reference)
     start = planned_start_feet(reference)
-    early = planned_first_contact(reference, cell.height)
+    early = planned_first_contact(reference, cell.height) if cell.scenario.groups else None
     f_lo, f_hi = cell.friction_range or rand.friction_range
     own_plank_friction = cell.friction_range is not None  # low-friction ground, ordinary (wooden) planks
     t_lo, t_hi = rand.trigger_range
