@@ -10,7 +10,13 @@ import numpy as np
 import pytest
 
 from legged_jump import REFERENCES_DIR
-from legged_jump.planning import DEFAULT_PLANS, JumpReference, PlannerCfg, ReferenceFileError, default_robot
+from legged_jump.planning import (
+    DEFAULT_PLANS,
+    JumpReference,
+    ReferenceFileError,
+    default_plan_cfg,
+    default_robot,
+)
 from legged_jump.planning.config import plan_hash
 from legged_jump.planning.reference import SAMPLE_FIELDS
 
@@ -40,7 +46,7 @@ def test_shipped_plans_load_and_are_current(name):
     """The shipped files are what the planner would produce now (same hash); else regenerate them with
     ``python -m legged_jump.planning --regenerate-defaults``."""
     shipped = JumpReference.load(REFERENCES_DIR / name)
-    expected = plan_hash(DEFAULT_PLANS[name], PlannerCfg(), default_robot().fingerprint())
+    expected = plan_hash(DEFAULT_PLANS[name], default_plan_cfg(name), default_robot().fingerprint())
     assert shipped.meta["cfg_hash"] == expected, "stale shipped plan: run --regenerate-defaults"
     assert shipped.meta["solver"]["status"] == "Solve_Succeeded"
     assert shipped.target["landing"] == DEFAULT_PLANS[name].landing

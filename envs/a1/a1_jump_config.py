@@ -30,6 +30,11 @@ class A1JumpCfg(JumpTaskCfg):
     class init_state(JumpTaskCfg.init_state):
         reference_init_prob = 0.5
 
+    class reference(JumpTaskCfg.reference):
+        # the landing grid's highest planks are 16 cm: the plain swing's feet peak at 14.6 cm and meet them at their
+        # side; drawn up to 24 cm (16 + 8 cm for tracking error) the planks reach 24 cm back from the footholds
+        flight_foot_clearance = 0.24
+
     class rewards(JumpTaskCfg.rewards):
         tracking_form = "legged_gym"
 
@@ -91,6 +96,7 @@ class A1JumpNarrowCfg(A1JumpFlatCfg):
 
     class reference(A1JumpFlatCfg.reference):
         landing = "narrow"
+        flight_foot_clearance = 0.0  # flat-ground experiment: the plain swing
 
 
 class A1JumpWideCfg(A1JumpFlatCfg):
@@ -98,6 +104,7 @@ class A1JumpWideCfg(A1JumpFlatCfg):
 
     class reference(A1JumpFlatCfg.reference):
         landing = "wide"
+        flight_foot_clearance = 0.0  # flat-ground experiment: the plain swing (its shipped policy was trained on it)
 
 
 class A1JumpPaperFlatCfg(JumpTaskCfg):

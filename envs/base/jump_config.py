@@ -105,6 +105,10 @@ class JumpTaskCfg(BaseConfig):
         # Shortest flight the planner may choose (s). Equal to PlannerCfg's default, so that the shipped plans
         # are used; shorter flights land faster (2.4 m/s at 0.1 s for 0.8 m) and the A1 pitches over on landing.
         min_flight_time = 0.35
+        # Lowest peak of every foot's bottom above the landing ground in flight (m; PlannerCfg.flight_foot_clearance).
+        # 0 = the planner's plain swing (feet peak 0.146 m on the 0.8 m jump: a 16 cm obstacle under a foothold is
+        # met at its side).
+        flight_foot_clearance = 0.0
         file = ""  # a .npz JumpReference to use instead of planning
 
     class trigger:

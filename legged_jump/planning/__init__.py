@@ -1,6 +1,6 @@
 """Kino-dynamic jump planning for the A1: the TO (CasADi + IPOPT), the JumpReference record and its cache."""
 
-from .cache import DEFAULT_PLANS, plan_jump, regenerate_defaults
+from .cache import DEFAULT_PLANS, default_plan_cfg, plan_jump, regenerate_defaults
 from .config import (
     LANDING_POLYGONS,
     CostWeights,
@@ -18,6 +18,7 @@ __all__ = [
     "LANDING_POLYGONS",
     "CostWeights",
     "DEFAULT_PLANS",
+    "default_plan_cfg",
     "InfeasibleJumpError",
     "IpoptCfg",
     "JumpPlanner",

@@ -10,6 +10,7 @@ from __future__ import annotations
 import json
 import os
 import warnings
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -28,7 +29,19 @@ DEFAULT_PLANS: dict[str, JumpTarget] = {
     "jump_forward_0.8.npz": JumpTarget(distance=0.8),
     "jump_narrow_0.8.npz": JumpTarget(distance=0.8, landing="narrow"),
     "jump_wide_0.8.npz": JumpTarget(distance=0.8, landing="wide"),
+    # the A1 forward tasks' plan: the same stance, the feet drawn up to 24 cm in flight (the landing grid's planks)
+    "jump_forward_0.8_clear0.24.npz": JumpTarget(distance=0.8),
 }
+
+#: PlannerCfg fields that differ from the defaults for a shipped plan (name -> field -> value).
+DEFAULT_PLAN_OVERRIDES: dict[str, dict] = {
+    "jump_forward_0.8_clear0.24.npz": {"flight_foot_clearance": 0.24},
+}
+
+
+def default_plan_cfg(name: str, cfg: PlannerCfg | None = None) -> PlannerCfg:
+    """The planner configuration a shipped plan (a key of ``DEFAULT_PLANS``) is made with."""
+    return replace(cfg or PlannerCfg(), **DEFAULT_PLAN_OVERRIDES.get(name, {}))
 
 
 def default_cache_dir() -> Path:
@@ -88,10 +101,11 @@ def plan_jump(
 
 
 def regenerate_defaults(out_dir: str | Path | None = None, cfg: PlannerCfg | None = None) -> list[Path]:
-    """Solve and write the shipped default plans (``DEFAULT_PLANS``) with the default configuration."""
+    """Solve and write the shipped default plans (``DEFAULT_PLANS``) with ``cfg`` (default: the default
+    configuration) plus each plan's ``DEFAULT_PLAN_OVERRIDES``."""
     out = Path(out_dir) if out_dir is not None else REFERENCES_DIR
-    planner = JumpPlanner(cfg or PlannerCfg())
     written = []
     for name, target in DEFAULT_PLANS.items():
+        planner = JumpPlanner(default_plan_cfg(name, cfg))
         written.append(planner.solve(target).save(out / name))
     return written

@@ -199,6 +199,12 @@ class PlannerCfg:
     hold_time: float = 1.0  # landing posture held in the record after touch-down [s]
     hold_dt: float = 0.01  # sample spacing of the hold part of the record [s]
     flight_swing_fraction: float = 0.8  # joints reach the landing posture after this fraction of the flight
+    # Lowest peak height [m] of every foot's bottom above the landing ground during the flight swing; 0 = the plain
+    # minimum-jerk swing, whose feet peak at 0.146 m on the 0.8 m jump: a 16 cm plank under a planned foothold then
+    # meets the foot at its side whatever its length. Above 0, the feet are drawn up towards the trunk by a smooth
+    # bump over the swing until each peaks at this height. The stance (the NLP) is untouched, so the push, take-off
+    # and landing state are those of the plan without it; the bump returns to zero, so it leaves no net trunk pitch.
+    flight_foot_clearance: float = 0.0
     weights: CostWeights = field(default_factory=CostWeights)
     ipopt: IpoptCfg = field(default_factory=IpoptCfg)
     speed: SpeedCfg = field(default_factory=SpeedCfg)  # not hashed (see SpeedCfg)
@@ -226,6 +232,8 @@ class PlannerCfg:
             problems.append(f"min_com_height={self.min_com_height} (need 0 <= value < homing_height)")
         if self.landing_tolerance < 0.0:
             problems.append(f"landing_tolerance={self.landing_tolerance} (need >= 0)")
+        if not (0.0 <= self.flight_foot_clearance < self.homing_height + 0.5):
+            problems.append(f"flight_foot_clearance={self.flight_foot_clearance} (need 0 <= value, in metres)")
         if self.homing_height <= 0.0:
             problems.append(f"homing_height={self.homing_height} (need > 0)")
         if problems:
@@ -239,7 +247,11 @@ class PlannerCfg:
     def structure_key(self) -> str:
         """Hash of the fields that change the NLP's structure or functions (one built solver per key)."""
         return _digest(
-            {k: v for k, v in self.to_dict().items() if k not in ("hold_time", "hold_dt", "flight_swing_fraction")}
+            {
+                k: v
+                for k, v in self.to_dict().items()
+                if k not in ("hold_time", "hold_dt", "flight_swing_fraction", "flight_foot_clearance")
+            }
         )
 
 
@@ -249,10 +261,13 @@ def _digest(obj) -> str:
 
 def plan_hash(target: JumpTarget, cfg: PlannerCfg, robot_fingerprint: dict) -> str:
     """Cache key of a plan: target, config (all but IPOPT's verbosity and ``SpeedCfg``, which do not change a plan
-    that solves), robot numbers and the formulation version."""
+    that solves; ``flight_foot_clearance`` only when it is not 0), robot numbers and the formulation version."""
     cfg_dict = cfg.to_dict()
     cfg_dict["ipopt"].pop("print_level")
     cfg_dict.pop("speed")
+    if cfg_dict["flight_foot_clearance"] == 0.0:
+        # the field's neutral value: left out so that plans made before the field existed (same flight) keep their hash
+        cfg_dict.pop("flight_foot_clearance")
     return _digest(
         {"version": PLANNER_VERSION, "target": target.to_dict(), "cfg": cfg_dict, "robot": robot_fingerprint}
     )

@@ -234,6 +234,39 @@ class JumpPlanner:
         s = np.clip(tau / t_sw, 0.0, 1.0)[:, None]
         return q_to + (q_land - q_to) * (10 * s**3 - 15 * s**4 + 6 * s**5)
 
+    def _raise_feet(self, q_f: np.ndarray, com_f: np.ndarray, tau: np.ndarray, t_f: float, ground_z: float) -> np.ndarray:
+        """Draw the flight feet up so that each foot's bottom peaks ``flight_foot_clearance`` above the landing
+        ground (``PlannerCfg.flight_foot_clearance``); returns the new flight joint angles (N_f, 12).
+
+        Each foot's trunk-frame path gets ``a_i * 64 s^3 (1 - s)^3`` upwards over the swing (zero speed and
+        acceleration at both ends, peak 1 at mid-swing) and IK gives the angles. Tucked legs lift the whole-body CoM
+        in the trunk, so with the ballistic CoM fixed the trunk sinks a little: ``a_i`` is corrected from the world
+        heights the angles really give, a few times (converges to < 1 mm in 3-4 passes).
+        """
+        clearance = self.cfg.flight_foot_clearance
+        s = np.clip(tau / (self.cfg.flight_swing_fraction * t_f), 0.0, 1.0)
+        bump = 64.0 * s**3 * (1.0 - s) ** 3
+        kin = BatchKinematics(self.robot, q_f.shape[0])
+        feet0, _, _ = kin(q_f)  # trunk frame, foot centres
+        amp = np.zeros(4)
+        q = q_f
+        for _ in range(8):
+            feet_rel, com_rel, _ = kin(q)
+            bottom = (com_f[:, None, 2] - com_rel[:, None, 2] + feet_rel[..., 2]) - self.robot.foot_radius - ground_z
+            short = clearance - bottom.max(axis=0)
+            if np.all(np.abs(short) < 5e-4) or (np.all(short <= 0.0) and not amp.any()):
+                break
+            amp = np.maximum(amp + short, 0.0)
+            target = feet0 + (amp[None, :] * bump[:, None])[..., None] * np.array([0.0, 0.0, 1.0])
+            try:
+                q = np.array([self.robot.leg_ik(tk, qk) for tk, qk in zip(target, q, strict=True)])
+            except ValueError as exc:
+                raise InfeasibleJumpError(
+                    f"flight_foot_clearance={clearance} m: the feet cannot be drawn up that far ({exc})",
+                    status="unreachable_clearance",
+                ) from exc
+        return q
+
     def _static_forces(self, com: np.ndarray, contacts: np.ndarray) -> np.ndarray:
         """Vertical foot forces (4,3) that hold the robot still with zero moment (minimum-norm distribution)."""
         a = np.vstack([np.ones(4), contacts[:, 1] - com[1], -(contacts[:, 0] - com[0])])
@@ -256,6 +289,8 @@ class JumpPlanner:
         com_f = r_to + v_to * tau[:, None] + 0.5 * _GVEC * tau[:, None] ** 2
         vel_f = v_to + _GVEC * tau[:, None]
         q_f = self._flight_joints(sol.q[-1], geo.q_land, tau, t_f)
+        if cfg.flight_foot_clearance > 0.0:
+            q_f = self._raise_feet(q_f, com_f, tau, t_f, ground_z=target.height)
         # hold: landing posture at rest
         n_h = max(int(np.ceil(cfg.hold_time / cfg.hold_dt)), 1)
         t_hold = t_s + t_f + np.arange(1, n_h + 1) * (cfg.hold_time / n_h)

@@ -33,7 +33,11 @@ def load_reference(cfg: Any):
         return JumpReference.load(r.file)
     target = JumpTarget(distance=r.distance, lateral=r.lateral, height=r.height, yaw=r.yaw, landing=r.landing)
     planner_cfg = PlannerCfg()
-    planner_cfg = replace(planner_cfg, t_flight_bounds=(float(r.min_flight_time), planner_cfg.t_flight_bounds[1]))
+    planner_cfg = replace(
+        planner_cfg,
+        t_flight_bounds=(float(r.min_flight_time), planner_cfg.t_flight_bounds[1]),
+        flight_foot_clearance=float(getattr(r, "flight_foot_clearance", 0.0)),  # older run folders lack the field
+    )
     return plan_jump(target, planner_cfg)
 
 
