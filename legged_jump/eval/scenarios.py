@@ -221,9 +221,10 @@ def make_planks(
         offsets: (num_groups, 2) xy shift of each plank (the trial's jitter); zero by default.
         first_contact: (4, 2) where each foot, following the plan, first meets a top at this height
             (:func:`planned_first_contact`); the plank reaches back to cover it. A plank makes the feet touch
-            down early, and along the plan early means short: the shipped 0.8 m plan's feet peak at 0.166 m
+            down early, and along the plan early means short: the plain 0.8 m plan's feet peak at 0.166 m
             mid-flight and descend at a shallow angle, so they meet a 5 / 10 / 13 cm top 6 / 14 / 21 cm before
-            the planned spot. A foot-sized plank was hit on its side: the feet slid off in front of
+            the planned spot (the A1 forward tasks' plan, feet drawn up to 0.24 m: 6 / 14 / 19 / 24 cm at
+            5 / 10 / 13 / 16 cm). A foot-sized plank was hit on its side: the feet slid off in front of
             it and the trunk came down on it, a trip rather than the early touch-down the paper's planks test
             (its planks were wooden boards). The reach is cut short where it would come within ``clearance`` of
             another foot's planned spot. None: foot-sized planks.
