@@ -62,6 +62,12 @@ def _parser() -> argparse.ArgumentParser:
     ap.add_argument(
         "--min_flight", type=_finite_float, default=None, help="shortest flight [s] (default: PlannerCfg's)"
     )
+    ap.add_argument(
+        "--foot_clearance",
+        type=_finite_float,
+        default=None,
+        help="lowest peak of every foot's bottom in flight [m above the landing ground] (default: 0 = plain swing)",
+    )
     ap.add_argument("--out", type=Path, help="output .npz (default: the plan cache)")
     ap.add_argument("--plot", action="store_true", help="also write PNG figures next to --out")
     ap.add_argument("--no-cache", action="store_true", help="solve even if a plan with the same hash exists")
@@ -140,6 +146,8 @@ class _Run:
             cfg = replace(cfg, mu=args.mu)
         if args.min_flight is not None:
             cfg = replace(cfg, t_flight_bounds=(args.min_flight, cfg.t_flight_bounds[1]))
+        if args.foot_clearance is not None:
+            cfg = replace(cfg, flight_foot_clearance=args.foot_clearance)
         robot = default_robot()
         digest = plan_hash(target, cfg, robot.fingerprint())
         out = args.out if args.out is not None else default_cache_dir() / f"jump_{target.name()}_{digest}.npz"
