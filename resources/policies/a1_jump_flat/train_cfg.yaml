@@ -36,7 +36,7 @@ runner:
   check_for_nan: true
   experiment_name: a1_jump_flat
   logger: tensorboard
-  max_iterations: 650
+  max_iterations: 150
   num_steps_per_env: 24
   obs_groups:
     actor:
@@ -44,6 +44,6 @@ runner:
     critic:
     - policy
     - privileged
-  run_name: i11c_s1_sig10w10
+  run_name: s13_clear24
   save_interval: 50
 seed: 1
