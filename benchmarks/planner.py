@@ -1,12 +1,16 @@
 """Planner speed: median solve time of 5 runs and IPOPT iterations for the default jump and a few others.
 
-    python benchmarks/planner.py [--repeats 5] [--targets default,diagonal,platform,forward_1.0]
+    python benchmarks/planner.py [--repeats 5] [--targets default,diagonal,platform,forward_1.0] [--baseline]
 
 The NLP is built once (its build time is reported separately); every run solves from the analytic initial guess, so
 the runs are independent (no warm start from the previous solution). "guess" says which guess the plan came from:
 ``balanced`` when the run from the plain guess failed and the retry (``SpeedCfg``) solved it; its times and
 iterations are those of both attempts. Wall and process-CPU times are both reported: on
 a shared machine the wall clock includes time spent waiting for a core.
+
+``--baseline`` also solves every target, in the same process and alternating run by run, as the planner did before
+issue 11 part 4 (``BASELINE_CFG``): the same NLP, so the ratio of the two is the change's, whatever the machine's
+load.
 """
 
 from __future__ import annotations
@@ -18,63 +22,80 @@ import statistics
 import time
 
 from legged_jump.planning import JumpPlanner, JumpTarget, PlannerCfg
+from legged_jump.planning.config import IpoptCfg, SpeedCfg
 
 TARGETS = {
     "default": JumpTarget(distance=0.8),
     "diagonal": JumpTarget(distance=0.5, lateral=0.3),
     "platform": JumpTarget(distance=0.6, height=0.1),
     "lateral": JumpTarget(distance=0.0, lateral=0.3),
+    "forward_0.4": JumpTarget(distance=0.4),
     "forward_1.0": JumpTarget(distance=1.0),
     "narrow": JumpTarget(distance=0.8, landing="narrow"),
     "wide": JumpTarget(distance=0.8, landing="wide"),
 }
 
 
-def bench(names: list[str], repeats: int) -> list[dict]:
-    t0 = time.perf_counter()
-    planner = JumpPlanner(PlannerCfg())
-    nlp = planner.nlp
-    build = time.perf_counter() - t0
+#: The planner before issue 11 part 4: no inertia-free curvature test, OpenBLAS with one thread per core, the legs'
+#: momentum differentiated through the whole SX graph (the NLP itself is the same).
+BASELINE_CFG = PlannerCfg(
+    ipopt=IpoptCfg(neg_curv_test_tol=0.0),
+    speed=SpeedCfg(blas_threads=os.cpu_count(), structured_momentum_derivatives=False, compile_momentum=False),
+)
+
+
+def _row(name: str, target: JumpTarget, refs: list) -> dict:
+    s = [r.meta["solver"] for r in refs]
+    return {
+        "name": name,
+        "target": f"d={target.distance} y={target.lateral} z={target.height} {target.landing}",
+        "wall": statistics.median(x["solve_time"] for x in s),
+        "cpu": statistics.median(x["cpu_time"] for x in s),
+        "iters": statistics.median(x["iterations"] for x in s),
+        "status": "/".join(sorted({x["status"] for x in s})),
+        "guess": "/".join(sorted({x.get("initial_guess", "analytic").split(" ")[0] for x in s})),
+        "t_stance": refs[-1].meta["summary"]["t_stance"],
+        "t_flight": refs[-1].meta["summary"]["t_flight"],
+    }
+
+
+def bench(names: list[str], repeats: int, baseline: bool = False) -> list[dict]:
+    configs = {"": PlannerCfg()}
+    if baseline:
+        configs["baseline"] = BASELINE_CFG
+    planners, builds = {}, {}
+    for key, cfg in configs.items():
+        t0, c0 = time.perf_counter(), time.process_time()
+        planners[key] = JumpPlanner(cfg)
+        planners[key].nlp  # noqa: B018 - builds the NLP (once per configuration)
+        builds[key] = (time.perf_counter() - t0, time.process_time() - c0)
     rows = []
     for name in names:
         target = TARGETS[name]
-        walls, cpus, iters, status, guesses = [], [], [], set(), set()
+        refs: dict[str, list] = {key: [] for key in planners}
         for _ in range(repeats):
-            ref = planner.solve(target)
-            s = ref.meta["solver"]
-            walls.append(s["solve_time"])
-            cpus.append(s["cpu_time"])
-            iters.append(s["iterations"])
-            status.add(s["status"])
-            guesses.add(s.get("initial_guess", "analytic").split(" ")[0])
-        rows.append(
-            {
-                "name": name,
-                "target": f"d={target.distance} y={target.lateral} z={target.height} {target.landing}",
-                "wall": statistics.median(walls),
-                "cpu": statistics.median(cpus),
-                "iters": statistics.median(iters),
-                "status": "/".join(sorted(status)),
-                "guess": "/".join(sorted(guesses)),
-                "t_stance": ref.meta["summary"]["t_stance"],
-                "t_flight": ref.meta["summary"]["t_flight"],
-            }
-        )
-    return [{"build": build, "n_w": nlp.n_w, "n_g": nlp.n_g}, *rows]
+            for key, planner in planners.items():  # alternating: both see the same load
+                refs[key].append(planner.solve(target))
+        for key in planners:
+            rows.append(_row(f"{name} ({key})" if key else name, target, refs[key]))
+    nlp = planners[""].nlp
+    return [{"build": builds, "n_w": nlp.n_w, "n_g": nlp.n_g}, *rows]
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--repeats", type=int, default=5)
     ap.add_argument("--targets", default="default,diagonal,platform,forward_1.0")
+    ap.add_argument("--baseline", action="store_true", help="also solve as before issue 11 part 4 (BASELINE_CFG)")
     args = ap.parse_args()
     names = args.targets.split(",")
     load = os.getloadavg()[0]
-    header, *rows = bench(names, args.repeats)
+    header, *rows = bench(names, args.repeats, args.baseline)
+    builds = "; ".join(f"{k or 'this'}: {w:.1f} s wall / {c:.1f} s CPU" for k, (w, c) in header["build"].items())
     print(
         f"# planner benchmark: {platform.processor() or platform.machine()}, {os.cpu_count()} cores, "
-        f"load average at start {load:.1f}; NLP {header['n_w']} variables, {header['n_g']} constraints, "
-        f"built once in {header['build']:.2f} s"
+        f"load average at start {load:.1f} (end {os.getloadavg()[0]:.1f}); NLP {header['n_w']} variables, "
+        f"{header['n_g']} constraints, built once ({builds})"
     )
     print("| jump | target | median wall [s] | median CPU [s] | IPOPT iterations | status | guess | T_s / T_f [s] |")
     print("|---|---|---|---|---|---|---|---|")

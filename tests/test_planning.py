@@ -12,6 +12,7 @@ import pytest
 
 from legged_jump.planning import (
     InfeasibleJumpError,
+    IpoptCfg,
     JumpPlanner,
     JumpReference,
     JumpTarget,
@@ -48,8 +49,8 @@ def planner():
 
 
 #: Targets the planner does not solve today, with why (the tests below xfail on them). Empty since the retry from
-#: the balanced guess (SpeedCfg): the 0.6 m platform-up jump, which diverged from the plain guess to IPOPT's 60 s
-#: CPU budget, solves in 28 iterations from it.
+#: the balanced guess (SpeedCfg), and since IPOPT's inertia-free curvature test (IpoptCfg.neg_curv_test_tol) every
+#: one solves from the analytic guess (the 0.6 m platform-up jump used to diverge from it and need the retry).
 KNOWN_UNSOLVED: dict[str, str] = {}
 
 
@@ -345,12 +346,21 @@ def test_cli_writes_plan_and_plots(tmp_path, planner):
     assert len(list(tmp_path.glob("*.png"))) >= 1
 
 
-def test_platform_up_solves_by_the_balanced_retry(plans):
-    """The plain guess diverges on the platform-up jump; the retry from the balanced guess solves it. Jumps that
-    solve from the plain guess never reach the retry (their plans, and the shipped files, do not depend on it)."""
-    assert plans["platform_up_0.1"].meta["solver"]["initial_guess"].startswith("balanced (retry after ")
-    for name in ("forward_0.8", "narrow", "wide"):
-        assert plans[name].meta["solver"]["initial_guess"] == "analytic", name
+def test_every_target_solves_from_the_analytic_guess(plans):
+    """With the inertia-free curvature test no target here needs the balanced retry (the platform-up jump did): the
+    plans, and the shipped files, come from the analytic guess."""
+    for name, ref in plans.items():
+        assert ref.meta["solver"]["initial_guess"] == "analytic", name
+
+
+def test_failed_run_is_retried_from_the_balanced_guess():
+    """A run that fails from the analytic guess gets a second IPOPT run from the balanced one (SpeedCfg); here both
+    stop at a 3-iteration limit, and the error counts the iterations of both."""
+    cfg = PlannerCfg(n_stance=20, n_flight=20, ipopt=IpoptCfg(max_iter=3))
+    with pytest.raises(InfeasibleJumpError) as info:
+        JumpPlanner(cfg).solve(JumpTarget(distance=0.5))
+    assert info.value.status == "Maximum_Iterations_Exceeded"
+    assert info.value.stats["iterations"] == 6
 
 
 def test_balanced_guess_satisfies_the_momentum_rows(planner, robot):
@@ -386,3 +396,22 @@ def test_speed_options_are_not_in_the_plan_hash(robot):
         JumpTarget(), PlannerCfg(), robot.fingerprint()
     )
     assert off.structure_key() != PlannerCfg().structure_key()  # a different solver instance (its CPU budget)
+
+
+def test_per_knot_momentum_derivatives_equal_casadis(robot):
+    """The Jacobian and Hessian assembled from per-knot (compiled) momentum functions are CasADi's whole-graph ones."""
+    from legged_jump.planning.config import SpeedCfg
+    from legged_jump.planning.nlp import JumpNLP
+
+    small = PlannerCfg(n_stance=6, n_flight=6)
+    fast = JumpNLP(robot, small)
+    plain = JumpNLP(robot, PlannerCfg(n_stance=6, n_flight=6, speed=SpeedCfg(structured_momentum_derivatives=False)))
+    rng = np.random.default_rng(1)
+    x, p = rng.normal(size=fast.n_w) * 0.3, rng.normal(size=19)
+    lam = rng.normal(size=fast.n_g)
+    for name, args in (("nlp_jac_g", [x, p]), ("nlp_hess_l", [x, p, 0.7, lam])):
+        a = fast.solver.get_function(name)(*args)
+        b = plain.solver.get_function(name)(*args)
+        a, b = (a[-1], b[-1]) if isinstance(a, tuple | list) else (a, b)
+        assert a.sparsity() == b.sparsity(), name
+        np.testing.assert_allclose(np.asarray(a.full()), np.asarray(b.full()), atol=1e-12, err_msg=name)

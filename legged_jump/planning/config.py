@@ -141,6 +141,13 @@ class IpoptCfg:
     mumps_permuting_scaling: int = 0
     nlp_scaling_method: str = "none"  # the NLP is scaled by construction (body weights, radians, metres)
     mu_strategy: str = "adaptive"
+    # Inertia-free step test (Zavala and Chiang 2014; IPOPT's recommended 1e-12..1e-11; 0 = off): where the KKT
+    # matrix's inertia is wrong, IPOPT keeps the step if it has positive curvature instead of refactorising with an
+    # ever larger Hessian regularisation. The momentum rows make iterations ~4-18 need that regularisation (up to 1e4,
+    # at least two factorisations each). Measured (same process, all seven benchmark targets from the analytic
+    # guess): 0.8 m jump 44 -> 29 iterations, 5.2 -> 2.5 s CPU; the 0.4 m jump, which failed from the plain guess
+    # (CPU limit) and needed the balanced retry, solves in 25; every target solves from the analytic guess.
+    neg_curv_test_tol: float = 1e-12
     max_cpu_time: float = 60.0
     print_level: int = 0
 
@@ -149,8 +156,11 @@ class IpoptCfg:
 class SpeedCfg:
     """How the planner gets to a plan, not which plan: kept out of ``plan_hash`` on purpose.
 
-    A target that solves from the analytic guess gets the same IPOPT run, bit for bit, whatever these say, so the
-    shipped and cached plans (and their hashes) stay valid; they only decide what happens after a failed run.
+    They decide what happens after a failed run and how the numbers are computed, not the problem: the same NLP,
+    the same derivatives to rounding. Rounding does move IPOPT's path (the early iterations amplify it: the
+    same jump takes 41 or 44 iterations with the derivatives summed in another order), so a re-solve lands within
+    the solver's tolerance of a shipped plan, not bit for bit (0.8 m jump: max |dq| 3e-5 rad, |df| 0.08 N); the
+    shipped and cached plans stay valid.
     """
 
     # When IPOPT fails from the analytic guess (not an out-of-reach target, not Ctrl-C), solve once more from the
@@ -159,6 +169,17 @@ class SpeedCfg:
     # iterations) and solves from the balanced one in 28; the 0.8 m jump takes 55 iterations from it instead of 40,
     # so it is the second try, not the first. IpoptCfg.max_cpu_time is then shared: each attempt gets half.
     retry_balanced_guess: bool = True
+    # Threads of the OpenBLAS under MUMPS during a solve (``nlp.set_blas_threads``; None = OpenBLAS's default, one
+    # per core). One: ~70 % of the CPU time on the 2-core machine (the fronts are too small for two), and the run no
+    # longer depends on the core count (with two threads the 0.8 m jump took 40 iterations instead of 41 and ended
+    # 6e-6 rad from the plan shipped before issue 11 part 4, which one thread reproduced bit for bit).
+    blas_threads: int | None = 1
+    # The legs' momentum differentiated per knot and not through the whole NLP's SX graph (``JumpNLP.
+    # _momentum_derivatives``): the same derivatives to rounding, a fraction of the instructions and of the build.
+    structured_momentum_derivatives: bool = True
+    # ... and those per-knot functions compiled by the system C compiler (falls back to CasADi's virtual machine
+    # where none is found).
+    compile_momentum: bool = True
 
 
 @dataclass(frozen=True)

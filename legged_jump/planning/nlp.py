@@ -17,6 +17,10 @@ NLP *parameter*, so one IPOPT instance serves every target of a configuration.
 
 from __future__ import annotations
 
+import ctypes
+import os
+import shutil
+import tempfile
 import time
 from dataclasses import dataclass
 
@@ -62,6 +66,45 @@ class NLPSolution:
     cpu_time: float  # process CPU time [s] (the machine is shared: wall time is noisy)
     objective: float
     w: np.ndarray  # full decision vector (warm start for the next solve)
+
+
+def set_blas_threads(threads: int | None) -> bool:
+    """Set the thread count of the OpenBLAS that CasADi's MUMPS factorises with; False where it cannot be set.
+
+    The wheel's ``libcasadi-tp-openblas`` starts one thread per core. The KKT system's dense fronts are small
+    (~150 rows), so a second thread buys no wall time and costs CPU time: on the 2-core machine the default jump took
+    5.7 s CPU with one thread against 7.9 s with two (40-41 iterations, docs/planner.md "Speed"), and the run no
+    longer depends on the core count. ``None`` leaves it alone.
+    """
+    if threads is None:
+        return False
+    try:
+        lib = ctypes.CDLL(os.path.join(os.path.dirname(ca.__file__), "libcasadi-tp-openblas.so.0"))
+        lib.openblas_set_num_threads(int(threads))
+    except (OSError, AttributeError):  # another CasADi build (system BLAS): nothing to set
+        return False
+    return True
+
+
+def _knot_function(name: str, ins: list, outs: list, compile_c: bool) -> tuple[ca.Function, bool]:
+    """A function of one knot, compiled by the system C compiler (CasADi's JIT through the shell) if ``compile_c``;
+    the virtual-machine function where compiling fails (no compiler). Returns it and whether it is compiled.
+
+    ``-O0``: one knot's momentum Hessian (~38k instructions) compiles in ~2 s CPU and ran as fast as with ``-O1``
+    (which takes ~12 s), ~12x faster than CasADi's virtual machine.
+    """
+    if compile_c:
+        # in a folder of its own, removed once the library is loaded (not the working directory)
+        folder = tempfile.mkdtemp(prefix="legged_jump_jit_")
+        jit = {"flags": ["-O0"], "verbose": False, "directory": folder + os.sep, "cleanup": False}
+        opts = {"jit": True, "compiler": "shell", "jit_name": name, "jit_cleanup": False, "jit_options": jit}
+        try:
+            return ca.Function(name, ins, outs, opts), True
+        except RuntimeError:
+            pass
+        finally:
+            shutil.rmtree(folder, ignore_errors=True)
+    return ca.Function(name, ins, outs), False
 
 
 def _cross(a, b):
@@ -127,8 +170,12 @@ class JumpNLP:
         qds = ca.SX.sym("qd", 12)
         ang_mom = ca.Function("L", [qs, qds], [robot.angular_momentum_expr(qs, qds)])
         dt_nom = cfg.t_stance_ref / (n - 1)
-        # each knot's leg momentum once (every use of a Function call on SX inlines its expression again)
-        leg_l = [ang_mom(q[:, k], qd[:, k]) for k in range(n - 1)] if cfg.leg_momentum else []
+        # Each knot's leg momentum L_k enters the rows through a placeholder symbol: the rows are linear in it with
+        # constant coefficients, so its first and second derivatives can be taken per knot (``_momentum_derivatives``)
+        # instead of through the whole NLP's SX graph, where they were ~90 % of the Hessian's and ~70 % of the
+        # Jacobian's instructions (and of the build time).
+        leg_sym = ca.SX.sym("L", 3, n - 1)
+        leg_l = [leg_sym[:, k] for k in range(n - 1)] if cfg.leg_momentum else []
         mom_scale = 1.0 / (robot.mass * GRAVITY * dt_nom)  # momentum rows in the units of the moment rows
         offset = np.array([0.0, 0.0, -robot.foot_radius]) if cfg.contact_point_torque else None
         tau = ca.Function("tau", [qs, us], [robot.joint_torques_expr(qs, us, offset)])
@@ -232,6 +279,12 @@ class JumpNLP:
 
         self._lbg = np.concatenate(lbg)
         self._ubg = np.concatenate(ubg)
+        g_ph = ca.vertcat(*g)  # the rows with L_k as placeholders
+        if cfg.leg_momentum:
+            leg_true = ca.horzcat(*[ang_mom(q[:, k], qd[:, k]) for k in range(n - 1)])
+            g_all = ca.substitute(g_ph, ca.vec(leg_sym), ca.vec(leg_true))
+        else:
+            g_all = g_ph
         ip = cfg.ipopt
         opts = {
             "print_time": False,
@@ -247,13 +300,86 @@ class JumpNLP:
             "ipopt.acceptable_tol": ip.acceptable_tol,
             "ipopt.constr_viol_tol": 1e-7,
             "ipopt.mu_strategy": ip.mu_strategy,
+            "ipopt.neg_curv_test_tol": ip.neg_curv_test_tol,
             # with a retry from the balanced guess (SpeedCfg) the budget is shared: half per attempt
             "ipopt.max_cpu_time": ip.max_cpu_time * (0.5 if cfg.speed.retry_balanced_guess else 1.0),
         }
-        self._problem = {"x": w, "p": p, "f": cost, "g": ca.vertcat(*g)}
+        self._problem = {"x": w, "p": p, "f": cost, "g": g_all}
+        self.momentum_compiled = False
+        if cfg.leg_momentum and cfg.speed.structured_momentum_derivatives:
+            opts |= self._momentum_derivatives(w, p, cost, g_ph, leg_sym, ang_mom)
         self._opts = opts
         self.solver = self.make_solver()
         self.n_g = int(self._lbg.size)
+
+    def _momentum_derivatives(self, w, p, cost, g_ph, leg_sym, ang_mom: ca.Function) -> dict:
+        """IPOPT's constraint Jacobian and Lagrangian Hessian with the legs' momentum differentiated per knot.
+
+        ``g_ph`` holds each knot's momentum as the placeholder ``leg_sym[:, k]`` (rows linear in it, constant
+        coefficients ``C``), so with z_k = (q_k, qd_k) and the true L_k(z_k):
+
+            dg/dw       = dg_ph/dw + C blockdiag(dL_k/dz_k)
+            hess(lagr.) = hess(f + lam' g_ph) + blockdiag(hess_z_k(mu_k' L_k)),  mu = C' lam
+
+        The per-knot parts are one small function of one knot (``3 x 24`` Jacobian, ``24 x 24`` Hessian), compiled
+        with the system C compiler where one is found (``SpeedCfg.compile_momentum``: ~12x faster than CasADi's
+        virtual machine) and mapped over the knots; the rest stays SX. Same numbers as differentiating the whole
+        SX graph, to rounding. Returns the nlpsol options ``jac_g`` and ``hess_lag``.
+        """
+        n, n_g = self.n, int(self._lbg.size)
+        m = n - 1  # knots with a momentum (the take-off knot has no interval after it)
+        zero_l = ca.substitute(g_ph, ca.vec(leg_sym), ca.SX.zeros(3 * m))
+        coeff = ca.sparsify(ca.evalf(ca.jacobian(g_ph, ca.vec(leg_sym))))  # C: constant, (n_g, 3m)
+        lam_f, lam_g = ca.SX.sym("lam_f"), ca.SX.sym("lam_g", n_g)
+        jac_rest = ca.Function("jac_rest", [w, p], [ca.jacobian(zero_l, w)])
+        hess_rest = ca.Function(
+            "hess_rest", [w, p, lam_f, lam_g], [ca.triu(ca.hessian(lam_f * cost + ca.dot(lam_g, zero_l), w)[0])]
+        )
+        # one knot: z = (q, qd), the momentum's Jacobian and its weighted Hessian (upper triangle)
+        qz, qdz, mu = ca.SX.sym("q", 12), ca.SX.sym("qd", 12), ca.SX.sym("mu", 3)
+        z = ca.vertcat(qz, qdz)
+        l_k = ang_mom(qz, qdz)
+        compile_c = self.cfg.speed.compile_momentum
+        knot_jac, c1 = _knot_function("mom_jac", [qz, qdz], [ca.densify(ca.jacobian(l_k, z))], compile_c)
+        knot_hess, c2 = _knot_function(
+            "mom_hess", [qz, qdz, mu], [ca.triu(ca.hessian(ca.dot(mu, l_k), z)[0])], compile_c
+        )
+        self.momentum_compiled = c1 and c2
+        # global index of each knot's z: q at columns 6..17 and qd at 31..42 of the knot's block (ascending in z)
+        local = np.r_[6:18, 31:43]
+        gidx = (NX * np.arange(m)[:, None] + local[None, :]).astype(int)  # (m, 24)
+        jsp = ca.Sparsity.dense(3, 24)
+        hsp = knot_hess.sparsity_out(0)
+        rows, cols = [], []
+        for k in range(m):  # column-major enumeration of each block = the mapped output's nonzero order
+            for kk, (lo, hi) in enumerate(zip(jsp.colind()[:-1], jsp.colind()[1:], strict=True)):
+                rows += [3 * k + r for r in jsp.row()[lo:hi]]
+                cols += [int(gidx[k, kk])] * (hi - lo)
+        bd_sp = ca.Sparsity.triplet(3 * m, self.n_w, rows, cols)
+        rows, cols = [], []
+        h_rows, h_colind = hsp.row(), hsp.colind()
+        for k in range(m):
+            for kk in range(24):
+                rows += [int(gidx[k, r]) for r in h_rows[h_colind[kk] : h_colind[kk + 1]]]
+                cols += [int(gidx[k, kk])] * (h_colind[kk + 1] - h_colind[kk])
+        hb_sp = ca.Sparsity.triplet(self.n_w, self.n_w, rows, cols)
+        assert bd_sp.nnz() == 72 * m and hb_sp.nnz() == hsp.nnz() * m
+
+        xs, ps, lfs, lgs = ca.MX.sym("x", self.n_w), ca.MX.sym("p", p.shape[0]), ca.MX.sym("lam_f"), ca.MX.sym("lam_g", n_g)
+        knots = ca.reshape(xs[: NX * n], NX, n)
+        qs, qds = knots[6:18, :m], knots[31:43, :m]
+        cmx = ca.DM(coeff)
+        bd = ca.sparsity_cast(knot_jac.map(m)(qs, qds), bd_sp)  # (3m, n_w) block diagonal
+        jac = jac_rest(xs, ps) + ca.mtimes(cmx, bd)
+        g_fn = ca.Function("g", [w, p], [self._problem["g"]])
+        jac_g = ca.Function("nlp_jac_g", [xs, ps], [g_fn(xs, ps), jac], ["x", "p"], ["g", "jac_g_x"])
+        mus = ca.reshape(ca.mtimes(cmx.T, lgs), 3, m)
+        hb = ca.sparsity_cast(knot_hess.map(m)(qs, qds, mus), hb_sp)
+        hess = hess_rest(xs, ps, lfs, lgs) + hb
+        hess_lag = ca.Function(
+            "nlp_hess_l", [xs, ps, lfs, lgs], [hess], ["x", "p", "lam_f", "lam_g"], ["triu_hess_gamma_x_x"]
+        )
+        return {"jac_g": jac_g, "hess_lag": hess_lag}
 
     def make_solver(self, extra: dict | None = None):
         """An IPOPT instance of this problem, with ``extra`` nlpsol/IPOPT options on top of the configured ones."""
@@ -288,6 +414,7 @@ class JumpNLP:
         """Run IPOPT from ``w0`` and unpack the result (no exception on failure: check ``success``)."""
         lbx, ubx = self.bounds(params)
         w0 = np.clip(w0, lbx, ubx)
+        set_blas_threads(self.cfg.speed.blas_threads)
         t0, c0 = time.perf_counter(), time.process_time()
         res = self.solver(x0=w0, p=params.vector(), lbx=lbx, ubx=ubx, lbg=self._lbg, ubg=self._ubg)
         elapsed, cpu = time.perf_counter() - t0, time.process_time() - c0
