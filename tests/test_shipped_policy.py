@@ -11,6 +11,7 @@ import torch
 
 import envs  # noqa: F401
 from legged_jump import ROOT_DIR
+from legged_jump.eval.scenarios import RandomisationCfg
 from legged_jump.rl.export import load_exported_policy
 from legged_jump.rl.playback import deployment_cfg, load_run, policy_from_checkpoint, rollout_jump
 from legged_jump.utils.task_registry import task_registry
@@ -22,15 +23,22 @@ SHIPPED = sorted(d.name for d in POLICIES_DIR.iterdir() if (d / "run.yaml").is_f
 pytestmark = pytest.mark.skipif(not SHIPPED, reason="no shipped policy")
 
 
-def _load(task: str, num_envs: int = 16, still_start: bool = False):
+def _load(task: str, num_envs: int = 16, still_start: bool = False, friction: float | None = None):
     """The shipped policy of ``task`` in its deployment form, on flat ground (where its footholds are measured);
-    ``still_start``: no start-posture noise and the nominal friction, as evaluate.py's trials start."""
+    ``still_start``: no start-posture noise and the evaluation's friction range, as evaluate.py's trials start;
+    ``friction``: every world on that ground friction instead."""
     run = load_run(task, str(POLICIES_DIR / task))
     cfg = deployment_cfg(run.env_cfg)
     cfg.env.num_envs = num_envs
     if still_start:
         cfg.init_state.joint_noise = 0.0
-        cfg.domain_rand.randomize_friction = False
+        # the evaluation's ground friction range (a fixed model variant would be the range's lowest, mu 0.5: with
+        # randomize_friction off every world keeps variant 0 of the friction bank)
+        cfg.domain_rand.friction_range = list(RandomisationCfg().friction_range)
+        cfg.domain_rand.num_friction_variants = 4
+    if friction is not None:
+        cfg.domain_rand.friction_range = [friction, friction]
+        cfg.domain_rand.num_friction_variants = 1
     cfg.sim.nthread = 1
     cfg.terrain.kind = "flat"
     env, _ = task_registry.make_env(task, env_cfg=cfg, reference=run.reference)
@@ -87,23 +95,34 @@ def test_shipped_exports_match_the_checkpoint(task):
         np.testing.assert_allclose(np.asarray(exported(obs["policy"])), expected.numpy(), atol=1e-5)
 
 
-#: Shipped fine-tunes that do not land on their footholds when rolled out as play runs them (docs/results.md,
-#: "Narrow and wide"): evaluate.py's flat suite scores them (wide 100/100 S, 3.0 cm; narrow 66/100, 6.7 cm), but
-#: in this rollout most robots lift all four feet once between the trigger and the take-off (a stutter), so the
-#: first contact after it is ~0.8 m from the footholds, and the wide jump averages 0.46 m. Strict: a fix shows.
-STUTTERS = {"a1_jump_narrow", "a1_jump_wide"}
-
-
-@pytest.mark.parametrize("task", [
-    pytest.param(t, marks=pytest.mark.xfail(strict=True, reason="stutter before the take-off (STUTTERS)"))
-    if t in STUTTERS else t for t in SHIPPED if t != "a1_jump_flat"])
+@pytest.mark.parametrize("task", [t for t in SHIPPED if t != "a1_jump_flat"])
 def test_shipped_fine_tunes_still_land_on_flat_ground(task):
     """The rough and landing-polygon policies, fine-tuned from the flat one, still jump onto their own planned
     footholds on flat ground: 8 robots, no trunk contact, mean touch-down foot error <= 10 cm (evaluate.py's flat
-    suite measures 2.6 cm for the rough ones over 20 trials, 3.0 / 6.7 cm for wide / narrow over 100: metrics.json),
-    started as the evaluation starts them (no
-    start-posture noise, nominal friction)."""
+    suite's numbers are in metrics.json), started as the evaluation starts them (no start-posture noise, ground
+    friction from the evaluation's range)."""
     _, env, policy = _load(task, num_envs=8, still_start=True)
+    err, m = _touchdown_errors(env, policy)
+    assert m.trunk_clear.mean() >= 0.85, m.summary()
+    assert torch.isfinite(err).float().mean() >= 0.9
+    assert float(np.nanmean(err.numpy())) <= 0.10, err
+
+
+#: Shipped policies that do not land on their footholds at the bottom of the training friction range (mu 0.5;
+#: docs/results.md "Low friction"), 8 robots each: the flat one slips in the push and jumps 0.59 m (feet 18 cm off),
+#: the proposed one lands and then sinks until its trunk touches the ground (0/8 trunk clear), narrow and wide
+#: land 55 / 45 cm off. At mu 0.6 the flat, proposed and ablation ones land within 4-5 cm. Strict: a fix shows.
+LOW_FRICTION_FAILS = {"a1_jump_flat", "a1_jump_rough", "a1_jump_narrow", "a1_jump_wide"}
+
+
+@pytest.mark.parametrize("task", [
+    pytest.param(t, marks=pytest.mark.xfail(strict=True, reason="does not land at mu 0.5 (LOW_FRICTION_FAILS)"))
+    if t in LOW_FRICTION_FAILS else t for t in SHIPPED])
+def test_shipped_policies_land_at_the_lowest_trained_friction(task):
+    """mu 0.5 is the low end of every task's training friction (domain_rand.friction_range) and below the plan's
+    0.45 x cos(pi/8) margin only by the cone's shape: each shipped policy must still land there, 8 robots, no trunk
+    contact, mean touch-down foot error <= 10 cm (the evaluation's trials draw mu from 0.7-1.0 instead)."""
+    _, env, policy = _load(task, num_envs=8, still_start=True, friction=0.5)
     err, m = _touchdown_errors(env, policy)
     assert m.trunk_clear.mean() >= 0.85, m.summary()
     assert torch.isfinite(err).float().mean() >= 0.9

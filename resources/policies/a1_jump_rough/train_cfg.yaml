@@ -44,6 +44,6 @@ runner:
     critic:
     - policy
     - privileged
-  run_name: s12_ft450
+  run_name: ''
   save_interval: 50
 seed: 1

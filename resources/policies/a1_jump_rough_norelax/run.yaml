@@ -1,5 +1,5 @@
 task: a1_jump_rough_norelax
-created: '2026-12-15T04:54:00'
+created: '2026-12-15T07:43:47'
 argv:
 - train.py
 - --task=a1_jump_rough_norelax
@@ -9,8 +9,8 @@ argv:
 - '1'
 - --set
 - sim.nthread=1
-- --run_name
-- s12_ft450
-- --init_from
-- resources/policies/a1_jump_flat/model_450.pt
-init_from: resources/policies/a1_jump_flat/model_450.pt
+- --resume
+- --load_run
+- Dec15_07-02-31_s13_clear24
+- --checkpoint
+- '149'
