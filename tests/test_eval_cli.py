@@ -116,14 +116,19 @@ def test_cuda_device_on_a_cpu_only_torch_is_refused_clearly(tmp_path, no_simulat
         main(FAST + ["--device", "gpu", "--out", str(tmp_path / "res")])
 
 
-@pytest.mark.parametrize("name", ["garbage.onnx", "garbage.pt", "model_450.pt"])
+@pytest.mark.parametrize("name", ["garbage.onnx", "garbage.pt", "checkpoint"])
 def test_unloadable_policy_file_is_refused_by_name(tmp_path, no_simulation, name):
     """Garbage bytes, and a training checkpoint passed as an exported policy."""
-    path = tmp_path / name
-    path.write_bytes((SHIPPED / "model_450.pt").read_bytes() if name == "model_450.pt" else b"not a policy\n")
+    if name == "checkpoint":
+        (checkpoint,) = SHIPPED.glob("model_*.pt")
+        path = tmp_path / checkpoint.name
+        path.write_bytes(checkpoint.read_bytes())
+    else:
+        path = tmp_path / name
+        path.write_bytes(b"not a policy\n")
     with pytest.raises(PolicyFileError, match=rf"--policy {path}: not a loadable") as exc:
         main(["--task", "a1_jump_flat", "--policy", str(path), "--out", str(tmp_path / "res")])
-    if name.endswith(".pt"):
+    if path.suffix == ".pt":
         assert "--load_run" in str(exc.value)  # the way to evaluate a checkpoint
     assert not (tmp_path / "res").exists()
 

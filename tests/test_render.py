@@ -203,7 +203,8 @@ def test_play_writes_an_overlaid_gif_and_the_trial_vs_plan_plot(tmp_path, monkey
                               video_format="gif", video_size="320x200", plot=True)
     play.play(args)
     out = tmp_path / "play" / "a1_jump_flat"
-    gif, png = out / "videos" / "model_450.gif", out / "plots" / "model_450_vs_plan.png"
+    (checkpoint,) = SHIPPED.glob("model_*.pt")
+    gif, png = out / "videos" / f"{checkpoint.stem}.gif", out / "plots" / f"{checkpoint.stem}_vs_plan.png"
     from PIL import Image
 
     with Image.open(gif) as im:

@@ -324,7 +324,10 @@ def load_policy(spec: str, env, train_cfg: Any, checkpoint: Path | None = None) 
         FileNotFoundError / ValueError: from the loaders, with the path.
     """
     if spec == "zero":
-        policy, info = zero_policy, {"kind": "zero"}
+        # a fresh one, bound here: check_policy runs it before any batch binds it (the module-level instance is
+        # bound only once a batch ran, which made the check depend on what ran before in the process)
+        policy, info = ZeroActions(), {"kind": "zero"}
+        policy.bind(env)
     elif spec == "reference":
         policy, info = ReferenceReplay(), {"kind": "reference_replay"}
         policy.bind(env)
