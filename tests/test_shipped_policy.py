@@ -73,7 +73,7 @@ def _touchdown_errors(env, policy):
 def test_shipped_policy_jumps_and_lands_on_the_footholds(shipped):
     """Issue 11: the jump the robot makes is the jump that was planned. 16 robots (the 100-trial numbers are in
     metrics.json): no trunk contact or tilt, the planned distance within 10 cm, and the feet touching down on their
-    planned footholds (mean error <= 6 cm; evaluate.py measures 3.5 cm over 100 trials)."""
+    planned footholds (mean error <= 6 cm; evaluate.py measures 2.6 cm over 100 trials)."""
     _, env, policy = shipped
     err, m = _touchdown_errors(env, policy)
     assert m.trunk_clear.mean() >= 0.9, m.summary()

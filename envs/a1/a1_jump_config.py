@@ -40,7 +40,7 @@ class A1JumpCfg(JumpTaskCfg):
 
         class scales(JumpTaskCfg.rewards.scales):
             # the jump the robot makes is the jump that was planned: without it the policies learnt to land 10-14 cm
-            # off the footholds; with weight 10 and sigma 0.10 m the shipped one lands 3.5 cm off (docs/training.md)
+            # off the footholds; with weight 10 and sigma 0.10 m the shipped one lands 2.6 cm off (docs/training.md)
             feet_landing = 10.0
 
     class termination(JumpTaskCfg.termination):
