@@ -88,8 +88,8 @@ def jump_clip(task: str, folder: Path, out: Path) -> dict[str, Path]:
     return paths
 
 
-def plank_clip(task: str, folder: Path, out: Path) -> dict[str, Path]:
-    """The policy in evaluate.py's landing cell PLANK_CELL: one trial, its kept trace rendered as a GIF."""
+def plank_clip(task: str, folder: Path, out: Path, cell: tuple[str, float] = PLANK_CELL) -> dict[str, Path]:
+    """The policy in one evaluate.py landing cell (scenario, height): one trial, its kept trace rendered as a GIF."""
     from legged_jump.eval.runner import trial_boxes
     from legged_jump.eval.suite import EvalCfg, PolicySource, build_cells, evaluate, sample_all_trials
     from legged_jump.rl.playback import load_run
@@ -97,7 +97,7 @@ def plank_clip(task: str, folder: Path, out: Path) -> dict[str, Path]:
     from legged_jump.sim.render import JumpOverlay, RenderCfg, colour_platform, render_trace, save_frames
     from legged_jump.utils.task_registry import task_registry
 
-    scenario, height = PLANK_CELL
+    scenario, height = cell
     run = load_run(task, str(folder))
     ecfg = EvalCfg(num_trials=1, seed=0, keep_traces=1)
     cells = build_cells(["landing"], [scenario], [height], ecfg)
@@ -126,7 +126,14 @@ def main(argv: list[str] | None = None) -> dict[str, Path]:
     p.add_argument("--out", default=str(Path(__file__).resolve().parent), help="folder for the GIFs and plots")
     p.add_argument("--only", default=None, help="comma-separated policy folder names (default: all shipped)")
     p.add_argument("--no_plank", action="store_true", help="skip the plank-landing clips")
+    p.add_argument("--plank_cell", default=f"{PLANK_CELL[0]}@{PLANK_CELL[1]:.2f}",
+                   help="the landing cell of the plank clips, scenario@height (e.g. front@0.13)")
     args = p.parse_args(argv)
+    try:
+        scenario, height = args.plank_cell.split("@")
+        cell = (scenario, float(height))
+    except ValueError:
+        raise SystemExit(f"make_media: --plank_cell {args.plank_cell!r} is not scenario@height, e.g. front@0.13") from None
     from legged_jump.sim.render import egl_available
 
     if not egl_available():
@@ -147,7 +154,7 @@ def main(argv: list[str] | None = None) -> dict[str, Path]:
     for task, folder in policies:
         print(f"{folder.name} ({task})")
         with_plank = not args.no_plank and folder in plank
-        for k, v in {**jump_clip(task, folder, out), **(plank_clip(task, folder, out) if with_plank else {})
+        for k, v in {**jump_clip(task, folder, out), **(plank_clip(task, folder, out, cell) if with_plank else {})
                      }.items():
             written[f"{folder.name}:{k}"] = v
             print(f"  {v} ({v.stat().st_size / 1e3:.0f} kB)")
