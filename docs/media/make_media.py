@@ -8,7 +8,7 @@ Per shipped policy folder (one with ``run.yaml`` naming its task and a ``model_<
 * ``<folder>.gif``: one robot (seed 0) jumping on the task's own ground, side camera over the whole planned jump,
   the plan's touch-down footholds (magenta), trunk path (blue line) and trunk ghost (faint blue) drawn in;
 * ``<folder>_vs_plan.png``: that robot's trunk x / z, pitch, joint angles and torques against the plan;
-* ``<folder>_plank_front_0.10.gif``: the policy in evaluate.py's ``landing/front@0.10`` cell (a 10 cm plank under
+* ``<folder>_plank_front_0.13.gif``: the policy in evaluate.py's ``landing/front@0.13`` cell (a 13 cm plank under
   the planned front-foot landing spots, first trial of seed 0), for the rough-ground policies; while none ships,
   for the flat one (``a1_jump_flat``), which shows what a policy that never saw a plank does with one.
 
@@ -38,7 +38,7 @@ from legged_jump import RESOURCES_DIR  # noqa: E402
 
 WIDTH, HEIGHT, FPS = 480, 300, 25
 LEAD_S, TAIL_S = 0.3, 1.2  # clip: from LEAD_S before the trigger to TAIL_S after the planned touch-down
-PLANK_CELL = ("front", 0.10)
+PLANK_CELL = ("front", 0.13)  # the height where the paper's order first shows (docs/results.md)
 
 
 def shipped_policies(root: Path = RESOURCES_DIR / "policies") -> list[tuple[str, Path]]:
