@@ -1,3 +1,5 @@
+asset:
+  file: resources/robots/a1/a1.xml
 control:
   action_offset: reference
   action_scale: 0.25
@@ -52,6 +54,7 @@ observations:
 reference:
   distance: 0.8
   file: ''
+  flight_foot_clearance: 0.0
   height: 0.0
   landing: narrow
   lateral: 0.0

@@ -1,18 +1,16 @@
 task: a1_jump_narrow
-created: '2026-12-15T05:48:53'
+created: '2026-12-15T08:05:04'
 argv:
 - train.py
 - --task=a1_jump_narrow
 - --num_envs=512
-- --max_iterations=400
+- --max_iterations=250
 - --seed
 - '1'
 - --set
 - sim.nthread=1
 - --run_name
-- s12_ft450_r
-- --resume
-- --load_run
-- logs/a1_jump_narrow/Dec15_05-03-44_s12_ft450
-- --checkpoint
-- '199'
+- s13_ft_flat149
+- --init_from
+- /work/main/resources/policies/a1_jump_flat/model_149.pt
+init_from: /work/main/resources/policies/a1_jump_flat/model_149.pt

@@ -36,7 +36,7 @@ runner:
   check_for_nan: true
   experiment_name: a1_jump_narrow
   logger: tensorboard
-  max_iterations: 400
+  max_iterations: 250
   num_steps_per_env: 24
   obs_groups:
     actor:
@@ -44,6 +44,6 @@ runner:
     critic:
     - policy
     - privileged
-  run_name: s12_ft450_r
+  run_name: s13_ft_flat149
   save_interval: 50
 seed: 1
