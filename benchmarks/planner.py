@@ -36,10 +36,11 @@ TARGETS = {
 }
 
 
-#: The planner before issue 11 part 4: no inertia-free curvature test, OpenBLAS with one thread per core, the legs'
-#: momentum differentiated through the whole SX graph (the NLP itself is the same).
+#: The planner before issue 11 part 4: no inertia-free curvature test, the KKT residual checked every iteration,
+#: OpenBLAS with one thread per core, the legs' momentum differentiated through the whole SX graph (the NLP itself
+#: is the same).
 BASELINE_CFG = PlannerCfg(
-    ipopt=IpoptCfg(neg_curv_test_tol=0.0),
+    ipopt=IpoptCfg(neg_curv_test_tol=0.0, fast_step_computation=False),
     speed=SpeedCfg(blas_threads=os.cpu_count(), structured_momentum_derivatives=False, compile_momentum=False),
 )
 

@@ -148,6 +148,12 @@ class IpoptCfg:
     # guess): 0.8 m jump 44 -> 29 iterations, 5.2 -> 2.5 s CPU; the 0.4 m jump, which failed from the plain guess
     # (CPU limit) and needed the balanced retry, solves in 25; every target solves from the analytic guess.
     neg_curv_test_tol: float = 1e-12
+    # IPOPT's fast_step_computation: trust MUMPS's solve of the KKT system instead of checking its residual (and
+    # refining) every iteration; with the curvature test above the factorisations are not regularised, so the check
+    # only cost back-solves. Measured (same process, the seven benchmark targets, best of two): total 15.6 -> 12.8 s
+    # CPU, 0.8 m jump 1.81 -> 1.50 s (29 -> 27 iterations, plan within 4.4e-7 rad); the 1.0 m jump lands in a nearby
+    # optimum (joint paths up to 0.067 rad apart), the platform-up one takes 36 iterations instead of 31.
+    fast_step_computation: bool = True
     max_cpu_time: float = 60.0
     print_level: int = 0
 

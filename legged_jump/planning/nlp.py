@@ -301,6 +301,7 @@ class JumpNLP:
             "ipopt.constr_viol_tol": 1e-7,
             "ipopt.mu_strategy": ip.mu_strategy,
             "ipopt.neg_curv_test_tol": ip.neg_curv_test_tol,
+            "ipopt.fast_step_computation": "yes" if ip.fast_step_computation else "no",
             # with a retry from the balanced guess (SpeedCfg) the budget is shared: half per attempt
             "ipopt.max_cpu_time": ip.max_cpu_time * (0.5 if cfg.speed.retry_balanced_guess else 1.0),
         }
