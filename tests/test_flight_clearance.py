@@ -14,6 +14,7 @@ import numpy as np
 import pytest
 
 from legged_jump import REFERENCES_DIR
+from legged_jump.conventions import LEGS
 from legged_jump.eval.scenarios import planned_first_contact, planned_touchdown_feet
 from legged_jump.planning import (
     InfeasibleJumpError,
@@ -42,7 +43,7 @@ def _mujoco_foot_bottoms(ref: JumpReference, rows: np.ndarray) -> np.ndarray:
     robot = default_robot()
     model = robot.model
     data = mujoco.MjData(model)
-    sites = [mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SITE, f"{leg}_foot") for leg in ("FR", "FL", "RR", "RL")]
+    sites = [mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SITE, f"{leg}_foot") for leg in LEGS]
     out = []
     for i in np.flatnonzero(rows):
         data.qpos[:3] = ref.base_pos[i]
@@ -83,12 +84,11 @@ def test_a_16cm_plank_is_reached_from_above(plans):
     assert np.all(reach > 0.10), reach  # the feet come down onto the top, 0.24 m before their spots
 
 
-def test_the_neutral_value_keeps_old_hashes_and_others_change_them():
+def test_the_clearance_is_part_of_the_plan_hash():
+    """Same target and stance, another flight: another plan, so another cache entry and shipped file."""
     robot = default_robot().fingerprint()
     target = JumpTarget(0.8)
-    base = PlannerCfg()
-    assert plan_hash(target, replace(base, flight_foot_clearance=0.0), robot) == plan_hash(target, base, robot)
-    assert plan_hash(target, default_plan_cfg(CLEAR), robot) != plan_hash(target, base, robot)
+    assert plan_hash(target, default_plan_cfg(CLEAR), robot) != plan_hash(target, PlannerCfg(), robot)
     assert JumpReference.load(REFERENCES_DIR / CLEAR).meta["cfg_hash"] == plan_hash(target, default_plan_cfg(CLEAR), robot)
 
 

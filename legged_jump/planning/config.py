@@ -259,8 +259,8 @@ class PlannerCfg:
             problems.append(f"min_com_height={self.min_com_height} (need 0 <= value < homing_height)")
         if self.landing_tolerance < 0.0:
             problems.append(f"landing_tolerance={self.landing_tolerance} (need >= 0)")
-        if not (0.0 <= self.flight_foot_clearance < self.homing_height + 0.5):
-            problems.append(f"flight_foot_clearance={self.flight_foot_clearance} (need 0 <= value, in metres)")
+        if self.flight_foot_clearance < 0.0:
+            problems.append(f"flight_foot_clearance={self.flight_foot_clearance} (need >= 0 m)")
         if self.homing_height <= 0.0:
             problems.append(f"homing_height={self.homing_height} (need > 0)")
         if problems:
@@ -288,13 +288,10 @@ def _digest(obj) -> str:
 
 def plan_hash(target: JumpTarget, cfg: PlannerCfg, robot_fingerprint: dict) -> str:
     """Cache key of a plan: target, config (all but IPOPT's verbosity and ``SpeedCfg``, which do not change a plan
-    that solves; ``flight_foot_clearance`` only when it is not 0), robot numbers and the formulation version."""
+    that solves), robot numbers and the formulation version."""
     cfg_dict = cfg.to_dict()
     cfg_dict["ipopt"].pop("print_level")
     cfg_dict.pop("speed")
-    if cfg_dict["flight_foot_clearance"] == 0.0:
-        # the field's neutral value: left out so that plans made before the field existed (same flight) keep their hash
-        cfg_dict.pop("flight_foot_clearance")
     return _digest(
         {"version": PLANNER_VERSION, "target": target.to_dict(), "cfg": cfg_dict, "robot": robot_fingerprint}
     )

@@ -230,9 +230,12 @@ class JumpPlanner:
         further and drives the feet ~5 mm into the ground just after take-off (measured), which a simulator turns
         into a scuff.
         """
-        t_sw = self.cfg.flight_swing_fraction * t_f
-        s = np.clip(tau / t_sw, 0.0, 1.0)[:, None]
+        s = self._swing_phase(tau, t_f)[:, None]
         return q_to + (q_land - q_to) * (10 * s**3 - 15 * s**4 + 6 * s**5)
+
+    def _swing_phase(self, tau: np.ndarray, t_f: float) -> np.ndarray:
+        """Swing progress in [0, 1] at flight times ``tau``: 1 from ``flight_swing_fraction`` of the flight on."""
+        return np.clip(tau / (self.cfg.flight_swing_fraction * t_f), 0.0, 1.0)
 
     def _raise_feet(self, q_f: np.ndarray, com_f: np.ndarray, tau: np.ndarray, t_f: float, ground_z: float) -> np.ndarray:
         """Draw the flight feet up so that each foot's bottom peaks ``flight_foot_clearance`` above the landing
@@ -241,10 +244,10 @@ class JumpPlanner:
         Each foot's trunk-frame path gets ``a_i * 64 s^3 (1 - s)^3`` upwards over the swing (zero speed and
         acceleration at both ends, peak 1 at mid-swing) and IK gives the angles. Tucked legs lift the whole-body CoM
         in the trunk, so with the ballistic CoM fixed the trunk sinks a little: ``a_i`` is corrected from the world
-        heights the angles really give, a few times (converges to < 1 mm in 3-4 passes).
+        heights the angles really give, until within 0.5 mm (3 passes on the 0.8 m jump).
         """
         clearance = self.cfg.flight_foot_clearance
-        s = np.clip(tau / (self.cfg.flight_swing_fraction * t_f), 0.0, 1.0)
+        s = self._swing_phase(tau, t_f)
         bump = 64.0 * s**3 * (1.0 - s) ** 3
         kin = BatchKinematics(self.robot, q_f.shape[0])
         feet0, _, _ = kin(q_f)  # trunk frame, foot centres

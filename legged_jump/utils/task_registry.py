@@ -36,7 +36,7 @@ def load_reference(cfg: Any):
     planner_cfg = replace(
         planner_cfg,
         t_flight_bounds=(float(r.min_flight_time), planner_cfg.t_flight_bounds[1]),
-        flight_foot_clearance=float(getattr(r, "flight_foot_clearance", 0.0)),  # older run folders lack the field
+        flight_foot_clearance=float(r.flight_foot_clearance),
     )
     return plan_jump(target, planner_cfg)
 
