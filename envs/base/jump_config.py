@@ -224,3 +224,14 @@ class JumpTrainCfg(BaseConfig):
         lam = 0.95
         desired_kl = 0.01
         max_grad_norm = 1.0
+
+        class symmetry_cfg:
+            """rsl-rl's Symmetry extension (not in the paper): every mini-batch also carries its left-right mirror
+            image (envs/base/symmetry.py), for jumps straight ahead onto a symmetric polygon. Off unless a task turns
+            it on; with both flags off it is not passed to rsl-rl at all (which would compute the mirror loss only to
+            log it)."""
+
+            use_data_augmentation = False
+            use_mirror_loss = False
+            mirror_loss_coeff = 0.0
+            data_augmentation_func = "envs.base.symmetry:mirror_samples"

@@ -50,6 +50,15 @@ PRIVILEGED_OBS: tuple[tuple[str, int | str], ...] = (
     ("friction", 1),
     ("foot_contact", "feet"),
 )
+#: How each observation term maps under the left-right mirror (envs/base/symmetry.py): "polar" vectors flip y
+#: (velocities, positions, gravity), "axial" ones flip x and z (angular velocity), "joints" and "feet" swap the
+#: left and right legs (joints also flip the abduction angles' sign, read from the MJCF), "scalar" stays.
+OBS_MIRROR: dict[str, str] = {
+    "ang_vel": "axial", "gravity": "polar", "joint_pos": "joints", "joint_vel": "joints", "actions": "joints",
+    "ref_joint_pos": "joints", "trigger": "scalar",
+    "lin_vel": "polar", "height": "scalar", "base_pos_error": "polar", "phase": "scalar", "friction": "scalar",
+    "foot_contact": "feet",
+}
 
 
 def obs_layout(terms: tuple[tuple[str, int | str], ...], sizes: dict[str, int]) -> dict[str, slice]:

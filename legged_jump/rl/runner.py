@@ -47,12 +47,16 @@ class TrainingInterrupted(KeyboardInterrupt):
 def train_cfg_to_dict(train_cfg: Any) -> dict:
     """rsl-rl 5.x wants one flat dict: runner keys at the top, then algorithm / actor / critic dicts.
 
-    Keys unknown to rsl-rl's classes raise ``TypeError`` inside rsl-rl, so only known sections go in.
+    Keys unknown to rsl-rl's classes raise ``TypeError`` inside rsl-rl, so only known sections go in. A symmetry
+    section with both of its flags off becomes None (rsl-rl's "no symmetry").
     """
     d = class_to_dict(train_cfg)
     out = dict(d["runner"])
     out["seed"] = d["seed"]
     out["algorithm"] = d["algorithm"]
+    sym = out["algorithm"].get("symmetry_cfg")
+    if sym is not None and not (sym.get("use_data_augmentation") or sym.get("use_mirror_loss")):
+        out["algorithm"]["symmetry_cfg"] = None  # off: rsl-rl would still mirror every mini-batch to log the loss
     out["actor"] = d["actor"]
     out["critic"] = d["critic"]
     return out

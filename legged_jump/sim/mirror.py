@@ -1,0 +1,88 @@
+"""Left-right mirror of a quadruped's state, read from its compiled MuJoCo model.
+
+Mirroring the world in the trunk's sagittal (x-z) plane turns a jump straight ahead into the same jump with the
+left and right legs swapped. PPO can use that (rsl-rl's ``Symmetry`` extension): every sample it collects also
+teaches the mirrored sample, so a policy cannot drift into a one-sided habit such as yawing every jump to the left.
+
+What maps to what is not written by hand: the partner of each joint is the joint whose name has the other side's
+letter (``FR_hip_joint`` <-> ``FL_hip_joint``), and its sign comes from the two hinge axes at the model's
+reference pose, so the MJCF stays the one source of the robot's geometry.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import mujoco
+import numpy as np
+
+__all__ = ["mirror_axial", "mirror_joint_map", "mirror_leg_order", "mirror_polar", "mirror_quat"]
+
+_SWAP = {"L": "R", "R": "L"}
+
+
+def mirror_leg_order(legs: Sequence[str]) -> np.ndarray:
+    """Index of each leg's partner, for legs named front/rear then side (``FR``, ``FL``, ``RR``, ``RL``)."""
+    legs = list(legs)
+    partners = [leg[0] + _SWAP.get(leg[1], "?") + leg[2:] if len(leg) >= 2 else "" for leg in legs]
+    missing = [f"{leg} -> {p}" for leg, p in zip(legs, partners, strict=True) if p not in legs]
+    if missing:
+        raise ValueError(f"legs without a mirror partner: {', '.join(missing)} (names must be like FR, FL, RR, RL)")
+    return np.array([legs.index(p) for p in partners])
+
+
+def mirror_joint_map(model: mujoco.MjModel, legs: Sequence[str]) -> tuple[np.ndarray, np.ndarray]:
+    """For the actuated joints in actuator order: ``(perm, sign)`` so that the mirrored joint vector is
+    ``sign * q[perm]``.
+
+    A joint's partner has the same name with the leg's side letter swapped. Reflecting a hinge axis ``a`` in the
+    x-z plane gives ``(a_x, -a_y, a_z)`` and reverses the sense of rotation, so the partner turns by
+    ``-(a_reflected . b) * angle`` about its own axis ``b``: abduction joints (axis along x) change sign, thigh and
+    calf joints (axis along y) keep it. Raises ValueError when the model is not left-right symmetric.
+    """
+    data = mujoco.MjData(model)
+    mujoco.mj_kinematics(model, data)
+    joints = [int(model.actuator_trnid[i, 0]) for i in range(model.nu)]
+    names = [model.joint(j).name for j in joints]
+    perm = np.empty(model.nu, dtype=int)
+    sign = np.empty(model.nu)
+    for i, (j, name) in enumerate(zip(joints, names, strict=True)):
+        leg = next((leg for leg in legs if name.startswith(leg)), None)
+        if leg is None:
+            raise ValueError(f"joint '{name}' belongs to none of the legs {list(legs)}")
+        partner = _partner_name(name, leg)
+        if partner not in names:
+            raise ValueError(f"joint '{name}' has no mirror partner '{partner}' among the actuated joints")
+        k = names.index(partner)
+        a = data.xaxis[j] * np.array([1.0, -1.0, 1.0])
+        dot = float(a @ data.xaxis[joints[k]])
+        if abs(abs(dot) - 1.0) > 1e-6:
+            raise ValueError(f"joints '{name}' and '{partner}' are not mirror images (reflected axes' dot {dot:.3f})")
+        perm[i], sign[i] = k, -np.sign(dot)
+    return perm, sign
+
+
+def _partner_name(name: str, leg: str) -> str:
+    return leg[0] + _SWAP[leg[1]] + leg[2:] + name[len(leg):]
+
+
+def _times(v, signs: tuple[float, ...]):
+    """``v * signs`` along the last axis, for a numpy array or a torch tensor alike."""
+    if isinstance(v, np.ndarray):
+        return v * np.asarray(signs, dtype=v.dtype)
+    return v * v.new_tensor(signs)
+
+
+def mirror_polar(v):
+    """A vector (position, velocity, force) reflected in the x-z plane: y changes sign (numpy or torch, last axis 3)."""
+    return _times(v, (1.0, -1.0, 1.0))
+
+
+def mirror_axial(w):
+    """An axial vector (angular velocity, torque) under the same reflection: x and z change sign."""
+    return _times(w, (-1.0, 1.0, -1.0))
+
+
+def mirror_quat(q):
+    """An orientation (w, x, y, z) under the reflection: ``M R M`` with ``M = diag(1, -1, 1)`` is (w, -x, y, -z)."""
+    return _times(q, (1.0, -1.0, 1.0, -1.0))

@@ -1,0 +1,137 @@
+"""Left-right symmetry: the joint mirror read from the MJCF, mirrored MuJoCo states giving mirrored observations, the
+refusal of an asymmetric task, and rsl-rl's PPO training with mirrored samples."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+import torch
+
+import envs  # noqa: F401
+from envs.a1.a1_jump_config import A1JumpNarrowCfg
+from envs.base.jump_env import OBS_MIRROR, POLICY_OBS, PRIVILEGED_OBS
+from envs.base.symmetry import PLAN_ASYMMETRY_TOL, JumpMirror, mirror_samples
+from legged_jump.conventions import LEGS
+from legged_jump.rl.runner import make_runner, train_cfg_to_dict
+from legged_jump.sim import build_model
+from legged_jump.sim.mirror import mirror_axial, mirror_joint_map, mirror_leg_order, mirror_polar, mirror_quat
+from legged_jump.utils.task_registry import task_registry
+
+
+def _env(n: int = 4, **reference):
+    cfg = A1JumpNarrowCfg()
+    cfg.env.num_envs = n
+    cfg.observations.add_noise = False
+    cfg.domain_rand.randomize_friction = False
+    cfg.sim.nthread = 1
+    for k, v in reference.items():
+        setattr(cfg.reference, k, v)
+    env, _ = task_registry.make_env("a1_jump_narrow", env_cfg=cfg)
+    return env
+
+
+@pytest.fixture(scope="module")
+def env():
+    e = _env()
+    yield e
+    e.sim.close()
+
+
+def test_the_a1_joint_mirror_comes_from_its_mjcf():
+    """FR <-> FL and RR <-> RL; the abduction joints (axis x) change sign, thigh and calf (axis y) do not."""
+    perm, sign = mirror_joint_map(build_model(), LEGS)
+    np.testing.assert_array_equal(perm, [3, 4, 5, 0, 1, 2, 9, 10, 11, 6, 7, 8])
+    np.testing.assert_array_equal(sign, [-1, 1, 1] * 4)
+    np.testing.assert_array_equal(mirror_leg_order(LEGS), [1, 0, 3, 2])
+    with pytest.raises(ValueError, match="mirror partner"):
+        mirror_leg_order(["FR", "FL", "RR", "XX"])
+
+
+def test_every_observation_term_says_how_it_mirrors():
+    assert {name for name, _ in POLICY_OBS + PRIVILEGED_OBS} == set(OBS_MIRROR)
+
+
+def _mirrored_state(qpos: torch.Tensor, qvel: torch.Tensor, origin_from: torch.Tensor, origin_to: torch.Tensor,
+                    m: JumpMirror) -> tuple[torch.Tensor, torch.Tensor]:
+    """The MuJoCo state (free base + joints) reflected in the x-z plane through ``origin_from``, placed at
+    ``origin_to``. qvel's angular part is in the body frame, which the reflection maps to the mirrored body frame."""
+    qp, qv = qpos.clone(), qvel.clone()
+    qp[:3] = origin_to + mirror_polar(qpos[:3] - origin_from)
+    qp[3:7] = mirror_quat(qpos[3:7])
+    qp[7:] = m.joints(qpos[7:])
+    qv[:3] = mirror_polar(qvel[:3])
+    qv[3:6] = mirror_axial(qvel[3:6])
+    qv[6:] = m.joints(qvel[6:])
+    return qp, qv
+
+
+def test_mirrored_states_give_mirrored_observations(env):
+    """World 1 is world 0 mirrored (pose, velocities, previous action): MuJoCo's observations of it are the mirror
+    of world 0's, term by term; the plan's joint angles agree up to the plan's own asymmetry."""
+    m = JumpMirror(env)
+    rng = np.random.default_rng(3)
+    qpos = torch.zeros(env.num_envs, env.nq)
+    qpos[:, :3] = env.env_origins + torch.tensor([0.05, 0.03, 0.28])
+    axis = torch.as_tensor(rng.normal(size=3), dtype=torch.float)
+    axis /= axis.norm()
+    qpos[:, 3:7] = torch.cat([torch.tensor([math.cos(0.1)]), math.sin(0.1) * axis])
+    qpos[:, 7:] = env.default_joint_pos + torch.as_tensor(rng.uniform(-0.2, 0.2, 12), dtype=torch.float)
+    qvel = torch.as_tensor(rng.uniform(-1, 1, (env.num_envs, env.nv)), dtype=torch.float)
+    qpos[1], qvel[1] = _mirrored_state(qpos[0], qvel[0], env.env_origins[0], env.env_origins[1], m)
+    env.sim.reset(torch.arange(env.num_envs), qpos, qvel)
+    env.trigger_step[:] = 10
+    env.episode_length_buf[:] = 20
+    env.ref_step[:] = env.takeoff_step - 3  # deep in the push, where the plan is least symmetric
+    env.actions[0] = torch.as_tensor(rng.normal(size=12), dtype=torch.float)
+    env.actions[1] = m.joints(env.actions[0])
+    env._compute_observations()
+    obs = env.get_observations()
+    mirrored = m.observations(obs[0:1])
+    ref_slice = env.policy_obs_layout["ref_joint_pos"]
+    got, want = obs["policy"][1].clone(), mirrored["policy"][0].clone()
+    assert float((got[ref_slice] - want[ref_slice]).abs().max()) <= PLAN_ASYMMETRY_TOL
+    got[ref_slice] = want[ref_slice] = 0.0
+    torch.testing.assert_close(got, want, atol=2e-5, rtol=1e-5)
+    # the trunk-position error is measured from the plan's trunk, which drifts a few mm sideways: off by twice that
+    got, want = obs["privileged"][1], mirrored["privileged"][0]
+    plan_y = env.ref_base_pos[env.ref_step[0], 1]
+    want = want + torch.nn.functional.one_hot(torch.tensor(env.privileged_obs_layout["base_pos_error"].start + 1),
+                                              len(want)) * 2 * plan_y
+    torch.testing.assert_close(got, want, atol=2e-5, rtol=1e-5)
+
+
+def test_mirror_samples_appends_the_mirror_and_is_its_own_inverse(env):
+    obs = env.get_observations()
+    actions = torch.randn(env.num_envs, 12)
+    aug_obs, aug_act = mirror_samples(env, obs, actions)
+    assert aug_obs.batch_size[0] == 2 * env.num_envs and aug_act.shape == (2 * env.num_envs, 12)
+    torch.testing.assert_close(aug_obs[: env.num_envs]["policy"], obs["policy"])
+    twice, twice_act = mirror_samples(env, aug_obs[env.num_envs:], aug_act[env.num_envs:])
+    torch.testing.assert_close(twice[env.num_envs:]["privileged"], obs["privileged"])
+    torch.testing.assert_close(twice_act[env.num_envs:], actions)
+    assert mirror_samples(env, None, actions)[0] is None
+
+
+def test_symmetry_refuses_a_jump_to_the_side():
+    side = _env(n=2, lateral=0.2, landing="default")
+    with pytest.raises(ValueError, match="straight ahead"):
+        JumpMirror(side)
+    side.sim.close()
+
+
+def test_ppo_learns_with_mirrored_samples(env, tmp_path):
+    """rsl-rl's real PPO with the Symmetry extension: the mirror loss is computed and training runs."""
+    _, train_cfg = task_registry.get_cfgs("a1_jump_narrow")
+    train_cfg.runner.num_steps_per_env = 4
+    sym = train_cfg.algorithm.symmetry_cfg
+    sym.use_data_augmentation = True
+    cfg = train_cfg_to_dict(train_cfg)
+    assert cfg["algorithm"]["symmetry_cfg"]["data_augmentation_func"] == "envs.base.symmetry:mirror_samples"
+    runner = make_runner(env, cfg, log_dir=str(tmp_path))
+    assert runner.alg.symmetry is not None and runner.alg.symmetry.use_data_augmentation
+    runner.learn(1)
+    assert (tmp_path / "model_0.pt").is_file()
+    sym.use_data_augmentation = False
+    assert train_cfg_to_dict(train_cfg)["algorithm"]["symmetry_cfg"] is None
