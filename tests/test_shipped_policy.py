@@ -111,7 +111,8 @@ def test_shipped_fine_tunes_still_land_on_flat_ground(task):
 #: Shipped policies that do not land on their footholds at the bottom of the training friction range (mu 0.5;
 #: docs/results.md "Low friction"), 8 robots each: the flat one slips in the push and jumps 0.59 m (feet 18 cm off),
 #: the proposed one lands and then sinks until its trunk touches the ground (0/8 trunk clear), narrow and wide
-#: land 18 / 45 cm off. At mu 0.6 the flat, proposed and ablation ones land within 3.5-3.7 cm. Strict: a fix shows.
+#: land 22 / 45 cm off (narrow: slips, 0.59 m). At mu 0.6 the flat, proposed and ablation ones land within
+#: 3.5-3.7 cm, narrow 12 cm. Strict: a fix shows.
 LOW_FRICTION_FAILS = {"a1_jump_flat", "a1_jump_rough", "a1_jump_narrow", "a1_jump_wide"}
 
 
@@ -129,10 +130,20 @@ def test_shipped_policies_land_at_the_lowest_trained_friction(task):
     assert float(np.nanmean(err.numpy())) <= 0.10, err
 
 
-def test_shipped_metrics_are_the_claim():
-    """Issue 11's claim, measured by evaluate.py --suite flat over 100 trials (metrics.json)."""
-    metrics = json.loads((POLICY_DIR / "metrics.json").read_text())
-    ev = metrics["evaluate_flat"]
+def _flat_claim(ev: dict) -> dict:
+    """evaluate.py's flat-suite summary in metrics.json: flat keys, or (older files) the one cell's."""
+    if "cells" in ev:
+        cell = ev["cells"]["flat/flat"]
+        return {"num_trials": cell["num_trials"], "S": cell["counts"]["S"], **cell}
+    return ev
+
+
+@pytest.mark.parametrize("task", [t for t in ("a1_jump_flat", "a1_jump_narrow", "a1_jump_wide") if t in SHIPPED])
+def test_shipped_metrics_are_the_claim(task):
+    """Issue 11's goals for the flat-ground policies, measured by evaluate.py --suite flat over 100 trials
+    (metrics.json): >= 95/100 upright, mean touch-down foot error <= 5 cm, >= 90 % of the feet within 8 cm."""
+    metrics = json.loads((POLICIES_DIR / task / "metrics.json").read_text())
+    ev = _flat_claim(metrics["evaluate_flat"])
     assert ev["num_trials"] == 100 and ev["S"] >= 95
     assert ev["foot_error_touchdown_mean"] <= 0.05 and ev["feet_within_8cm"] >= 0.9
     assert metrics["trunk_clear_rate"] >= 0.95  # play.py, 100 robots

@@ -96,7 +96,14 @@ class A1JumpNarrowCfg(A1JumpFlatCfg):
 
     class reference(A1JumpFlatCfg.reference):
         landing = "narrow"
-        flight_foot_clearance = 0.0  # flat-ground experiment: the plain swing
+        # the feet drawn up to 24 cm as in the forward plan the policy is fine-tuned from (jump_narrow_0.8_clear0.24)
+
+    class rewards(A1JumpFlatCfg.rewards):
+        class scales(A1JumpFlatCfg.rewards.scales):
+            # trunk orientation weighted 5 instead of Table I's 2: at 2 the narrow fine-tune leaves the ground
+            # pitched 0.12 rad nose-down, lands early and short, and drifts into 1.0-1.2 m overshoots that end on the
+            # trunk (5/20 upright at it. 200); at 5 it stays 20/20 upright throughout (docs/training.md, session 5)
+            base_rot = 5.0
 
 
 class A1JumpWideCfg(A1JumpFlatCfg):

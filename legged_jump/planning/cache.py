@@ -31,11 +31,14 @@ DEFAULT_PLANS: dict[str, JumpTarget] = {
     "jump_wide_0.8.npz": JumpTarget(distance=0.8, landing="wide"),
     # the A1 forward tasks' plan: the same stance, the feet drawn up to 24 cm in flight (the landing grid's planks)
     "jump_forward_0.8_clear0.24.npz": JumpTarget(distance=0.8),
+    # the narrow task's plan: its feet drawn up the same way (its policy is fine-tuned from the forward one's)
+    "jump_narrow_0.8_clear0.24.npz": JumpTarget(distance=0.8, landing="narrow"),
 }
 
 #: PlannerCfg fields that differ from the defaults for a shipped plan (name -> field -> value).
 DEFAULT_PLAN_OVERRIDES: dict[str, dict] = {
     "jump_forward_0.8_clear0.24.npz": {"flight_foot_clearance": 0.24},
+    "jump_narrow_0.8_clear0.24.npz": {"flight_foot_clearance": 0.24},
 }
 
 

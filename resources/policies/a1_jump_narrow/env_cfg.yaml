@@ -54,7 +54,7 @@ observations:
 reference:
   distance: 0.8
   file: ''
-  flight_foot_clearance: 0.0
+  flight_foot_clearance: 0.24
   height: 0.0
   landing: narrow
   lateral: 0.0
@@ -67,7 +67,7 @@ rewards:
     action_smoothness: -0.02
     base_collision: -10.0
     base_pos: 5.0
-    base_rot: 2.0
+    base_rot: 5.0
     feet_landing: 10.0
     joint_pos: 2.0
     joint_power: -2.0e-05

@@ -1,5 +1,5 @@
 task: a1_jump_narrow
-created: '2026-12-15T08:05:04'
+created: '2026-12-15T09:33:53'
 argv:
 - train.py
 - --task=a1_jump_narrow
@@ -9,8 +9,14 @@ argv:
 - '1'
 - --set
 - sim.nthread=1
+- --set
+- reference.flight_foot_clearance=0.24
+- --set
+- rewards.scales.base_rot=5.0
+- --set
+- train.runner.save_interval=25
 - --run_name
-- s13_ft_flat149
+- s14_n_clear24_rot5
 - --init_from
 - /work/main/resources/policies/a1_jump_flat/model_149.pt
 init_from: /work/main/resources/policies/a1_jump_flat/model_149.pt

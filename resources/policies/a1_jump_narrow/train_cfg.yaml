@@ -44,6 +44,6 @@ runner:
     critic:
     - policy
     - privileged
-  run_name: s13_ft_flat149
-  save_interval: 50
+  run_name: s14_n_clear24_rot5
+  save_interval: 25
 seed: 1
