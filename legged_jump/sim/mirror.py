@@ -24,7 +24,7 @@ _SWAP = {"L": "R", "R": "L"}
 def mirror_leg_order(legs: Sequence[str]) -> np.ndarray:
     """Index of each leg's partner, for legs named front/rear then side (``FR``, ``FL``, ``RR``, ``RL``)."""
     legs = list(legs)
-    partners = [leg[0] + _SWAP.get(leg[1], "?") + leg[2:] if len(leg) >= 2 else "" for leg in legs]
+    partners = [_partner_name(leg, leg) for leg in legs]
     missing = [f"{leg} -> {p}" for leg, p in zip(legs, partners, strict=True) if p not in legs]
     if missing:
         raise ValueError(f"legs without a mirror partner: {', '.join(missing)} (names must be like FR, FL, RR, RL)")
@@ -62,7 +62,10 @@ def mirror_joint_map(model: mujoco.MjModel, legs: Sequence[str]) -> tuple[np.nda
     return perm, sign
 
 
-def _partner_name(name: str, leg: str) -> str:
+def _partner_name(name: str, leg: str) -> str | None:
+    """``name`` (which starts with ``leg``) with the leg's side letter swapped; None if it has no L/R side."""
+    if len(leg) < 2 or leg[1] not in _SWAP:
+        return None
     return leg[0] + _SWAP[leg[1]] + leg[2:] + name[len(leg):]
 
 
