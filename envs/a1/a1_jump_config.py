@@ -100,9 +100,10 @@ class A1JumpNarrowCfg(A1JumpFlatCfg):
 
     class rewards(A1JumpFlatCfg.rewards):
         class scales(A1JumpFlatCfg.rewards.scales):
-            # trunk orientation weighted 5 instead of Table I's 2: at 2 the narrow fine-tune leaves the ground
-            # pitched 0.12 rad nose-down, lands early and short, and drifts into 1.0-1.2 m overshoots that end on the
-            # trunk (5/20 upright at it. 200); at 5 it stays 20/20 upright throughout (docs/training.md, session 5)
+            # trunk orientation weighted 5 instead of Table I's 2: at 2 the narrow fine-tune (seed 1) drifted into
+            # 1.0-1.2 m overshoots that end on the trunk (5/20 upright at it. 200); at 5 the same seed stayed 20/20 at
+            # every checkpoint and ships (it. 200); seeds 2 and 3 did less well (14-20/20, 6-7 cm; seed 2 overshoots
+            # after it. 200): docs/training.md, session 5
             base_rot = 5.0
 
 
