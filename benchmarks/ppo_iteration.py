@@ -2,6 +2,7 @@
 
     python benchmarks/ppo_iteration.py                     # 1024 and 4096 envs, flat and rough
     python benchmarks/ppo_iteration.py --envs 256 1024 --iterations 2
+    python benchmarks/ppo_iteration.py --envs 512 --tasks a1_jump_flat --symmetry   # + mirrored samples, same run
 
 Runs rsl-rl's real OnPolicyRunner on the real JumpEnv (no logging); the numbers are the runner's own
 collection / learning timers, averaged over the iterations after a warm-up one.
@@ -21,9 +22,11 @@ from legged_jump.rl.runner import make_runner, train_cfg_to_dict
 from legged_jump.utils.task_registry import task_registry
 
 
-def measure(task: str, num_envs: int, iterations: int) -> dict[str, float]:
+def measure(task: str, num_envs: int, iterations: int, symmetry: bool = False) -> dict[str, float]:
+    """``symmetry``: rsl-rl's Symmetry extension with data augmentation (train.algorithm.symmetry_cfg)."""
     env_cfg, train_cfg = task_registry.get_cfgs(task)
     env_cfg.env.num_envs = num_envs
+    train_cfg.algorithm.symmetry_cfg.use_data_augmentation = symmetry
     env, _ = task_registry.make_env(task, env_cfg=env_cfg)
     runner = make_runner(env, train_cfg_to_dict(train_cfg), log_dir=None)
     steps = train_cfg.runner.num_steps_per_env
@@ -53,15 +56,21 @@ def main() -> None:
     p.add_argument("--envs", type=int, nargs="+", default=[1024, 4096])
     p.add_argument("--tasks", nargs="+", default=["a1_jump_flat", "a1_jump_rough"])
     p.add_argument("--iterations", type=int, default=2)
+    p.add_argument("--symmetry", action="store_true", help="also time each cell with mirrored samples (ratio shown)")
     args = p.parse_args()
     print(f"machine: {platform.processor() or platform.machine()}, {os.cpu_count()} cores, torch {torch.__version__}, "
           f"{torch.get_num_threads()} torch threads")
-    print(f"{'task':<16}{'envs':>6}{'collect s':>11}{'learn s':>9}{'iter s':>8}{'env steps/s':>13}{'learn share':>12}")
+    print(f"{'task':<16}{'envs':>6}{'mirror':>7}{'collect s':>11}{'learn s':>9}{'iter s':>8}{'env steps/s':>13}"
+          f"{'learn share':>12}{'iter ratio':>11}")
     for task in args.tasks:
         for n in args.envs:
-            r = measure(task, n, args.iterations)
-            print(f"{task:<16}{n:>6}{r['collect_s']:>11.2f}{r['learn_s']:>9.2f}{r['iter_s']:>8.2f}"
-                  f"{r['env_steps_per_s']:>13.0f}{r['learn_s'] / r['iter_s']:>12.0%}")
+            base = None
+            for sym in (False, True) if args.symmetry else (False,):
+                r = measure(task, n, args.iterations, symmetry=sym)
+                base = base or r
+                print(f"{task:<16}{n:>6}{'on' if sym else 'off':>7}{r['collect_s']:>11.2f}{r['learn_s']:>9.2f}"
+                      f"{r['iter_s']:>8.2f}{r['env_steps_per_s']:>13.0f}{r['learn_s'] / r['iter_s']:>12.0%}"
+                      f"{r['iter_s'] / base['iter_s']:>11.2f}")
 
 
 if __name__ == "__main__":
