@@ -14,7 +14,7 @@ from envs.a1.a1_jump_config import A1JumpNarrowCfg
 from envs.base.jump_env import OBS_MIRROR, POLICY_OBS, PRIVILEGED_OBS
 from envs.base.symmetry import PLAN_ASYMMETRY_TOL, JumpMirror, mirror_samples
 from legged_jump.conventions import LEGS
-from legged_jump.rl.runner import make_runner, train_cfg_to_dict
+from legged_jump.rl.runner import make_runner, make_task_runner, train_cfg_to_dict
 from legged_jump.sim import build_model
 from legged_jump.sim.mirror import mirror_axial, mirror_joint_map, mirror_leg_order, mirror_polar, mirror_quat
 from legged_jump.utils.task_registry import task_registry
@@ -114,10 +114,16 @@ def test_mirror_samples_appends_the_mirror_and_is_its_own_inverse(env):
     assert mirror_samples(env, None, actions)[0] is None
 
 
-def test_symmetry_refuses_a_jump_to_the_side():
+def test_symmetry_refuses_a_jump_to_the_side(tmp_path):
+    """Directly, and when training starts: before the run folder is written, not after the first rollout."""
     side = _env(n=2, lateral=0.2, landing="default")
     with pytest.raises(ValueError, match="straight ahead"):
         JumpMirror(side)
+    _, train_cfg = task_registry.get_cfgs("a1_jump_narrow")
+    train_cfg.algorithm.symmetry_cfg.use_data_augmentation = True
+    with pytest.raises(ValueError, match="straight ahead"):
+        make_task_runner(side, "a1_jump_narrow", train_cfg=train_cfg, log_root=tmp_path)
+    assert not any(tmp_path.iterdir())
     side.sim.close()
 
 

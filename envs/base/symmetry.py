@@ -2,8 +2,8 @@
 
 A jump straight ahead onto a symmetric landing polygon is its own mirror image, so each sample PPO collects also
 stands for the mirrored one: same advantage, mirrored observation and action. With data augmentation on, the
-policy and value losses see both, which keeps the policy from learning a one-sided push (a yaw at touch-down that
-puts one front foot off its foothold). Each observation term says how it mirrors (``OBS_MIRROR`` in jump_env); the
+policy and value losses see both, so the policy cannot learn a one-sided habit of its own; it cannot undo a plan
+that is itself one-sided (the A1's: docs/planner.md, and the narrow runs in docs/training.md). Each observation term says how it mirrors (``OBS_MIRROR`` in jump_env); the
 joints' partners and signs come from the robot's MJCF (:func:`legged_jump.sim.mirror.mirror_joint_map`).
 """
 

@@ -25,6 +25,7 @@ from typing import Any
 
 import torch
 from rsl_rl.runners import OnPolicyRunner
+from rsl_rl.utils import resolve_callable
 
 from legged_jump import logs_dir
 from legged_jump.rl.distributed import owns_run_folder
@@ -180,6 +181,9 @@ def make_task_runner(env: Any, task: str, args: argparse.Namespace | None = None
                              "pass one of them")
         init_path = init_checkpoint(args.init_from)
     cfg_dict = train_cfg_to_dict(train_cfg)
+    sym = cfg_dict["algorithm"].get("symmetry_cfg")
+    if sym is not None:  # the task's mirror refuses an asymmetric jump now, not after the first rollout
+        resolve_callable(sym["data_augmentation_func"])(env=env, obs=None, actions=None)
     owner = owns_run_folder()  # under torchrun only rank 0 writes the run folder (legged_jump/rl/distributed.py)
     runner = make_runner(env, cfg_dict, log_dir=str(log_dir) if owner else None, device=train_cfg.device)
     if resume_path is not None:
