@@ -415,6 +415,21 @@ def test_sim_to_sim_runs_pd_at_1khz(task):
     assert tr.substep_torque.shape[0] == 20 * tr.num_steps
 
 
+
+def test_action_noise_is_seeded_and_changes_the_jump(task):
+    """``action_noise`` perturbs every action as PPO's exploration does: the same seed gives the same trace, and
+    the noisy jump is not the deterministic one (the training's noise shortens the push: docs/training.md)."""
+    env_cfg, _, ref = task
+    cells = build_cells(["flat"], cfg=_small_cfg(num_trials=1))
+    runs = [evaluate(zero_policy, JumpEnv, env_cfg, ref, cells, _small_cfg(num_trials=1, action_noise=s))
+            for s in (0.0, 0.5, 0.5)]
+    feet = [r.traces["flat/flat#0"][0].foot_pos for r in runs]
+    np.testing.assert_array_equal(feet[1], feet[2])
+    assert np.abs(feet[1] - feet[0]).max() > 0.01
+    assert runs[1].meta["action_noise"] == 0.5 and runs[0].meta["action_noise"] == 0.0
+    with pytest.raises(ValueError, match="--action_noise"):
+        _small_cfg(action_noise=-0.1)
+
 # ------------------------------------------------------------------------------------------ bad input
 def test_bad_scenarios_and_heights_are_refused_clearly():
     with pytest.raises(ValueError, match="unknown scenario 'diagonal'.*front_left"):

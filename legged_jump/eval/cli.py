@@ -57,6 +57,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--trials", type=int, default=20, help="trials per cell")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--sim_dt", type=float, default=None, help="physics dt (s); 0.001 = PD at 1 kHz, policy 50 Hz")
+    p.add_argument("--action_noise", type=float, default=0.0, metavar="STD",
+                   help="Gaussian noise on every action (action units, like PPO's 'Mean action std'); 0 = deterministic")
     p.add_argument("--max_envs", type=int, default=256, help="worlds per batch")
     p.add_argument("--nthread", type=int, default=None, help="rollout threads (default: all cores)")
     p.add_argument("--start_platform", type=float, default=None,
@@ -90,7 +92,7 @@ def _eval_cfg_from_args(args: argparse.Namespace) -> EvalCfg:
         raise ValueError(f"--sim_dt must be a positive number of seconds (e.g. 0.001 for the PD at 1 kHz), "
                          f"got {args.sim_dt:g}")
     cfg = EvalCfg(num_trials=args.trials, seed=args.seed, max_envs=args.max_envs, nthread=args.nthread,
-                  sim_dt=args.sim_dt)
+                  sim_dt=args.sim_dt, action_noise=args.action_noise)
     if args.start_platform is not None:
         cfg.planks = PlankCfg(start_platform_height=float(args.start_platform))
     band = asdict(cfg.band)

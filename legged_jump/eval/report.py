@@ -170,7 +170,8 @@ def markdown_report(results: dict[str, dict]) -> str:
         lines += [f"# Landing evaluation: {label}", "",
                   f"- policy: `{json.dumps(m.get('policy', {}))}`; task: `{m.get('task', '?')}`",
                   f"- trials per cell: {m['num_trials']}, seed {m['seed']}; sim dt {m['sim_dt']} s, decimation "
-                  f"{m['decimation']} (policy {1 / m['policy_dt']:.0f} Hz); Kp {m['kp']}, Kd {m['kd']}",
+                  f"{m['decimation']} (policy {1 / m['policy_dt']:.0f} Hz); Kp {m['kp']}, Kd {m['kd']}"
+                  + (f"; action noise std {m['action_noise']:g}" if m.get("action_noise") else ""),
                   ENTRY_LEGEND, ""]
         lines += _landing_table(res["cells"])
         other = [c for c in res["cells"] if c["suite"] != "landing"]

@@ -204,7 +204,7 @@ _STEP_FIELDS = ("base_pos", "base_quat", "base_lin_vel", "base_ang_vel", "joint_
 
 
 def rollout_batch(env, policy: Policy, trials: Sequence[Trial], num_steps: int, band: BandCfg | None = None,
-                  band_mask: np.ndarray | None = None) -> BatchTrace:
+                  band_mask: np.ndarray | None = None, action_noise: float = 0.0, noise_seed: int = 0) -> BatchTrace:
     """Reset, run ``num_steps`` policy steps on every world and record what scoring, energy and plots need.
 
     The band force is computed from the foot position at the start of each policy step and held over its
@@ -212,6 +212,8 @@ def rollout_batch(env, policy: Policy, trials: Sequence[Trial], num_steps: int, 
 
     Args:
         band: the elastic band; applied to the worlds where ``band_mask`` (N,) is True (all when None).
+        action_noise: std of Gaussian noise added to every action (action units, as PPO's exploration std), drawn
+            from a generator seeded with ``noise_seed``: the jump a policy makes while it is being trained.
     """
     n, dec = env.num_envs, env.sim.decimation
     obs = reset_trials(env, trials)
@@ -234,6 +236,7 @@ def rollout_batch(env, policy: Policy, trials: Sequence[Trial], num_steps: int, 
         anchor[:, 2] = torch.tensor(band.anchor[2], dtype=torch.float)  # above the ground, not the platform
         mask = torch.ones(n, 1) if band_mask is None else torch.as_tensor(band_mask, dtype=torch.float).reshape(n, 1)
     scale = float(env.cfg.control.action_scale)
+    noise_gen = torch.Generator().manual_seed(int(noise_seed)) if action_noise > 0 else None
     for k in range(num_steps):
         if band is not None:
             force = elastic_band_force(st.foot_pos[:, FEET.index(band.body.split("_")[0])].float(), anchor, band) * mask
@@ -242,6 +245,8 @@ def rollout_batch(env, policy: Policy, trials: Sequence[Trial], num_steps: int, 
             rec["band_force"][k] = torch.linalg.norm(force, dim=-1).numpy()
         with torch.inference_mode():
             actions = policy(obs)
+        if noise_gen is not None:
+            actions = actions + action_noise * torch.randn(actions.shape, generator=noise_gen)
         obs, _, _, _ = env.step(actions)
         for name in _STEP_FIELDS:
             rec[name][k] = getattr(st, name).numpy()

@@ -86,6 +86,9 @@ class EvalCfg:
     slippery_height: float = 0.10
     energy_mode: str = "abs"
     keep_traces: int = 1  # trials per cell whose full trace is kept (figures, traces.npz)
+    # std of Gaussian noise on every action (action units): 0 scores the deterministic policy, as deployed; PPO's
+    # exploration std (``Mean action std`` in the training log) shows the jump the policy makes while it trains
+    action_noise: float = 0.0
 
     def __post_init__(self) -> None:
         """Refuse settings that would fail deep inside a rollout (or divide by zero) with a message naming them."""
@@ -99,6 +102,8 @@ class EvalCfg:
             raise ValueError(f"sim_dt must be a positive number of seconds (e.g. 0.001), got {self.sim_dt}")
         if self.keep_traces < 0:
             raise ValueError(f"keep_traces must be non-negative, got {self.keep_traces}")
+        if not (math.isfinite(self.action_noise) and self.action_noise >= 0):
+            raise ValueError(f"action noise (--action_noise) must be a non-negative std, got {self.action_noise}")
 
 
 def parse_suites(spec: str | Sequence[str]) -> list[str]:
@@ -238,7 +243,7 @@ def _run_batch(env, policy: Policy, cells: Sequence[Cell], trials: Sequence[Tria
     batch = [trials[i] for i in idx]
     band_mask = np.array([cells[t.cell_index].band for t in batch])
     trace = rollout_batch(env, policy, batch, num_steps, band=cfg.band if band_mask.any() else None,
-                          band_mask=band_mask)
+                          band_mask=band_mask, action_noise=cfg.action_noise, noise_seed=cfg.seed * 100003 + idx[0])
     for j, (i, trial) in enumerate(zip(idx, batch, strict=True)):
         cell = cells[trial.cell_index]
         tr = trace.trial(j)
@@ -260,6 +265,7 @@ def _run_meta(env_cfg: Any, reference, cfg: EvalCfg, step_dt: float, num_steps: 
         "sim_dt": sim_dt,
         "decimation": int(round(step_dt / sim_dt)),
         "policy_dt": step_dt,
+        "action_noise": cfg.action_noise,
         "episode_steps": num_steps,
         "kp": float(env_cfg.control.kp),
         "kd": float(env_cfg.control.kd),
