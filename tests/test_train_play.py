@@ -120,3 +120,30 @@ def test_fields_newer_than_a_run_take_the_base_value_not_the_tasks(tmp_path):
     assert env_cfg.termination.max_tilt > 0 and env_cfg.control.feedforward  # today's task defaults
     assert loaded.termination.max_tilt == 0.0 and loaded.control.feedforward is False
     assert loaded.termination.max_base_pos_error == env_cfg.termination.max_base_pos_error  # saved fields kept
+
+
+def test_std_cap_lowers_the_exploration_std_on_schedule(tmp_path, monkeypatch):
+    """``train.runner.std_cap``: rsl-rl samples with the std clamped to the schedule's ceiling (0.4 at the start
+    iteration, 0.2 from the end one), while the learned std parameter itself keeps its value."""
+    from legged_jump.rl.runner import make_task_runner, std_cap_at
+
+    cap = {"start_iteration": 2, "end_iteration": 4, "start": 0.4, "end": 0.2}
+    assert [std_cap_at(i, cap) for i in (0, 1, 2, 3, 4, 9)] == [None, None, 0.4, pytest.approx(0.3), 0.2, 0.2]
+    assert std_cap_at(5, dict(cap, end=0.0)) is None  # end 0: off
+    monkeypatch.setenv("LEGGED_JUMP_LOGS", str(tmp_path))
+    overrides = [f"train.runner.std_cap.{k}={v}" for k, v in cap.items()]
+    args = _args(max_iterations=5, overrides=overrides, init_from=None)
+    env, _ = task_registry.make_env(TASK, args)
+    runner, _, _ = make_task_runner(env, TASK, args)
+    seen = []
+    update = runner.alg.update
+
+    def spy(*a, **kw):
+        seen.append(float(runner.alg.actor.distribution.std.mean()))  # the std of this iteration's rollout
+        return update(*a, **kw)
+
+    runner.alg.update = spy
+    runner.learn(num_learning_iterations=5)
+    assert seen[:2] == [pytest.approx(0.5, abs=0.02)] * 2  # init_std 0.5, no ceiling yet
+    assert seen[2:] == [pytest.approx(0.4), pytest.approx(0.3), pytest.approx(0.2)]
+    assert float(runner.alg.actor.distribution.std_param.detach().min()) > 0.45

@@ -194,6 +194,19 @@ class JumpTrainCfg(BaseConfig):
         check_for_nan = True
         obs_groups = {"actor": ["policy"], "critic": ["policy", "privileged"]}
 
+        class std_cap:
+            """A ceiling on PPO's exploration std (not in the paper): none before ``start_iteration``, then lowered
+            linearly from ``start`` to ``end`` by ``end_iteration`` and held there (rsl-rl's ``std_range``). Why: the
+            deterministic policy is what is deployed and evaluated, and the training's noise shortens the jump (the
+            shipped flat policy with its std 0.54 on every action jumps 0.69 m instead of 0.78 m, its feet 15 cm
+            instead of 2.6 cm off: ``evaluate.py --action_noise``), so PPO tunes a mean that overshoots once the noise
+            is gone. ``end`` = 0: off."""
+
+            start_iteration = 0
+            end_iteration = 0
+            start = 0.5
+            end = 0.0
+
     class actor:
         class_name = "MLPModel"
         hidden_dims = [512, 256, 128]

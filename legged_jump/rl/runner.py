@@ -16,6 +16,7 @@ and only rank 0 of a torchrun job writing (:mod:`legged_jump.rl.distributed`).
 from __future__ import annotations
 
 import argparse
+import math
 import os
 import signal
 import warnings
@@ -63,8 +64,34 @@ def train_cfg_to_dict(train_cfg: Any) -> dict:
     return out
 
 
+def std_cap_at(iteration: int, cap: dict | None) -> float | None:
+    """The exploration std's ceiling at ``iteration`` under ``train.runner.std_cap`` (None: no ceiling)."""
+    if not cap or float(cap.get("end", 0.0)) <= 0.0 or iteration < int(cap["start_iteration"]):
+        return None
+    span = int(cap["end_iteration"]) - int(cap["start_iteration"])
+    frac = 1.0 if span <= 0 else min(1.0, (iteration - int(cap["start_iteration"])) / span)
+    return float(cap["start"]) + frac * (float(cap["end"]) - float(cap["start"]))
+
+
 class JumpRunner(OnPolicyRunner):
-    """OnPolicyRunner with atomic checkpoints and a clean stop on Ctrl-C."""
+    """OnPolicyRunner with atomic checkpoints, a clean stop on Ctrl-C and an optional exploration-std ceiling."""
+
+    def __init__(self, env: Any, train_cfg: dict, log_dir: str | None = None, device: str = "cpu") -> None:
+        train_cfg = dict(train_cfg)
+        self.std_cap = train_cfg.pop("std_cap", None)  # ours, not rsl-rl's
+        super().__init__(env, train_cfg, log_dir=log_dir, device=device)
+
+    def apply_std_cap(self, iteration: int) -> float | None:
+        """Set the actor distribution's upper std bound (rsl-rl clamps the std to ``std_range`` when it builds the
+        Gaussian) for ``iteration``; returns the bound, None where there is none."""
+        cap = std_cap_at(iteration, self.std_cap)
+        dist = getattr(self.alg.actor, "distribution", None)
+        if cap is None or dist is None or not hasattr(dist, "std_range"):
+            return None
+        dist.std_range[1] = cap
+        if hasattr(dist, "log_std_range"):
+            dist.log_std_range[1] = math.log(cap)
+        return cap
 
     def save(self, path: str, infos: dict | None = None) -> None:
         """Like rsl-rl's save, but through a temporary file in the same folder and ``os.replace``."""
@@ -102,6 +129,7 @@ class JumpRunner(OnPolicyRunner):
             finally:
                 state["in_update"] = False
             state["done"] += 1
+            self.apply_std_cap(start + state["done"])  # for the next iteration's rollout
             if state["pending"]:
                 raise KeyboardInterrupt
             return out
@@ -113,6 +141,7 @@ class JumpRunner(OnPolicyRunner):
                 return
             raise KeyboardInterrupt
 
+        self.apply_std_cap(start)
         previous = signal.signal(signal.SIGINT, on_sigint)
         self.alg.update = guarded_update  # type: ignore[method-assign]
         try:
