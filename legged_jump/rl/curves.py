@@ -21,6 +21,8 @@ DEFAULT_TAGS = (
     "Episode/base_collision_rate",
     "Episode/rew_base_pos",
     "Episode/rew_joint_pos",
+    "Episode/rew_feet_landing",
+    "Policy/mean_std",  # PPO's exploration noise (train.runner.std_cap lowers it)
 )
 
 
