@@ -4,6 +4,7 @@
 """
 
 from envs.a1.a1_jump_config import (
+    FLAT_STD_CAP,
     A1JumpFlatCfg,
     A1JumpNarrowCfg,
     A1JumpPaperFlatCfg,
@@ -16,7 +17,7 @@ from envs.base.jump_config import JumpTaskCfg, JumpTrainCfg
 from envs.base.jump_env import JumpEnv
 from legged_jump.utils.task_registry import task_registry
 
-task_registry.register("a1_jump_flat", JumpEnv, A1JumpFlatCfg, train_cfg("a1_jump_flat"))
+task_registry.register("a1_jump_flat", JumpEnv, A1JumpFlatCfg, train_cfg("a1_jump_flat", std_cap=FLAT_STD_CAP))
 task_registry.register("a1_jump_rough_norelax", JumpEnv, A1JumpRoughNoRelaxCfg, train_cfg("a1_jump_rough_norelax"))
 task_registry.register("a1_jump_rough", JumpEnv, A1JumpRoughCfg, train_cfg("a1_jump_rough"))
 task_registry.register("a1_jump_narrow", JumpEnv, A1JumpNarrowCfg, train_cfg("a1_jump_narrow"))

@@ -64,6 +64,13 @@ class A1JumpFlatCfg(A1JumpCfg):
     class rewards(A1JumpCfg.rewards):
         relaxation = False
 
+        class scales(A1JumpCfg.rewards.scales):
+            # trunk orientation weighted 5 instead of Table I's 2: from scratch at 2 the seeds drifted into overshooting
+            # jumps that end on the trunk (sessions 3 and 5); at 5, with the flat task's exploration ceiling
+            # (FLAT_STD_CAP), four seeds were trained from scratch (docs/training.md, session 6). The shipped flat
+            # policy was trained at 2 (its env_cfg.yaml).
+            base_rot = 5.0
+
 
 class A1JumpRoughNoRelaxCfg(A1JumpCfg):
     """The ablation: discrete obstacles (Table III), no reward relaxation (Kd = 1.0)."""
@@ -114,6 +121,10 @@ class A1JumpWideCfg(A1JumpFlatCfg):
         landing = "wide"
         flight_foot_clearance = 0.0  # flat-ground experiment: the plain swing (its shipped policy was trained on it)
 
+    class rewards(A1JumpFlatCfg.rewards):
+        class scales(A1JumpFlatCfg.rewards.scales):
+            base_rot = 2.0  # Table I: the weight its shipped policy was fine-tuned with (5 is untried here)
+
 
 class A1JumpPaperFlatCfg(JumpTaskCfg):
     """The baseline exactly as the paper trains it: flat ground, no relaxation, none of the training aids."""
@@ -125,18 +136,33 @@ class A1JumpPaperFlatCfg(JumpTaskCfg):
         relaxation = False
 
 
-def train_cfg(experiment: str, init_std: float = 0.5) -> type[JumpTrainCfg]:
+#: The flat task's ceiling on PPO's exploration std (train.runner.std_cap): none until iteration 200, then 0.5 -> 0.2
+#: by iteration 300. The noise makes the practised jump shorter than the deployed one (0.69 against 0.78 m for the
+#: shipped flat policy at its std 0.54); with the ceiling two seeds from scratch met issue 11's landing goals in
+#: 26-29 minutes here, where without it one drifted into overshooting jumps (docs/training.md, session 6).
+FLAT_STD_CAP = {"start_iteration": 200, "end_iteration": 300, "start": 0.5, "end": 0.2}
+
+
+def train_cfg(experiment: str, init_std: float = 0.5, std_cap: dict | None = None) -> type[JumpTrainCfg]:
     """The paper's PPO (Table II) logging to ``logs/<experiment>``; the initial action std is 0.5 (rsl-rl's
-    default 1.0 is 0.25 rad of noise per joint around a plan that already jumps)."""
+    default 1.0 is 0.25 rad of noise per joint around a plan that already jumps); ``std_cap`` fills
+    ``runner.std_cap`` (default: none)."""
 
     class _Cfg(JumpTrainCfg):
         class runner(JumpTrainCfg.runner):
             experiment_name = experiment
+
+            class std_cap(JumpTrainCfg.runner.std_cap):
+                pass
 
         class actor(JumpTrainCfg.actor):
             class distribution_cfg(JumpTrainCfg.actor.distribution_cfg):
                 pass
 
     _Cfg.actor.distribution_cfg.init_std = init_std
+    for key, value in (std_cap or {}).items():
+        if not hasattr(_Cfg.runner.std_cap, key):
+            raise KeyError(f"std_cap: unknown field '{key}' (fields: start_iteration, end_iteration, start, end)")
+        setattr(_Cfg.runner.std_cap, key, value)
     _Cfg.__name__ = f"TrainCfg_{experiment}"
     return _Cfg
