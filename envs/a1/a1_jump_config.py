@@ -65,10 +65,10 @@ class A1JumpFlatCfg(A1JumpCfg):
         relaxation = False
 
         class scales(A1JumpCfg.rewards.scales):
-            # trunk orientation weighted 5 instead of Table I's 2: from scratch at 2 the seeds drifted into overshooting
-            # jumps that end on the trunk (sessions 3 and 5); at 5, with the flat task's exploration ceiling
-            # (FLAT_STD_CAP), four seeds were trained from scratch (docs/training.md, session 6). The shipped flat
-            # policy was trained at 2 (its env_cfg.yaml).
+            # trunk orientation weighted 5 instead of Table I's 2: from scratch at 2 both seeds of session 3 learnt to
+            # land on the footholds and then pitch forward onto the trunk; at 5 both of session 5 landed upright from
+            # it. 250 on. With the exploration ceiling (FLAT_STD_CAP) four seeds: docs/training.md, session 6. The
+            # shipped flat policy was trained at 2 (its env_cfg.yaml).
             base_rot = 5.0
 
 
@@ -138,8 +138,9 @@ class A1JumpPaperFlatCfg(JumpTaskCfg):
 
 #: The flat task's ceiling on PPO's exploration std (train.runner.std_cap): none until iteration 200, then 0.5 -> 0.2
 #: by iteration 300. The noise makes the practised jump shorter than the deployed one (0.69 against 0.78 m for the
-#: shipped flat policy at its std 0.54); with the ceiling two seeds from scratch met issue 11's landing goals in
-#: 26-29 minutes here, where without it one drifted into overshooting jumps (docs/training.md, session 6).
+#: shipped flat policy at its std 0.54); with the ceiling seeds 1 and 2 from scratch met issue 11's landing goals in
+#: 26-29 minutes here, where without it seed 2 learnt to pitch forward onto its trunk after landing; seed 3 still
+#: does (docs/training.md, session 6).
 FLAT_STD_CAP = {"start_iteration": 200, "end_iteration": 300, "start": 0.5, "end": 0.2}
 
 
