@@ -199,8 +199,8 @@ class JumpTrainCfg(BaseConfig):
             linearly from ``start`` to ``end`` by ``end_iteration`` and held there (rsl-rl's ``std_range``). Why: the
             deterministic policy is what is deployed and evaluated, and the training's noise shortens the jump (the
             shipped flat policy with its std 0.54 on every action jumps 0.69 m instead of 0.78 m, its feet 15 cm
-            instead of 2.6 cm off: ``evaluate.py --action_noise``), so PPO tunes a mean that overshoots once the noise
-            is gone. ``end`` = 0: off."""
+            instead of 2.6 cm off: ``evaluate.py --action_noise``), so PPO tunes its mean, and the landing it learns to
+            absorb, for a jump other than the one deployed. ``end`` = 0: off."""
 
             start_iteration = 0
             end_iteration = 0
