@@ -51,7 +51,7 @@ def _set_known_state(env, rng):
 
 def test_reward_terms_match_hand_computation(env):
     rng = np.random.default_rng(0)
-    qpos, _ = _set_known_state(env, rng)
+    qpos, qvel = _set_known_state(env, rng)
     env.ref_step[:] = torch.arange(env.num_envs) * 5
     env.episode_length_buf[:] = env.trigger_step + env.ref_step
     a, a1, a2 = (torch.as_tensor(rng.normal(size=(env.num_envs, 12)), dtype=torch.float) for _ in range(3))
@@ -78,6 +78,8 @@ def test_reward_terms_match_hand_computation(env):
     tau, dq = st.joint_torque.numpy(), st.joint_vel.numpy()
     np.testing.assert_allclose(env._reward_joint_power().numpy(), np.sum(np.abs(tau * dq), -1), rtol=1e-5)
     np.testing.assert_allclose(env._reward_joint_torque().numpy(), np.sum(tau**2, -1), rtol=1e-5)
+    w = qvel[:, 3:5].numpy()  # the free joint's angular velocity is in the body frame
+    np.testing.assert_allclose(env._reward_ang_vel_xy().numpy(), np.sum(w**2, -1), rtol=1e-5)
     assert torch.equal(env._reward_base_collision(), st.trunk_contact.float())
 
 

@@ -148,6 +148,8 @@ class JumpTaskCfg(BaseConfig):
             joint_power = -2e-5
             joint_torque = -1e-5
             base_collision = -10.0
+            # Not in the paper (0 = off): the trunk's roll and pitch rate squared (legged_gym's ang_vel_xy, -0.05 there)
+            ang_vel_xy = 0.0
             # Not in the paper (0 = off): feet on their planned footholds after the planned touch-down, the mean over
             # the four feet of exp(-||xy - xy*||^2 / sigma^2) for each foot in contact (0 for a foot in the air).
             feet_landing = 0.0

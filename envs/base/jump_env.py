@@ -546,6 +546,11 @@ class JumpEnv(VecEnv):
     def _reward_joint_torque(self) -> torch.Tensor:
         return torch.sum(torch.square(self.state.joint_torque), dim=-1)
 
+    def _reward_ang_vel_xy(self) -> torch.Tensor:
+        """Roll and pitch rate of the trunk (body frame), squared: the plan keeps the attitude fixed, and a landing
+        that tips over the front feet starts as a pitch rate long before the orientation kernel notices."""
+        return torch.sum(torch.square(self.state.base_ang_vel[:, :2]), dim=-1)
+
     def _reward_base_collision(self) -> torch.Tensor:
         return self.state.trunk_contact.float()
 
