@@ -85,9 +85,12 @@ class JumpRunner(OnPolicyRunner):
         """Set the actor distribution's upper std bound (rsl-rl clamps the std to ``std_range`` when it builds the
         Gaussian) for ``iteration``; returns the bound, None where there is none."""
         cap = std_cap_at(iteration, self.std_cap)
-        dist = getattr(self.alg.actor, "distribution", None)
-        if cap is None or dist is None or not hasattr(dist, "std_range"):
+        if cap is None:
             return None
+        dist = getattr(self.alg.actor, "distribution", None)
+        if dist is None or not hasattr(dist, "std_range"):
+            raise ValueError(f"train.runner.std_cap is set, but the actor's distribution ({type(dist).__name__}) has no "
+                             "std_range to clamp: set train.runner.std_cap.end = 0, or use rsl-rl's Gaussian")
         dist.std_range[1] = cap
         if hasattr(dist, "log_std_range"):
             dist.log_std_range[1] = math.log(cap)
