@@ -3,8 +3,9 @@
 A jump straight ahead onto a symmetric landing polygon is its own mirror image, so each sample PPO collects also
 stands for the mirrored one: same advantage, mirrored observation and action. With data augmentation on, the
 policy and value losses see both, so the policy cannot learn a one-sided habit of its own; it cannot undo a plan
-that is itself one-sided (the A1's: docs/planner.md, and the narrow runs in docs/training.md). Each observation term says how it mirrors (``OBS_MIRROR`` in jump_env); the
-joints' partners and signs come from the robot's MJCF (:func:`legged_jump.sim.mirror.mirror_joint_map`).
+that is itself one-sided (the A1's: docs/planner.md, and the narrow runs in docs/training.md). Each observation term
+says how it mirrors (``OBS_MIRROR`` in jump_env); the joints' partners and signs come from the robot's MJCF
+(:func:`legged_jump.sim.mirror.mirror_joint_map`).
 """
 
 from __future__ import annotations
