@@ -56,3 +56,42 @@ def test_euler_of_composed_rotation():
     pitch = _axis_angle([0, 1, 0], -0.1)
     rpy = quat_to_euler_xyz(quat_mul(pitch, roll))
     assert rpy[0].item() == pytest.approx(0.2, abs=1e-9) and rpy[1].item() == pytest.approx(-0.1, abs=1e-9)
+
+
+def test_threads_follow_the_flag_then_the_rollout_then_omp(monkeypatch):
+    """One count for torch and MuJoCo's rollout per process: two runs side by side do not oversubscribe the cores."""
+    import torch
+
+    from legged_jump.utils.helpers import available_cores, configure_threads
+
+    before = torch.get_num_threads()
+    try:
+        monkeypatch.delenv("OMP_NUM_THREADS", raising=False)
+        assert configure_threads(1) == 1 and torch.get_num_threads() == 1
+        assert configure_threads(None, sim_nthread=2) == 2 and torch.get_num_threads() == 2
+        monkeypatch.setenv("OMP_NUM_THREADS", "1")
+        assert configure_threads(None) == 1 and torch.get_num_threads() == 1
+        monkeypatch.delenv("OMP_NUM_THREADS")
+        assert configure_threads(None) == available_cores()
+        with pytest.raises(ValueError, match="--threads"):
+            configure_threads(0)
+    finally:
+        torch.set_num_threads(before)
+
+
+def test_threads_flag_sets_the_rollout_and_torch(monkeypatch):
+    import argparse
+
+    import torch
+
+    import envs  # noqa: F401
+    from legged_jump.utils.task_registry import task_registry
+
+    before = torch.get_num_threads()
+    try:
+        args = argparse.Namespace(task="a1_jump_flat", num_envs=2, overrides=[], seed=None, device=None,
+                                  sim_device=None, threads=1)
+        env, cfg = task_registry.make_env("a1_jump_flat", args)
+        assert cfg.sim.nthread == 1 and env.sim.nthread == 1 and torch.get_num_threads() == 1
+    finally:
+        torch.set_num_threads(before)

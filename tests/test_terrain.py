@@ -14,11 +14,39 @@ def rough() -> Terrain:
     return Terrain.discrete_obstacles(seed=0)
 
 
-def test_heights_in_range_and_really_rough(rough: Terrain) -> None:
+def test_heights_take_legged_gyms_four_levels(rough: Terrain) -> None:
     h = rough.heights
+    levels = np.unique(np.round(h, 6))
+    np.testing.assert_allclose(levels, [-0.1, -0.05, 0.0, 0.05, 0.1], atol=1e-6)  # 0: pads, platform, uncovered
+    assert np.mean(np.abs(h) > 0.005) > 0.5  # most of the ground is covered by blocks
+    # block edges lie on the 0.4 m lattice from the map's corner: away from pads and the platform, every change of
+    # height between neighbouring vertices sits at x = -20 + 0.4 k
+    row = h[400 + 160]  # y = 8 m
+    xs = np.linspace(-20, 20, 801)
+    edges = xs[1:][np.abs(np.diff(row)) > 1e-6]
+    off_lattice = np.abs((edges + 20) / 0.4 - np.round((edges + 20) / 0.4)) > 1e-6
+    pads_near = np.min(np.abs(edges[:, None] - rough.spawn_xy[np.abs(rough.spawn_xy[:, 1] - 8) < 1.0][:, 0]), axis=1)
+    assert np.all(pads_near[off_lattice] < 0.55)  # the only edges off the lattice are those of spawn pads
+
+
+def test_uniform_generator_kept_as_an_option() -> None:
+    t = Terrain.discrete_obstacles(seed=0, heights="uniform", pad_jitter=0.0)
+    h = t.heights
     assert h.min() >= 0.0 and h.max() <= 0.1 + 1e-12
-    assert np.mean(h > 0.005) > 0.5  # most of the ground is covered by blocks
-    assert np.ptp(h) > 0.09
+    assert len(np.unique(np.round(h, 4))) > 100  # heights drawn from a continuum
+    np.testing.assert_array_equal(t.spawn_xy % 2.0, 0.0)  # pads on the 2 m grid, as before
+    with pytest.raises(ValueError, match="heights must be"):
+        Terrain.discrete_obstacles(heights="steps")
+
+
+def test_spawn_jitter_widens_pads_and_spreads_spawns() -> None:
+    t = Terrain.discrete_obstacles(seed=2, spawn_jitter=(0.1, 0.08))
+    pts = t.spawn_points(2000, np.random.default_rng(0))
+    assert all(t.pad_is_flat(p[:2]) for p in pts[:200])  # the feet stand on level ground wherever the spawn lies
+    nearest = np.abs(pts[:, None, :2] - t.spawn_xy[None]).max(axis=-1).min(axis=1)
+    assert nearest.max() <= 0.1 + 1e-9 and nearest.max() > 0.09
+    off = pts[:, :2] - t.spawn_xy[np.argmin(np.abs(pts[:, None, :2] - t.spawn_xy[None]).max(axis=-1), axis=1)]
+    assert np.abs(off[:, 1]).max() <= 0.08 + 1e-9
 
 
 def test_seeded(rough: Terrain) -> None:

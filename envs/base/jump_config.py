@@ -79,9 +79,21 @@ class JumpTaskCfg(BaseConfig):
         # at a random point of the planned motion before touch-down, already triggered, in the planned pose
         # and velocity. It lets the policy practise flight and landing before it can take off well.
         reference_init_prob = 0.0
+        # Landing-focused starts (not in the paper): this fraction of episodes starts in the planned flight, between
+        # landing_init_window[1] and [0] seconds before the planned touch-down (drawn before, and apart from,
+        # reference_init_prob). The landing is what the rough terrain changes; a standing start spends 1.2-1.9 s of
+        # samples before it (trigger wait, push, flight).
+        landing_init_prob = 0.0
+        landing_init_window = [0.04, 0.3]
 
     class terrain:
         kind = "flat"  # "flat" | "discrete_obstacles"
+        # How the obstacles are drawn (legged_jump.sim.Terrain.discrete_obstacles): "levels" as legged_gym builds
+        # Table III (heights from {-h, -h/2, +h/2, +h}, sides and corners on a `grid` lattice, later blocks overwrite
+        # earlier ones); "uniform": heights U[0, h] anywhere, the generator of the policies shipped before (use it with
+        # pad_jitter = 0 and spawn_jitter = [0, 0] to rebuild their terrain exactly).
+        heights = "levels"
+        grid = 0.4  # m: legged_gym's 4 cells of 0.1 m
         max_height = 0.1  # Table III
         num_obstacles = 1500
         min_size = 0.4
@@ -93,6 +105,11 @@ class JumpTaskCfg(BaseConfig):
         # (A 5 m flat platform around the spawn, read literally from Table III, would make every landing flat.)
         pad_size = [0.6, 0.45]
         pad_spacing = 2.0
+        pad_jitter = 0.3  # m: each pad moved off the grid by up to this (x and y), once at construction
+        spawn_jitter = [0.1, 0.1]  # m: a spawn lies anywhere within this (x, y) of its pad's centre (pads widened)
+        # Draw a new spawn (pad and offset) at every reset, from the whole terrain; False: each world keeps the spawn
+        # it drew at construction (the policies shipped before trained so: 273 landings in all).
+        redraw_spawn = True
 
     class reference:
         """The planned jump the policy tracks (solved by the TO, or loaded from ``file``)."""
@@ -150,6 +167,9 @@ class JumpTaskCfg(BaseConfig):
             base_collision = -10.0
             # Not in the paper (0 = off): the trunk's roll and pitch rate squared (legged_gym's ang_vel_xy, -0.05 there)
             ang_vel_xy = 0.0
+            # Not in the paper (0 = off): 1 on the step an episode ends by tilt (termination.max_tilt) without a trunk
+            # contact, so that a fall on the hips pays what base_collision pays for a fall on the trunk
+            fall = 0.0
             # Not in the paper (0 = off): feet on their planned footholds after the planned touch-down, the mean over
             # the four feet of exp(-||xy - xy*||^2 / sigma^2) for each foot in contact (0 for a foot in the air).
             feet_landing = 0.0
@@ -172,6 +192,12 @@ class JumpTaskCfg(BaseConfig):
         # End the episode once |roll| or |pitch| exceeds this (rad; 0 = never; not in the paper). Trunk contact alone
         # lets a robot lie on its side on its hips and thighs without "colliding", which PPO finds (measured).
         max_tilt = 0.0
+        # End the episode (as a time-out: PPO bootstraps its value) this long after the planned touch-down once the
+        # robot has settled: |roll| and |pitch| below settled_tilt, trunk speed below settled_speed, every foot on
+        # the ground (s; 0 = never; not in the paper). The rest of a 3 s episode is standing, which teaches little.
+        end_after_landing = 0.0
+        settled_tilt = 0.2  # rad
+        settled_speed = 0.25  # m/s
 
     class domain_rand:
         randomize_friction = True  # False: the env never changes a world's model variant (evaluation sets its own)

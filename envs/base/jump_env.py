@@ -85,6 +85,10 @@ def make_terrain(cfg: JumpTaskCfg) -> Terrain:
     if t.kind == "discrete_obstacles":
         return Terrain.discrete_obstacles(
             seed=cfg.env.seed_terrain,
+            heights=t.heights,
+            grid=t.grid,
+            pad_jitter=t.pad_jitter,
+            spawn_jitter=tuple(t.spawn_jitter),
             max_height=t.max_height,
             num_obstacles=t.num_obstacles,
             min_size=t.min_size,
@@ -123,6 +127,11 @@ class JumpEnv(VecEnv):
                 f"control.reference_sampling must be 'end_sample', 'interval_mean' or 'physics_rate', got "
                 f"'{cfg.control.reference_sampling}'"
             )
+        lo, hi = cfg.init_state.landing_init_window
+        if not 0 <= lo <= hi or not 0 <= cfg.init_state.landing_init_prob <= 1:
+            raise ValueError(f"init_state.landing_init_window must be [lo, hi] seconds before touch-down with 0 <= lo <= "
+                             f"hi (got {list(cfg.init_state.landing_init_window)}) and landing_init_prob in [0, 1] "
+                             f"(got {cfg.init_state.landing_init_prob})")
         if cfg.rewards.tracking_form not in ("paper", "legged_gym"):
             raise ValueError(f"rewards.tracking_form must be 'paper' or 'legged_gym', got '{cfg.rewards.tracking_form}'")
         self.cfg = cfg
@@ -270,6 +279,8 @@ class JumpEnv(VecEnv):
         self.reset_buf = torch.zeros(n, dtype=torch.bool, device=dev)
         self.time_out_buf = torch.zeros(n, dtype=torch.bool, device=dev)
         self.nan_buf = torch.zeros(n, dtype=torch.bool, device=dev)
+        self.fall_buf = torch.zeros(n, dtype=torch.bool, device=dev)  # ended by tilt without a trunk contact
+        self.settled_buf = torch.zeros(n, dtype=torch.bool, device=dev)  # ended early after a settled landing
         self.episode_length_buf = torch.zeros(n, dtype=torch.long, device=dev)
         self.trigger_step = torch.zeros(n, dtype=torch.long, device=dev)
         self.ref_step = torch.zeros(n, dtype=torch.long, device=dev)
@@ -413,6 +424,9 @@ class JumpEnv(VecEnv):
         self.nan_buf[:] = ~finite | st.diverged  # NaN, or MuJoCo's own reset of a blown-up world
         collided = st.trunk_contact.bool() if self.cfg.termination.base_collision else torch.zeros_like(self.reset_buf)
         self.time_out_buf[:] = self.episode_length_buf >= self.max_episode_length
+        if self.cfg.termination.end_after_landing > 0:
+            self.settled_buf[:] = self.settled_after_landing()
+            self.time_out_buf |= self.settled_buf
         self.reset_buf[:] = collided | self.time_out_buf | self.nan_buf
         max_err = self.cfg.termination.max_base_pos_error
         if max_err > 0:
@@ -420,9 +434,21 @@ class JumpEnv(VecEnv):
             in_window = (self.episode_length_buf > self.trigger_step) & (self.ref_step <= self.tracking_window_step)
             self.reset_buf |= (err > max_err) & in_window
         if self.cfg.termination.max_tilt > 0:
-            self.reset_buf |= self.tilted()
+            tilted = self.tilted()
+            self.fall_buf[:] = tilted & ~collided & ~self.reset_buf
+            self.reset_buf |= tilted
         if not self.cfg.env.send_timeouts:
             self.time_out_buf.zero_()
+
+    def settled_after_landing(self) -> torch.Tensor:
+        """Worlds ``termination.end_after_landing`` or longer past the planned touch-down that stand still upright
+        on all feet (the settled thresholds of ``termination``): their episode has nothing left to teach."""
+        t = self.cfg.termination
+        after = (self.ref_step >= self.touchdown_step + int(round(t.end_after_landing / self.step_dt)))
+        after &= self.episode_length_buf > self.trigger_step
+        still = torch.linalg.norm(self.state.base_lin_vel, dim=-1) < t.settled_speed
+        upright = ~self.tilted(t.settled_tilt)
+        return after & still & upright & self.state.foot_contact.bool().all(dim=-1)
 
     def tilted(self, limit: float | None = None) -> torch.Tensor:
         """Worlds whose |roll| or |pitch| exceeds ``limit`` (default: ``termination.max_tilt``)."""
@@ -449,6 +475,9 @@ class JumpEnv(VecEnv):
         if log:
             self._log_episodes(env_ids)
         k = len(env_ids)
+        if self.cfg.terrain.redraw_spawn and not self.terrain.is_flat:  # a new landing every episode
+            spawn = self.terrain.spawn_points(k, self._rng)
+            self.env_origins[env_ids] = torch.as_tensor(spawn, dtype=torch.float, device=self.device)
         qpos = torch.zeros(k, self.nq, device=self.device)
         qpos[:, :3] = self.env_origins[env_ids]
         qpos[:, 2] += self.cfg.init_state.base_height
@@ -470,20 +499,28 @@ class JumpEnv(VecEnv):
         self.trigger_step[env_ids] = trig
         self.episode_length_buf[env_ids] = 0
         self.ref_step[env_ids] = 0
-        p_rsi = self.cfg.init_state.reference_init_prob
-        if p_rsi > 0:
-            self._reference_init(env_ids, qpos, p_rsi)
+        p_rsi, p_land = self.cfg.init_state.reference_init_prob, self.cfg.init_state.landing_init_prob
+        if p_rsi > 0 or p_land > 0:
+            self._reference_init(env_ids, qpos, p_rsi, p_land)
         self.actions[env_ids] = 0.0
         self.last_actions[env_ids] = 0.0
         self.last_last_actions[env_ids] = 0.0
 
-    def _reference_init(self, env_ids: torch.Tensor, qpos: torch.Tensor, prob: float) -> None:
-        """Move a random subset of ``env_ids`` to a random planned state before touch-down, already triggered."""
-        chosen = torch.rand(len(env_ids), generator=self._torch_gen).to(self.device) < prob
+    def _reference_init(self, env_ids: torch.Tensor, qpos: torch.Tensor, prob: float, landing_prob: float = 0.0) -> None:
+        """Move a random subset of ``env_ids`` to a random planned state before touch-down, already triggered: a
+        share ``landing_prob`` into the flight (``init_state.landing_init_window`` before the planned touch-down),
+        a share ``prob`` of the others anywhere from the first step on."""
+        u = torch.rand(len(env_ids), generator=self._torch_gen).to(self.device)
+        chosen = u < landing_prob + (1.0 - landing_prob) * prob
         if not chosen.any():
             return
         ids = env_ids[chosen]
         k = torch.randint(1, max(self.touchdown_step, 2), (len(ids),), generator=self._torch_gen).to(self.device)
+        if landing_prob > 0:
+            lo, hi = (int(round(w / self.step_dt)) for w in self.cfg.init_state.landing_init_window)
+            k_lo, k_hi = max(self.touchdown_step - hi, 1), max(self.touchdown_step - lo, 1)
+            late = torch.randint(k_lo, k_hi + 1, (len(ids),), generator=self._torch_gen).to(self.device)
+            k = torch.where(u[chosen] < landing_prob, late, k)
         q = qpos[chosen]
         q[:, :3] = self.env_origins[ids] + self.ref_base_pos[k]
         q[:, 3:7] = self.ref_base_quat[k]
@@ -503,6 +540,8 @@ class JumpEnv(VecEnv):
         dist = self.state.base_pos[env_ids, 0] - self.env_origins[env_ids, 0]
         ep["jump_distance"] = torch.mean(dist)
         ep["base_collision_rate"] = torch.mean(self.state.trunk_contact[env_ids].float())
+        ep["fall_rate"] = torch.mean(self.fall_buf[env_ids].float())  # ended by tilt, trunk clear
+        ep["settled_rate"] = torch.mean(self.settled_buf[env_ids].float())  # ended early, landed and settled
         ep["nan_resets"] = torch.sum(self.nan_buf[env_ids].float())  # diverged worlds (NaN or MuJoCo's auto-reset)
         self.extras["episode"] = ep
 
@@ -553,6 +592,10 @@ class JumpEnv(VecEnv):
 
     def _reward_base_collision(self) -> torch.Tensor:
         return self.state.trunk_contact.float()
+
+    def _reward_fall(self) -> torch.Tensor:
+        """1 on the step an episode ends by tilt (``termination.max_tilt``) with the trunk clear of the ground."""
+        return self.fall_buf.float()
 
     def _reward_feet_landing(self) -> torch.Tensor:
         """After the planned touch-down: feet in contact on their planned footholds (xy), mean over the feet."""

@@ -32,7 +32,7 @@ from legged_jump.eval.scenarios import PAPER_HEIGHTS, PAPER_SCENARIOS, PlankCfg
 from legged_jump.eval.suite import EvalCfg, EvalRun, PolicySource, build_cells, evaluate, sample_all_trials
 from legged_jump.eval.traces import load_traces
 from legged_jump.sim.model import robot_file
-from legged_jump.utils.helpers import check_torch_device
+from legged_jump.utils.helpers import check_torch_device, configure_threads
 from legged_jump.utils.task_registry import TaskRegistry, task_registry
 
 __all__ = ["BUILTIN_POLICIES", "build_parser", "main"]
@@ -60,7 +60,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--action_noise", type=float, default=0.0, metavar="STD",
                    help="Gaussian noise on every action (action units, like PPO's 'Mean action std'); 0 = deterministic")
     p.add_argument("--max_envs", type=int, default=256, help="worlds per batch")
-    p.add_argument("--nthread", type=int, default=None, help="rollout threads (default: all cores)")
+    p.add_argument("--nthread", "--threads", dest="nthread", type=int, default=None,
+                   help="CPU threads, for the rollout and torch alike (default: $OMP_NUM_THREADS when set, else all "
+                        "cores); with N jobs side by side give each cores / N")
     p.add_argument("--start_platform", type=float, default=None,
                    help="start platform height for hind-foot scenarios (m; the paper's 0.10; 0 disables)")
     p.add_argument("--band_stiffness", type=float, default=None, help="elastic band stiffness (N/m)")
@@ -211,6 +213,7 @@ def main(argv: Sequence[str] | None = None, registry: TaskRegistry = task_regist
             raise ValueError("--video: no off-screen OpenGL here; install libegl1 libegl-mesa0 libgl1-mesa-dri and "
                              "set MUJOCO_GL=egl, or drop --video")
     cfg = _eval_cfg_from_args(args)
+    configure_threads(cfg.nthread)  # torch takes the rollout's count: no oversubscribed cores (its docstring)
     cells = build_cells(args.suite, args.scenarios, args.heights, cfg)  # bad names fail here, before any loading
     source, env_cfg, reference, meta = _resolve_policy(args, registry)
     if cfg.sim_dt is not None:  # the policy period must be a whole number of physics steps

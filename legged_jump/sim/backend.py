@@ -32,6 +32,7 @@ from mujoco import rollout as mj_rollout
 
 from legged_jump.conventions import LEGS, quat_to_mat
 from legged_jump.sim.model import ACTUATOR_FORCE_SENSORS
+from legged_jump.utils.helpers import available_cores
 
 __all__ = ["LEGS", "MujocoBackend", "SimBackend", "SimState"]
 
@@ -536,10 +537,7 @@ def _check_models(models: list[mujoco.MjModel]) -> None:
 
 def _default_nthread() -> int:
     """One rollout thread per core this process may run on."""
-    try:
-        return max(1, len(os.sched_getaffinity(0)))
-    except AttributeError:  # not on Linux
-        return max(1, os.cpu_count() or 1)
+    return available_cores()
 
 
 def _available_memory() -> int | None:

@@ -171,11 +171,11 @@ def _add_terrain(spec: mujoco.MjSpec, terrain: Terrain, friction: float, visuals
     else:
         assert terrain.heights is not None
         nrow, ncol = terrain.heights.shape
-        scale = terrain.max_height
+        lo, span = terrain.min_height, terrain.height_span  # heights below the take-off ground: the geom sits lower
         spec.add_hfield(name=TERRAIN_GEOM, nrow=nrow, ncol=ncol,
-                        size=[terrain.size[0] / 2, terrain.size[1] / 2, scale, 0.1],
-                        userdata=(terrain.heights / scale).astype(np.float32).ravel().tolist())
-        geom = spec.worldbody.add_geom(name=TERRAIN_GEOM, type=mujoco.mjtGeom.mjGEOM_HFIELD,
+                        size=[terrain.size[0] / 2, terrain.size[1] / 2, span, 0.1],
+                        userdata=((terrain.heights - lo) / span).astype(np.float32).ravel().tolist())
+        geom = spec.worldbody.add_geom(name=TERRAIN_GEOM, type=mujoco.mjtGeom.mjGEOM_HFIELD, pos=[0, 0, lo],
                                        hfieldname=TERRAIN_GEOM, rgba=[0.55, 0.6, 0.65, 1])
     if visuals:
         geom.material = FLOOR_MATERIAL

@@ -71,6 +71,7 @@ class Terrain:
     pad_half_size: tuple[float, float] = (0.0, 0.0)
     platform_size: float = 0.0
     seed: int | None = None
+    spawn_jitter: tuple[float, float] = (0.0, 0.0)  # a spawn lies within this (x, y) of its pad's centre
 
     # ------------------------------------------------------------------ constructors
     @classmethod
@@ -92,12 +93,22 @@ class Terrain:
         pad_size: tuple[float, float] = (0.6, 0.45),
         pad_spacing: float = 2.0,
         border: float = 2.0,
+        heights: str = "levels",
+        grid: float = 0.4,
+        pad_jitter: float = 0.3,
+        spawn_jitter: tuple[float, float] = (0.0, 0.0),
     ) -> Terrain:
         """The paper's rough terrain (Table III): random rectangular blocks on flat ground, seeded.
 
-        Blocks have sides uniform in [min_size, max_size] and heights uniform in [0, max_height]; later blocks
-        overwrite earlier ones, as in legged_gym's ``discrete_obstacles_terrain`` (but only upward, so heights
-        stay in [0, max_height]).
+        ``heights = "levels"`` (default) builds the blocks as legged_gym does (isaacgym's
+        ``discrete_obstacles_terrain``, which legged_gym calls with exactly Table III's fields): each block's sides
+        are drawn from ``min_size, min_size + grid, ...`` (below ``max_size``), its corner from a ``grid`` lattice,
+        its height from the four levels {-h, -h/2, +h/2, +h}, and later blocks overwrite earlier ones. No block is
+        level with the ground and half of the steps between neighbours are >= h, so one-sided steps of h lie under
+        the planned footholds of many landings (``legged_jump.sim.landings`` counts them). ``grid`` 0.4 m is its 4
+        cells of legged_gym's 0.1 m. ``heights = "uniform"`` is the generator this project used before: sides
+        uniform in [min_size, max_size], heights uniform in [0, h], anywhere; it almost never puts a one-sided step
+        of 8 cm or more under the feet.
 
         Flat areas, and why there are two kinds: the paper lists a 5 m platform. A 5 m flat square around the
         spawn would make every 0.8 m jump land on flat ground, so the terrain teaches nothing about landing.
@@ -105,7 +116,10 @@ class Terrain:
         spawn on small *pads* (``pad_size``, full x/y size, large enough for the four home feet plus a margin)
         laid on a grid of spacing ``pad_spacing`` at least ``border`` from the edge. A pad is levelled at the
         height the terrain had at its centre, so spawn heights follow the terrain, and the landing zone between
-        pads stays rough.
+        pads stays rough. Each pad is moved off the grid by up to ``pad_jitter`` (x and y), so that the footholds
+        do not sit at one offset from the block lattice on every pad; ``spawn_jitter`` (x, y half ranges) widens
+        every pad so that a spawn may lie anywhere within that distance of its centre (``spawn_points``): a pad
+        then gives a continuum of landings instead of one.
         """
         _check_positive(max_height=max_height, min_size=min_size, max_size=max_size, resolution=resolution,
                         pad_spacing=pad_spacing)
@@ -113,22 +127,35 @@ class Terrain:
             raise ValueError(f"min_size {min_size} must not exceed max_size {max_size}")
         if pad_size[0] < 2 * 0.1805 + 0.04 or pad_size[1] < 2 * 0.131 + 0.04:
             raise ValueError(f"pad_size {pad_size} is too small for the A1's feet (needs > (0.401, 0.302))")
+        if heights not in ("levels", "uniform"):
+            raise ValueError(f"heights must be 'levels' (legged_gym's four levels) or 'uniform', got '{heights}'")
+        jitter = (float(spawn_jitter[0]), float(spawn_jitter[1]))
+        if min(jitter) < 0 or pad_jitter < 0:
+            raise ValueError(f"spawn_jitter {tuple(spawn_jitter)} and pad_jitter {pad_jitter} must not be negative")
         rng = np.random.default_rng(seed)
         ncol = int(round(size[0] / resolution)) + 1
         nrow = int(round(size[1] / resolution)) + 1
         xs = np.linspace(-size[0] / 2, size[0] / 2, ncol)
         ys = np.linspace(-size[1] / 2, size[1] / 2, nrow)
-        heights = _random_blocks(rng, xs, ys, num_obstacles, min_size, max_size, max_height)
-        _flatten(heights, xs, ys, (0.0, 0.0), (platform_size / 2, platform_size / 2), 0.0)
+        if heights == "levels":
+            _check_positive(grid=grid)
+            grid_h = _level_blocks(rng, xs, ys, num_obstacles, min_size, max_size, max_height, grid)
+        else:
+            grid_h = _random_blocks(rng, xs, ys, num_obstacles, min_size, max_size, max_height)
+        _flatten(grid_h, xs, ys, (0.0, 0.0), (platform_size / 2, platform_size / 2), 0.0)
         pads = _pad_grid(size, pad_spacing, border)
+        if pad_jitter > 0:
+            pads = pads + rng.uniform(-pad_jitter, pad_jitter, pads.shape)
         half_pad = (pad_size[0] / 2, pad_size[1] / 2)
+        flat_half = (half_pad[0] + jitter[0], half_pad[1] + jitter[1])
         for cx, cy in pads:  # at most a few hundred pads, once at construction
-            level = heights[np.argmin(np.abs(ys - cy)), np.argmin(np.abs(xs - cx))]
-            _flatten(heights, xs, ys, (cx, cy), half_pad, level)
-        # MuJoCo stores heights as float32 fractions of the elevation scale: keep exactly what it will see.
-        heights = (heights / max_height).astype(np.float32).astype(np.float64) * max_height
-        return cls(kind="heightfield", size=(float(size[0]), float(size[1])), heights=heights, spawn_xy=pads,
-                   pad_half_size=half_pad, platform_size=float(platform_size), seed=seed)
+            level = grid_h[np.argmin(np.abs(ys - cy)), np.argmin(np.abs(xs - cx))]
+            _flatten(grid_h, xs, ys, (cx, cy), flat_half, level)
+        # MuJoCo stores heights as float32 fractions of the elevation range: keep exactly what it will see.
+        lo, span = float(grid_h.min()), float(max(np.ptp(grid_h), 1e-6))
+        grid_h = ((grid_h - lo) / span).astype(np.float32).astype(np.float64) * span + lo
+        return cls(kind="heightfield", size=(float(size[0]), float(size[1])), heights=grid_h, spawn_xy=pads,
+                   pad_half_size=half_pad, platform_size=float(platform_size), seed=seed, spawn_jitter=jitter)
 
     # ------------------------------------------------------------------ queries
     @property
@@ -136,9 +163,20 @@ class Terrain:
         return self.kind == "flat"
 
     @property
+    def min_height(self) -> float:
+        """Lowest vertex of the heightfield, or 0 if none is below the take-off ground (where MuJoCo's hfield
+        geom sits); 0 for flat ground."""
+        return 0.0 if self.heights is None else float(min(self.heights.min(), 0.0))
+
+    @property
     def max_height(self) -> float:
-        """Elevation scale of the heightfield (MuJoCo's hfield size[2]); 0 for flat ground."""
-        return 0.0 if self.heights is None else float(max(self.heights.max(), 1e-6))
+        """Highest vertex of the heightfield; 0 for flat ground."""
+        return 0.0 if self.heights is None else float(self.heights.max())
+
+    @property
+    def height_span(self) -> float:
+        """Elevation range of the heightfield (MuJoCo's hfield size[2]: its data are fractions of it)."""
+        return 0.0 if self.heights is None else float(max(self.max_height - self.min_height, 1e-6))
 
     def height_at(self, xy: np.ndarray) -> np.ndarray:
         """Ground height (...) under points ``xy`` (..., 2), on MuJoCo's triangulated heightfield surface.
@@ -174,6 +212,8 @@ class Terrain:
             raise ValueError(f"n must be non-negative, got {n}")
         idx = rng.integers(0, len(self.spawn_xy), size=n)
         xy = self.spawn_xy[idx]
+        if max(self.spawn_jitter) > 0:  # anywhere on the widened pad (discrete_obstacles' spawn_jitter)
+            xy = xy + rng.uniform(-1.0, 1.0, (n, 2)) * np.asarray(self.spawn_jitter)
         return np.concatenate([xy, self.height_at(xy)[:, None]], axis=1)
 
     def pad_is_flat(self, xy: np.ndarray, tol: float = 1e-9) -> bool:
@@ -203,6 +243,29 @@ def _random_blocks(rng: np.random.Generator, xs: np.ndarray, ys: np.ndarray, cou
         c0, c1 = np.searchsorted(xs, [cx[i] - sx[i] / 2, cx[i] + sx[i] / 2])
         r0, r1 = np.searchsorted(ys, [cy[i] - sy[i] / 2, cy[i] + sy[i] / 2])
         heights[r0:r1, c0:c1] = hz[i]
+    return heights
+
+
+def _level_blocks(rng: np.random.Generator, xs: np.ndarray, ys: np.ndarray, count: int, min_size: float,
+                  max_size: float, max_height: float, grid: float) -> np.ndarray:
+    """Height grid with ``count`` blocks laid as legged_gym lays them (``Terrain.discrete_obstacles``'s "levels")."""
+    heights = np.zeros((len(ys), len(xs)))
+    sides = np.arange(min_size, max_size - 1e-9, grid)
+    if len(sides) == 0:
+        sides = np.array([min_size])
+    levels = np.array([-max_height, -max_height / 2, max_height / 2, max_height])
+    x_corners = np.arange(xs[0], xs[-1] - sides.max() + 1e-9, grid)
+    y_corners = np.arange(ys[0], ys[-1] - sides.max() + 1e-9, grid)
+    if len(x_corners) == 0 or len(y_corners) == 0:
+        raise ValueError(f"the terrain ({xs[-1] - xs[0]:g} x {ys[-1] - ys[0]:g} m) is smaller than its largest block "
+                         f"({sides.max():g} m)")
+    w, length = rng.choice(sides, count), rng.choice(sides, count)
+    x0, y0 = rng.choice(x_corners, count), rng.choice(y_corners, count)
+    z = rng.choice(levels, count)
+    for i in range(count):  # construction only; ~1500 slice writes, later blocks overwrite earlier ones
+        c0, c1 = np.searchsorted(xs, [x0[i] - 1e-9, x0[i] + w[i] - 1e-9])
+        r0, r1 = np.searchsorted(ys, [y0[i] - 1e-9, y0[i] + length[i] - 1e-9])
+        heights[r0:r1, c0:c1] = z[i]
     return heights
 
 

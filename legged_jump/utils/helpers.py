@@ -43,6 +43,10 @@ def get_args(description: str = "legged_jump", extra: list[dict] | None = None) 
     p.add_argument("--experiment_name", type=str, default=None, help="log folder name under logs/")
     p.add_argument("--run_name", type=str, default=None, help="suffix of the run folder")
     p.add_argument("--device", type=str, default=None, help="torch device, e.g. cpu or cuda:0")
+    p.add_argument("--threads", type=positive_int, default=None,
+                   help="CPU threads of this process, for torch's intra-op pool and MuJoCo's rollout alike (default: "
+                        "sim.nthread when set, else $OMP_NUM_THREADS when set, else every core this process may use). "
+                        "Runs side by side: give each cores / runs, e.g. --threads 1 for two runs on 2 cores")
     p.add_argument("--sim_device", type=str, default=None,
                    help="where the physics runs: cpu, or cuda:N with --set sim.backend=warp (the env's tensors too)")
     p.add_argument("--set", dest="overrides", action="append", default=[], metavar="SECTION.FIELD=VALUE",
@@ -73,6 +77,38 @@ def check_torch_device(spec: str, cpu_only: str | None = None) -> None:
         raise ValueError(f"--device {spec}: {cpu_only}; use --device cpu")
     if dev.type == "cuda" and dev.index is not None and dev.index >= torch.cuda.device_count():
         raise ValueError(f"--device {spec}: only {torch.cuda.device_count()} CUDA device(s) visible")
+
+
+def available_cores() -> int:
+    """The cores this process may run on (its CPU affinity on Linux, else all of them)."""
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except AttributeError:  # not on Linux
+        return max(1, os.cpu_count() or 1)
+
+
+def configure_threads(requested: int | None = None, sim_nthread: int = 0) -> int:
+    """Set torch's intra-op threads for this process and return the count.
+
+    Why: torch starts one intra-op thread per core in every process. Two trainings side by side on 2 cores then run
+    4 busy threads, and every small op waits on a descheduled partner: the same iteration took 2.9x longer than with
+    one thread each (docs/benchmarks.md, "Threads"). So the process takes ``requested`` threads, else the MuJoCo
+    rollout's ``sim_nthread`` (the physics and torch take turns, never run together, so one count fits both), else
+    ``$OMP_NUM_THREADS`` if the user set it, else every core it may use.
+    """
+    if requested is not None and requested < 1:
+        raise ValueError(f"--threads must be at least 1, got {requested}")
+    if requested:
+        n = int(requested)
+    elif sim_nthread and sim_nthread > 0:
+        n = int(sim_nthread)
+    elif os.environ.get("OMP_NUM_THREADS", "").strip().isdigit() and int(os.environ["OMP_NUM_THREADS"]) > 0:
+        n = int(os.environ["OMP_NUM_THREADS"])
+    else:
+        n = available_cores()
+    if torch.get_num_threads() != n:
+        torch.set_num_threads(n)
+    return n
 
 
 def set_seed(seed: int) -> None:

@@ -17,6 +17,7 @@ from typing import Any
 from legged_jump.utils.config import update_from_dict
 from legged_jump.utils.helpers import (
     check_torch_device,
+    configure_threads,
     parse_overrides,
     set_seed,
 )
@@ -83,6 +84,10 @@ class TaskRegistry:
             env_cfg.env.num_envs = int(args.num_envs)
         if args is not None and getattr(args, "overrides", None):
             update_from_dict(env_cfg, split_overrides(args.overrides)[0])
+        threads = getattr(args, "threads", None) if args is not None else None
+        if threads:  # --threads: the rollout and torch share one count (configure_threads says why)
+            env_cfg.sim.nthread = int(threads)
+        configure_threads(threads, int(env_cfg.sim.nthread or 0))
         seed = int(getattr(args, "seed", None) or 0) if args is not None else 0
         set_seed(seed)
         if reference is None:
