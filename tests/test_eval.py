@@ -365,8 +365,8 @@ def test_fixed_seed_same_results_and_outputs_render(task, tmp_path):
     assert json.dumps(run_a.cells) == json.dumps(run_b.cells)
     assert all(c["num_trials"] == 2 for c in run_a.cells)
     slip = next(c for c in run_a.cells if c["suite"] == "slippery")
-    assert all(0.2 <= t["friction"] <= 0.3 for t in slip["trials"])
-    assert all(t["plank_friction"] >= 0.7 for t in slip["trials"])  # slippery board, wooden plank
+    assert all(0.2 <= t["board_friction"] <= 0.3 for t in slip["trials"])  # the soaped board under the landing
+    assert all(t["plank_friction"] >= 0.7 and t["friction"] >= 0.7 for t in slip["trials"])  # wooden plank, floor
     assert [c["reason"] for c in run_a.cells[0]["trials"]] == ["no_takeoff"] * 2  # the zero policy never jumps
 
     paths = write_outputs(run_a, tmp_path / "a", label="zero")
@@ -501,3 +501,25 @@ def test_eval_env_records_falls_instead_of_resetting(task):
     ecfg = eval_env_cfg(env_cfg, 2, 10)
     assert not ecfg.termination.base_collision
     assert ecfg.termination.max_base_pos_error == 0.0 and ecfg.termination.max_tilt == 0.0
+
+
+def test_slippery_board_lies_under_the_landing_and_not_under_the_push(task):
+    """The paper's Fig. 9 set-up: the robot pushes off ordinary ground and lands on the soaped board; the plank on
+    the board is wood."""
+    from legged_jump.eval.runner import _trial_model
+    from legged_jump.eval.scenarios import planned_start_feet, planned_touchdown_feet, sample_trials
+
+    env_cfg, _, ref = task
+    cfg = _small_cfg()
+    cell = next(c for c in build_cells(["slippery"], "front", "0.10", cfg))
+    trial = sample_trials(cell, 0, 1, ref, np.random.default_rng(0))[0]
+    board = trial.board
+    assert board is not None and 0.2 <= trial.board_friction <= 0.3
+    assert board.covers(planned_touchdown_feet(ref)[:, :2]).all()
+    assert not board.covers(planned_start_feet(ref)[:, :2]).any()
+    assert board.top == pytest.approx(0.002)
+    m = _trial_model(env_cfg, trial)
+    boxes = [m.geom(i) for i in range(m.ngeom) if m.geom(i).name.startswith("box_")]
+    assert boxes[-1].friction[0] == pytest.approx(trial.board_friction)  # the board, soaped
+    assert all(b.friction[0] >= 0.7 for b in boxes[:-1])  # the plank: wood
+    assert m.geom("terrain").friction[0] == pytest.approx(trial.friction) and trial.friction >= 0.7

@@ -44,6 +44,7 @@ def trial_record(trial: Trial, tr: TrialTrace, res: TrialResult, ph: dict, refer
         "trial": trial.trial_index,
         "friction": trial.friction,
         "plank_friction": trial.plank_friction,
+        "board_friction": trial.board_friction,
         "trigger_time": tr.trigger_time,
         "plank_offsets": np.asarray(trial.plank_offsets).round(5).tolist(),
         "energy_takeoff": dict(zip(FEET, e_take.round(4).tolist(), strict=True)),

@@ -122,8 +122,9 @@ _PARKED_BOX = Box(pos=(50.0, 50.0, -1.0), size=(0.01, 0.01, 0.01))
 
 
 def trial_boxes(trial: Trial) -> list[Box]:
-    """The trial's obstacles: its planks, then its start platform (if any)."""
-    return list(trial.planks) + ([trial.platform] if trial.platform is not None else [])
+    """The trial's obstacles: its planks, then its start platform and its landing board (if any)."""
+    extra = [b for b in (trial.platform, trial.board) if b is not None]
+    return list(trial.planks) + extra
 
 
 def _trial_model(cfg: Any, trial: Trial, num_boxes: int | None = None) -> mujoco.MjModel:
@@ -142,6 +143,8 @@ def _trial_model(cfg: Any, trial: Trial, num_boxes: int | None = None) -> mujoco
     if trial.plank_friction is not None:
         for i in range(len(boxes)):
             model.geom(f"box_{i}").friction[0] = trial.plank_friction
+    if trial.board is not None:  # the last box: soaped
+        model.geom(f"box_{len(boxes) - 1}").friction[0] = trial.board_friction
     return model
 
 

@@ -163,6 +163,12 @@ class PlankCfg:
     clearance: float = 0.05
     start_platform_height: float = 0.10
     start_platform_margin: float = 0.08  # around the four start feet
+    # The slippery suite's soaped board (the paper's Fig. 9 set-up): a thin board under the landing area only, so the
+    # push is made on ordinary ground and the landing on the board; its top this far above the floor.
+    board_thickness: float = 0.002
+    board_behind: float = 0.25  # m behind the planned hind footholds (kept clear of the start feet)
+    board_ahead: float = 0.6  # m ahead of the planned front footholds
+    board_half_width: float = 0.45  # m to either side of the footholds' centre
 
 
 @dataclass(frozen=True)
@@ -275,6 +281,21 @@ def _check_clearance(scenario: Scenario, group: tuple[str, ...], spots: np.ndarr
             )
 
 
+def landing_board(landing_feet: np.ndarray, start_feet: np.ndarray, cfg: PlankCfg = PlankCfg()) -> Box:
+    """The slippery suite's board: a thin box under the landing area, reaching ``board_behind`` behind the planned
+    hind footholds (but never under the start feet, whose push stays on ordinary ground) to ``board_ahead`` beyond
+    the front ones."""
+    land = np.asarray(landing_feet, dtype=float)[:, :2]
+    start = np.asarray(start_feet, dtype=float)[:, :2]
+    x_lo = max(land[:, 0].min() - cfg.board_behind, start[:, 0].max() + cfg.start_platform_margin)
+    x_hi = land[:, 0].max() + cfg.board_ahead
+    if x_hi <= x_lo:
+        raise ValueError("the landing board would reach under the start feet: the jump is too short for a board")
+    yc = float(land[:, 1].mean())
+    half_y = float(np.ptp(land[:, 1]) / 2 + cfg.board_half_width)
+    return Box.on_ground((x_lo + x_hi) / 2, yc, (x_hi - x_lo) / 2, half_y, cfg.board_thickness, ground=0.0)
+
+
 def start_platform(start_feet: np.ndarray, height: float, cfg: PlankCfg = PlankCfg(),
                    origin: Sequence[float] = (0.0, 0.0, 0.0)) -> Box:
     """The box the robot stands on before the jump (its top at ``height``), under the four start feet."""
@@ -290,7 +311,9 @@ class Cell:
     """One cell of the evaluation: a scenario at a plank height on a ground, optionally with the band.
 
     ``suite`` groups cells in the report (landing, slippery, band, flat); ``friction_range`` overrides the
-    randomisation's range (slippery ground); ``band`` switches the elastic band on.
+    randomisation's range (slippery ground): of the whole floor, or with ``board`` of a thin board under the landing
+    area only (the paper's soaped board; the floor and the planks keep the ordinary range); ``band`` switches the
+    elastic band on.
     """
 
     suite: str
@@ -299,6 +322,7 @@ class Cell:
     friction_range: tuple[float, float] | None = None
     band: bool = False
     start_height: float = 0.0
+    board: bool = False
 
     @property
     def key(self) -> str:
@@ -320,6 +344,8 @@ class Trial:
     platform: Box | None = None
     origin_z: float = 0.0  # the start stance height (platform top) of the reference frame
     plank_friction: float | None = None  # None: the ground's friction (planks on slippery ground are wood)
+    board: Box | None = None  # the slippery suite's board under the landing area
+    board_friction: float | None = None
 
 
 def sample_trials(cell: Cell, cell_index: int, num_trials: int, reference, rng: np.random.Generator,
@@ -332,6 +358,11 @@ def sample_trials(cell: Cell, cell_index: int, num_trials: int, reference, rng: 
     early = planned_first_contact(reference, cell.height) if cell.scenario.groups else None
     f_lo, f_hi = cell.friction_range or rand.friction_range
     own_plank_friction = cell.friction_range is not None  # low-friction ground, ordinary (wooden) planks
+    board = landing_board(landing, start, planks) if cell.board else None
+    if board is not None:  # only the board is soaped: the floor and the planks keep the ordinary range
+        if cell.friction_range is None:
+            raise ValueError(f"cell {cell.key}: a landing board needs its friction_range")
+        f_lo, f_hi = rand.friction_range
     t_lo, t_hi = rand.trigger_range
     n_groups = len(cell.scenario.groups)
     trials = []
@@ -340,11 +371,13 @@ def sample_trials(cell: Cell, cell_index: int, num_trials: int, reference, rng: 
         friction = float(rng.uniform(f_lo, f_hi))
         trigger = float(rng.uniform(t_lo, t_hi))
         plank_mu = float(rng.uniform(*rand.friction_range)) if own_plank_friction else None
+        board_mu = float(rng.uniform(*cell.friction_range)) if board is not None else None
         boxes = (make_planks(cell.scenario, cell.height, landing, planks, offsets=offsets, first_contact=early)
                  if n_groups else [])
         platform = start_platform(start, cell.start_height, planks) if cell.start_height > 0 else None
         if platform is not None and platform.covers(landing[:, :2]).any():
             raise ValueError(f"cell {cell.key}: the start platform reaches under a planned landing spot; "
                              "the jump is too short for PlankCfg.start_platform_margin")
-        trials.append(Trial(cell_index, i, friction, trigger, offsets, boxes, platform, cell.start_height, plank_mu))
+        trials.append(Trial(cell_index, i, friction, trigger, offsets, boxes, platform, cell.start_height, plank_mu,
+                            board, board_mu))
     return trials

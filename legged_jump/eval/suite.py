@@ -3,7 +3,8 @@
 Suites (the paper's Sec. III-B experiments, in simulation):
 
 * ``landing``: planks under chosen feet, scenarios x heights (Fig. 4);
-* ``slippery``: friction 0.2-0.3 with a 10 cm plank under the front-left foot (Fig. 9);
+* ``slippery``: a soaped board (friction 0.2-0.3) under the landing area, a 10 cm wooden plank on it under the
+  front-left foot, the push on ordinary ground (Fig. 9);
 * ``band``: the elastic band pulling the hind-left foot toward an anchor on the robot's right (Fig. 10);
 * ``flat``: flat ground, for landing accuracy against the plan (narrow / wide jumps: run it on those tasks).
 
@@ -138,7 +139,7 @@ def build_cells(suites: Sequence[str], scenarios: str | Sequence[str] = PAPER_SC
             sc = parse_scenario(cfg.slippery_scenario)
             start = cfg.planks.start_platform_height if sc.uses_hind_feet else 0.0
             cells.append(Cell("slippery", sc, parse_heights([cfg.slippery_height])[0],
-                              friction_range=tuple(cfg.slippery_friction), start_height=start))
+                              friction_range=tuple(cfg.slippery_friction), start_height=start, board=True))
         elif suite == "band":
             cells.append(Cell("band", parse_scenario("flat"), band=True))
         else:
