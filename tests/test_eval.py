@@ -523,3 +523,14 @@ def test_slippery_board_lies_under_the_landing_and_not_under_the_push(task):
     assert boxes[-1].friction[0] == pytest.approx(trial.board_friction)  # the board, soaped
     assert all(b.friction[0] >= 0.7 for b in boxes[:-1])  # the plank: wood
     assert m.geom("terrain").friction[0] == pytest.approx(trial.friction) and trial.friction >= 0.7
+
+
+def test_failures_split_into_falls_touches_and_others():
+    """The tables tell a policy whose trunk brushes a plank and then stands from one that tips over."""
+    from legged_jump.eval.scoring import fail_kind
+
+    assert fail_kind("F", ["base_collision", "not_stabilised"]) == "fall"
+    assert fail_kind("F", ["fell_after_stabilising"]) == "fall"
+    assert fail_kind("F", ["base_collision"]) == "touch"  # touched, then stabilised in time
+    assert fail_kind("F", ["no_takeoff"]) == "other" and fail_kind("F", ["torque_limit"]) == "other"
+    assert fail_kind("S", []) is None and fail_kind("M", []) is None

@@ -201,6 +201,6 @@ def test_rescore_turns_an_old_missed_plank_ws_into_a_miss(tmp_path, monkeypatch)
     cmp = main(["--compare", f"{old},{tmp_path / 'a'}", "--labels", "old,new", "--out", str(tmp_path / "cmp"),
                 "--no_figures"])
     table = cmp["markdown"].read_text()
-    assert "| landing/front@0.05 | 0.00 / 1.00 (0/0/1/0) | " in table and "| landing mean @ 5 cm | 0.00 / 1.00 |" in table
+    assert "| landing/front@0.05 | 0.00 / 1.00 (0/0/1/0) | " in table and "| landing mean @ 5 cm | 0.00 / 1.00, falls 0.00 |" in table
     with pytest.raises(ValueError, match="needs --out"):
         main(["--rescore", str(old)])

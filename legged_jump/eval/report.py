@@ -148,18 +148,24 @@ def moved_paths(paths: dict[str, Path], stage: Path, out: Path) -> dict[str, Pat
 
 
 def _fmt_rate(c: dict) -> str:
-    """``score / miss rate (S/WS/M/F)``; the miss rate is ``–`` for a cell without planks."""
+    """``score / miss rate (S/WS/M/F: falls f, touches t)``; the miss rate is ``–`` for a cell without planks."""
     n = c["counts"]
     rate = "–" if c["success_rate"] is None else f"{c['success_rate']:.2f}"
     miss = c.get("miss_rate")
     miss_s = "–" if miss is None else f"{miss:.2f}"
-    return f"{rate} / {miss_s} ({'/'.join(str(n.get(k, 0)) for k in OUTCOMES)})"
+    text = f"{rate} / {miss_s} ({'/'.join(str(n.get(k, 0)) for k in OUTCOMES)}"
+    fails = c.get("fails")
+    if fails and n.get("F", 0):
+        text += f": {fails['fall']}f {fails['touch']}t" + (f" {fails['other']}o" if fails["other"] else "")
+    return text + ")"
 
 
-ENTRY_LEGEND = ("- entries: score / miss rate (S/WS/M/F counts). Score = mean over trials of S = 1, WS = 0.8 "
-                "(the named feet touched the plank, hopped off, the robot stabilised), M = 0 (stabilised, but a named "
-                "foot never touched its plank: the jump missed its obstacle), F = 0. Miss rate = share of trials in "
-                "which a named foot never touched its plank, failed ones included (– without planks)")
+ENTRY_LEGEND = ("- entries: score / miss rate (S/WS/M/F counts: the failures split into f falls, tipped over or "
+                "never stabilised, t trunk touches after which the robot stabilised, o others). Score = mean over "
+                "trials of S = 1, WS = 0.8 (the named feet touched the plank, hopped off, the robot stabilised), M = 0 "
+                "(stabilised, but a named foot never touched its plank: the jump missed its obstacle), F = 0 (a touch "
+                "too: the headline score is the strict one). Miss rate = share of trials in which a named foot never "
+                "touched its plank, failed ones included (– without planks)")
 
 
 def markdown_report(results: dict[str, dict]) -> str:
@@ -209,7 +215,7 @@ def _landing_table(cells: list[dict]) -> list[str]:
         return []
     heights = sorted({c["height"] for c in land if c["groups"]})
     scen = list(dict.fromkeys(c["scenario"] for c in land))
-    lines = ["| scenario | " + " | ".join(f"{h * 100:.0f} cm" for h in heights) + " | mean score / miss |",
+    lines = ["| scenario | " + " | ".join(f"{h * 100:.0f} cm" for h in heights) + " | mean score / miss, falls |",
              "|---" * (len(heights) + 2) + "|"]
     for s in scen:
         row = {c["height"]: c for c in land if c["scenario"] == s}
@@ -222,12 +228,13 @@ def _landing_table(cells: list[dict]) -> list[str]:
 
 
 def _mean_pair(cells: list[dict]) -> str:
-    """Mean score / mean miss rate of some cells (``–`` where none has a value)."""
+    """Mean score / mean miss rate of some cells, and their mean fall rate (``–`` where none has a value)."""
     def mean(key: str) -> str:
         v = [c.get(key) for c in cells if c.get(key) is not None]
         return f"{np.mean(v):.2f}" if v else "–"
 
-    return f"{mean('success_rate')} / {mean('miss_rate')}"
+    falls = mean("fall_rate")
+    return f"{mean('success_rate')} / {mean('miss_rate')}" + ("" if falls == "–" else f", falls {falls}")
 
 
 def _reasons(c: dict) -> str:

@@ -36,8 +36,10 @@ __all__ = [
     "Thresholds",
     "TrialResult",
     "TrialTrace",
+    "FAIL_KINDS",
     "cell_score",
     "classify",
+    "fail_kind",
     "longest_run",
     "roll_pitch",
     "score_trial",
@@ -321,17 +323,44 @@ def classify(reasons: Sequence[str], final: dict[str, bool], touched: dict[str, 
     return WEAK_SUCCESS, "hopped_off"
 
 
+#: How a failed trial failed, for the tables: ``fall`` tipped over or never stabilised after touch-down; ``touch`` the
+#: trunk touched something (often a plank for 20-80 ms) and the robot then stabilised; ``other`` the rest (no
+#: take-off, no touch-down, a torque limit held, a diverged simulation).
+FAIL_KINDS = ("fall", "touch", "other")
+_FALL_REASONS = frozenset({"not_stabilised", "fell_after_stabilising"})
+
+
+def fail_kind(outcome: str, reasons: Sequence[str]) -> str | None:
+    """``fall`` / ``touch`` / ``other`` for a failed trial (:data:`FAIL_KINDS`), None for one that did not fail."""
+    if outcome != FAIL:
+        return None
+    if "sim_diverged" in reasons or "no_takeoff" in reasons or "no_touchdown" in reasons:
+        return "other"
+    if _FALL_REASONS & set(reasons):
+        return "fall"
+    if "base_collision" in reasons:
+        return "touch"
+    return "other"
+
+
 def cell_score(results: Sequence[TrialResult]) -> dict:
     """Mean score (the paper's success rate; a miss scores ``score_missed``), the counts behind it and the miss
     rate: the share of trials in which a named foot never touched its plank, failed trials included (None on flat
-    ground, where there is no plank to miss)."""
+    ground, where there is no plank to miss). The failures are split by :func:`fail_kind` (``fails``), and
+    ``fall_rate`` is the share of trials that fell: a policy whose trunk brushes a plank and then stands is told
+    apart from one that tips over."""
     n = len(results)
     counts = {c: sum(r.outcome == c for r in results) for c in OUTCOMES}
     reasons: dict[str, int] = {}
+    fails = dict.fromkeys(FAIL_KINDS, 0)
     for r in results:
         reasons[r.reason] = reasons.get(r.reason, 0) + 1
+        kind = fail_kind(r.outcome, r.reasons)
+        if kind is not None:
+            fails[kind] += 1
     mean = float(np.mean([r.score for r in results])) if n else math.nan
     with_plank = [r.missed_plank for r in results if r.missed_plank is not None]
     miss_rate = float(np.mean(with_plank)) if with_plank else None
     return {"success_rate": mean, "miss_rate": miss_rate, "num_trials": n, "counts": counts,
-            "reasons": dict(sorted(reasons.items()))}
+            "reasons": dict(sorted(reasons.items())), "fails": fails,
+            "fall_rate": fails["fall"] / n if n else math.nan}
