@@ -161,3 +161,26 @@ def test_legged_gym_terrain_shows_the_grids_landings_and_the_old_one_does_not():
         assert new[0.1][cls] > 0.02, cls  # each of the grid's kinds of landing at 10 cm, in some % of landings
         assert old[0.1][cls] == 0.0, cls
     assert math.isclose(sum(old[0.1][c] for c in ("level",)), 1.0)
+
+
+def test_curriculum_bands_grow_in_height_and_robots_move_between_them():
+    t = Terrain.discrete_obstacles(seed=0, levels=4)
+    ys = np.linspace(-20, 20, 801)
+    for k in range(4):  # band k's blocks reach (k + 1) / 4 of the full height
+        rows = (ys > -20 + 10 * k + 1) & (ys < -20 + 10 * (k + 1) - 1)
+        assert np.abs(t.heights[rows]).max() == pytest.approx(0.1 * (k + 1) / 4, abs=1e-6)
+    pts = t.spawn_points(200, np.random.default_rng(0), levels=np.full(200, 2))
+    assert (t.pad_level[np.argmin(np.abs(pts[:, None, :2] - t.spawn_xy[None]).max(-1), axis=1)] == 2).all()
+
+    env = _env(A1JumpRoughCfg, n=6, task="a1_jump_rough", terrain__curriculum=True, terrain__num_levels=4,
+               terrain__max_init_level=1)
+    assert env.terrain_level.max().item() <= 1
+    env.terrain_level[:] = torch.tensor([0, 1, 2, 3, 3, 1])
+    env.episode_length_buf[:] = torch.tensor([150, 150, 40, 40, 150, 40])  # time-outs (150 = 3 s) and falls
+    env._update_terrain_levels(torch.arange(6))
+    lv = env.terrain_level.tolist()
+    assert lv[:4] == [1, 2, 1, 2] and lv[5] == 0 and 0 <= lv[4] <= 3  # the top band's success goes anywhere
+    env.reset()
+    for i, xy in enumerate(env.env_origins[:, :2].numpy()):  # each robot spawned on a pad of its band
+        pad = np.argmin(np.abs(xy[None] - env.terrain.spawn_xy).max(-1))
+        assert env.terrain.pad_level[pad] == env.terrain_level[i].item()

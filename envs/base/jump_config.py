@@ -110,6 +110,13 @@ class JumpTaskCfg(BaseConfig):
         # Draw a new spawn (pad and offset) at every reset, from the whole terrain; False: each world keeps the spawn
         # it drew at construction (the policies shipped before trained so: 273 landings in all).
         redraw_spawn = True
+        # legged_gym's terrain curriculum (not in the paper): the map cut into num_levels bands of growing obstacle
+        # height (band k at (k + 1) / num_levels of max_height); a robot starts on a band up to max_init_level, moves up
+        # one after an episode that lands and stands (a time-out), down one after a fall or a trunk contact; one that
+        # stands on the top band goes to a random band (as legged_gym does), so no band is forgotten
+        curriculum = False
+        num_levels = 10
+        max_init_level = 4
 
     class reference:
         """The planned jump the policy tracks (solved by the TO, or loaded from ``file``)."""

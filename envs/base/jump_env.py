@@ -89,6 +89,7 @@ def make_terrain(cfg: JumpTaskCfg) -> Terrain:
             grid=t.grid,
             pad_jitter=t.pad_jitter,
             spawn_jitter=tuple(t.spawn_jitter),
+            levels=int(t.num_levels) if t.curriculum else 1,
             max_height=t.max_height,
             num_obstacles=t.num_obstacles,
             min_size=t.min_size,
@@ -289,7 +290,13 @@ class JumpEnv(VecEnv):
         self.gravity_b = f(n, 3)
         self.gravity_w = torch.tensor([0.0, 0.0, -1.0], device=dev).expand(n, 3)
         self.extras: dict[str, Any] = {"episode": {}, "log": {}}
-        spawn = torch.as_tensor(self.terrain.spawn_points(n, self._rng), dtype=torch.float, device=dev)
+        t = self.cfg.terrain
+        top = max(int(t.num_levels) - 1, 0)
+        self.terrain_level = torch.as_tensor(  # the curriculum band of each world (0 without the curriculum)
+            self._rng.integers(0, min(int(t.max_init_level), top) + 1, size=n) if self._curriculum else np.zeros(n),
+            dtype=torch.long, device=dev)
+        spawn = torch.as_tensor(self.terrain.spawn_points(n, self._rng, self._levels_np(torch.arange(n))),
+                                dtype=torch.float, device=dev)
         self.env_origins[:] = spawn
         self.obs_noise = self._noise_vector()
         self._obs = TensorDict(
@@ -475,8 +482,10 @@ class JumpEnv(VecEnv):
         if log:
             self._log_episodes(env_ids)
         k = len(env_ids)
+        if log and self._curriculum:
+            self._update_terrain_levels(env_ids)
         if self.cfg.terrain.redraw_spawn and not self.terrain.is_flat:  # a new landing every episode
-            spawn = self.terrain.spawn_points(k, self._rng)
+            spawn = self.terrain.spawn_points(k, self._rng, self._levels_np(env_ids))
             self.env_origins[env_ids] = torch.as_tensor(spawn, dtype=torch.float, device=self.device)
         qpos = torch.zeros(k, self.nq, device=self.device)
         qpos[:, :3] = self.env_origins[env_ids]
@@ -505,6 +514,26 @@ class JumpEnv(VecEnv):
         self.actions[env_ids] = 0.0
         self.last_actions[env_ids] = 0.0
         self.last_last_actions[env_ids] = 0.0
+
+    @property
+    def _curriculum(self) -> bool:
+        return bool(self.cfg.terrain.curriculum) and not self.terrain.is_flat and self.terrain.num_levels > 1
+
+    def _levels_np(self, env_ids: torch.Tensor) -> np.ndarray | None:
+        """The curriculum bands of ``env_ids`` for the terrain's spawn draw (None without the curriculum)."""
+        return self.terrain_level[env_ids].cpu().numpy() if self._curriculum else None
+
+    def _update_terrain_levels(self, env_ids: torch.Tensor) -> None:
+        """legged_gym's rule on the episodes ending now: up one band after a time-out (it landed and stood), down one
+        after any other end (a fall, a trunk contact, a jump far off the plan); from the top band to a random one."""
+        top = self.terrain.num_levels - 1
+        lv = self.terrain_level[env_ids]
+        up = (self.episode_length_buf[env_ids] >= self.max_episode_length) | self.settled_buf[env_ids]
+        lv = torch.where(up, lv + 1, lv - 1)
+        wrapped = lv > top
+        if wrapped.any():
+            lv[wrapped] = torch.randint(0, top + 1, (int(wrapped.sum()),), generator=self._torch_gen).to(self.device)
+        self.terrain_level[env_ids] = torch.clamp(lv, 0, top)
 
     def _reference_init(self, env_ids: torch.Tensor, qpos: torch.Tensor, prob: float, landing_prob: float = 0.0) -> None:
         """Move a random subset of ``env_ids`` to a random planned state before touch-down, already triggered: a
@@ -542,6 +571,8 @@ class JumpEnv(VecEnv):
         ep["base_collision_rate"] = torch.mean(self.state.trunk_contact[env_ids].float())
         ep["fall_rate"] = torch.mean(self.fall_buf[env_ids].float())  # ended by tilt, trunk clear
         ep["settled_rate"] = torch.mean(self.settled_buf[env_ids].float())  # ended early, landed and settled
+        if self._curriculum:
+            ep["terrain_level"] = torch.mean(self.terrain_level.float())
         ep["nan_resets"] = torch.sum(self.nan_buf[env_ids].float())  # diverged worlds (NaN or MuJoCo's auto-reset)
         self.extras["episode"] = ep
 

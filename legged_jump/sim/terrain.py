@@ -72,6 +72,8 @@ class Terrain:
     platform_size: float = 0.0
     seed: int | None = None
     spawn_jitter: tuple[float, float] = (0.0, 0.0)  # a spawn lies within this (x, y) of its pad's centre
+    pad_level: np.ndarray | None = None  # (P,) curriculum band of each pad (discrete_obstacles' levels)
+    num_levels: int = 1
 
     # ------------------------------------------------------------------ constructors
     @classmethod
@@ -97,6 +99,7 @@ class Terrain:
         grid: float = 0.4,
         pad_jitter: float = 0.3,
         spawn_jitter: tuple[float, float] = (0.0, 0.0),
+        levels: int = 1,
     ) -> Terrain:
         """The paper's rough terrain (Table III): random rectangular blocks on flat ground, seeded.
 
@@ -120,6 +123,10 @@ class Terrain:
         do not sit at one offset from the block lattice on every pad; ``spawn_jitter`` (x, y half ranges) widens
         every pad so that a spawn may lie anywhere within that distance of its centre (``spawn_points``): a pad
         then gives a continuum of landings instead of one.
+
+        ``levels`` > 1 builds legged_gym's curriculum map: the terrain is cut into that many bands along y, band k's
+        block heights scaled by (k + 1) / levels (band 0 the lowest, the last at ``max_height``); ``pad_level`` says
+        each pad's band, and ``spawn_points(..., levels=...)`` draws from a band.
         """
         _check_positive(max_height=max_height, min_size=min_size, max_size=max_size, resolution=resolution,
                         pad_spacing=pad_spacing)
@@ -142,6 +149,10 @@ class Terrain:
             grid_h = _level_blocks(rng, xs, ys, num_obstacles, min_size, max_size, max_height, grid)
         else:
             grid_h = _random_blocks(rng, xs, ys, num_obstacles, min_size, max_size, max_height)
+        if levels < 1:
+            raise ValueError(f"levels must be at least 1, got {levels}")
+        band = np.minimum(((ys - ys[0]) / (ys[-1] - ys[0]) * levels).astype(int), levels - 1)
+        grid_h *= ((band + 1) / levels)[:, None]  # curriculum bands along y (1 level: unchanged)
         _flatten(grid_h, xs, ys, (0.0, 0.0), (platform_size / 2, platform_size / 2), 0.0)
         pads = _pad_grid(size, pad_spacing, border)
         if pad_jitter > 0:
@@ -154,8 +165,13 @@ class Terrain:
         # MuJoCo stores heights as float32 fractions of the elevation range: keep exactly what it will see.
         lo, span = float(grid_h.min()), float(max(np.ptp(grid_h), 1e-6))
         grid_h = ((grid_h - lo) / span).astype(np.float32).astype(np.float64) * span + lo
+        pad_level = np.minimum(((pads[:, 1] + size[1] / 2) / size[1] * levels).astype(int), levels - 1)
+        if len(np.unique(pad_level)) < levels:
+            raise ValueError(f"{levels} curriculum levels on a {size[1]:g} m wide terrain leave some level without a "
+                             f"spawn pad (pads every {pad_spacing:g} m): use fewer levels or a wider terrain")
         return cls(kind="heightfield", size=(float(size[0]), float(size[1])), heights=grid_h, spawn_xy=pads,
-                   pad_half_size=half_pad, platform_size=float(platform_size), seed=seed, spawn_jitter=jitter)
+                   pad_half_size=half_pad, platform_size=float(platform_size), seed=seed, spawn_jitter=jitter,
+                   pad_level=pad_level, num_levels=int(levels))
 
     # ------------------------------------------------------------------ queries
     @property
@@ -203,7 +219,7 @@ class Terrain:
         above_diag = h00 + fv * (h10 - h00) + fu * (h11 - h10)
         return np.where(fu >= fv, below_diag, above_diag)
 
-    def spawn_points(self, n: int, rng: np.random.Generator) -> np.ndarray:
+    def spawn_points(self, n: int, rng: np.random.Generator, levels: np.ndarray | None = None) -> np.ndarray:
         """``n`` spawn points (n, 3): xy of randomly chosen pad centres and the ground z there.
 
         Flat ground returns the origin for every world (worlds never share a scene, so they cannot collide).
@@ -211,6 +227,12 @@ class Terrain:
         if n < 0:
             raise ValueError(f"n must be non-negative, got {n}")
         idx = rng.integers(0, len(self.spawn_xy), size=n)
+        if levels is not None and self.pad_level is not None and self.num_levels > 1:  # a pad of each one's band
+            levels = np.clip(np.asarray(levels, dtype=int), 0, self.num_levels - 1)
+            for lv in np.unique(levels):
+                pick = np.flatnonzero(levels == lv)
+                pads = np.flatnonzero(self.pad_level == lv)
+                idx[pick] = pads[rng.integers(0, len(pads), size=len(pick))]
         xy = self.spawn_xy[idx]
         if max(self.spawn_jitter) > 0:  # anywhere on the widened pad (discrete_obstacles' spawn_jitter)
             xy = xy + rng.uniform(-1.0, 1.0, (n, 2)) * np.asarray(self.spawn_jitter)
