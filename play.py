@@ -34,8 +34,9 @@ def play(args) -> dict:
     env, _ = task_registry.make_env(args.task, args, env_cfg=cfg, reference=run.reference)
     policy, runner = policy_from_checkpoint(env, run.train_cfg, run.checkpoint)
     out = output_dir(run.run_dir)
-    paths = export_policy(runner.alg.get_policy(), env.num_obs, out / "exported")
-    print(f"Loaded {run.checkpoint}\nExported {paths['torchscript']} and {paths['onnx']}")
+    paths = export_policy(runner.alg.get_policy(), env.num_obs, out / "exported", env=env, task=args.task)
+    print(f"Loaded {run.checkpoint}\nExported {paths['torchscript']} and {paths['onnx']}, with the plan and "
+          f"{paths['deploy'].name} for legged_jump.deploy (docs/deploy.md)")
 
     recorder = None
     callbacks = []

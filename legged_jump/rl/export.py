@@ -3,6 +3,10 @@
 rsl-rl's own ONNX export has a fixed batch of 1 and may write a side ``.data`` file; evaluation runs
 hundreds of robots at once, so here the batch axis is dynamic and the weights live inside the file.
 Both files are written to a temporary name first and moved into place, so a failed export leaves nothing.
+Given the env the policy ran in, the export also writes what a control loop needs besides the policy: the plan
+(``reference.npz``) and the deployment config (``deploy.json``: observation layout and scales, action scale and
+offset, PD gains, feedforward law, trigger), last, so that a folder with ``deploy.json`` is a whole deployment
+(:mod:`legged_jump.deploy`, docs/deploy.md).
 """
 
 from __future__ import annotations
@@ -10,6 +14,7 @@ from __future__ import annotations
 import inspect
 import os
 from pathlib import Path
+from typing import Any
 
 import torch
 
@@ -24,16 +29,21 @@ def _onnx_module(actor: torch.nn.Module) -> torch.nn.Module:
     return actor.as_onnx()
 
 
-def export_policy(actor: torch.nn.Module, obs_dim: int, out_dir: str | Path) -> dict[str, Path]:
-    """Write ``policy.pt`` (TorchScript) and ``policy.onnx`` for rsl-rl's ``MLPModel`` actor.
+def export_policy(actor: torch.nn.Module, obs_dim: int, out_dir: str | Path, env: Any = None,
+                  task: str | None = None) -> dict[str, Path]:
+    """Write ``policy.pt`` (TorchScript) and ``policy.onnx`` for rsl-rl's ``MLPModel`` actor, and with ``env`` the
+    deployment (``reference.npz``, ``deploy.json``).
 
     Args:
         actor: the rsl-rl MLPModel (``runner.alg.get_policy()``); exported deterministically (the mean action).
         obs_dim: size of the actor observation vector.
         out_dir: the run's ``exported/`` folder.
+        env: the ``JumpEnv`` the policy runs in (its observation layout, PD, plan); None: the policy files only.
+        task: the task's name, recorded in ``deploy.json``.
     """
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
+    (out_dir / "deploy.json").unlink(missing_ok=True)  # the old config would vouch for files being replaced
     jit_module = actor.as_jit().to("cpu").eval()
     onnx_module = _onnx_module(actor).to("cpu").eval()
 
@@ -54,7 +64,13 @@ def export_policy(actor: torch.nn.Module, obs_dim: int, out_dir: str | Path) -> 
     finally:
         if tmp.exists():
             tmp.unlink()
-    return {"torchscript": jit_path, "onnx": onnx_path}
+    paths = {"torchscript": jit_path, "onnx": onnx_path}
+    if env is not None:
+        from legged_jump.deploy.export import write_deployment
+
+        paths["deploy"] = write_deployment(out_dir, env, task or "", paths)
+        paths["reference"] = out_dir / "reference.npz"
+    return paths
 
 
 def load_exported_policy(path: str | Path):
