@@ -1,19 +1,23 @@
 """Train a jump policy with rsl-rl's PPO.
 
     python train.py --task=a1_jump_rough --num_envs=4096 --max_iterations=15000
-    python train.py --task=a1_jump_rough --resume            # continue the latest run up to max_iterations
+    python train.py --task=a1_jump_rough --resume            # the latest run's latest checkpoint, continued up to
+                                                             # max_iterations in a new run folder
 
-Ctrl-C saves the last finished iteration and prints the command that resumes from it (exit code 130).
+Ctrl-C (SIGINT) and SIGTERM (``timeout``, ``kill``, a cluster scheduler) save the last finished iteration and print
+the command that resumes from it (exit code 130 / 143). A checkpoint that cannot be written (disk full, folder
+gone) stops the run with one line naming the file and the last checkpoint saved (exit code 1).
 """
 
 from __future__ import annotations
 
 import shlex
+import signal
 import sys
 
 import envs  # noqa: F401  (registers the tasks)
 from legged_jump.rl import distributed
-from legged_jump.rl.runner import TrainingInterrupted, make_task_runner
+from legged_jump.rl.runner import CheckpointWriteError, NothingToTrain, TrainingInterrupted, make_task_runner
 from legged_jump.utils.helpers import get_args, run_cli
 from legged_jump.utils.task_registry import task_registry
 
@@ -21,7 +25,11 @@ from legged_jump.utils.task_registry import task_registry
 def train(args) -> None:
     rank = distributed.configure(args)  # torchrun: this rank's GPU, seed + rank (legged_jump/rl/distributed.py)
     env, _ = task_registry.make_env(args.task, args)
-    runner, train_cfg, log_dir = make_task_runner(env, args.task, args)
+    try:
+        runner, train_cfg, log_dir = make_task_runner(env, args.task, args)
+    except NothingToTrain as done:  # a resume that is already complete: no new folder, not a failure
+        print(done)
+        return
     total = int(train_cfg.runner.max_iterations)
     remaining = total - runner.current_learning_iteration
     if remaining <= 0:
@@ -32,12 +40,18 @@ def train(args) -> None:
     try:
         runner.learn(num_learning_iterations=remaining, init_at_random_ep_len=False)
     except TrainingInterrupted as stop:
+        name = signal.Signals(stop.signum).name
         if stop.checkpoint is None:
-            print(f"\nInterrupted before the first iteration finished; nothing saved in {log_dir}.", file=sys.stderr)
+            print(f"\nInterrupted ({name}) before the first iteration finished; nothing saved in {log_dir}.",
+                  file=sys.stderr)
         else:
-            print(f"\nInterrupted: saved iteration {stop.iteration} to {stop.checkpoint}\nResume with:\n  "
+            print(f"\nInterrupted ({name}): saved iteration {stop.iteration} to {stop.checkpoint}\nResume with:\n  "
                   + resume_command(args, log_dir, total), file=sys.stderr)
-        sys.exit(130)
+        sys.exit(128 + stop.signum)
+    except CheckpointWriteError as exc:
+        last = (f"the last checkpoint saved is {exc.last_saved}; resume with: "
+                + resume_command(args, log_dir, total)) if exc.last_saved else "no checkpoint of this run was saved"
+        sys.exit(f"error: {exc}; {last}")
 
 
 def resume_command(args, log_dir, total: int) -> str:

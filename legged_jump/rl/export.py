@@ -18,7 +18,7 @@ from typing import Any
 
 import torch
 
-from legged_jump.utils.io import atomic_target
+from legged_jump.utils.io import WriteError, atomic_target
 
 
 def _onnx_module(actor: torch.nn.Module) -> torch.nn.Module:
@@ -48,9 +48,16 @@ def export_policy(actor: torch.nn.Module, obs_dim: int, out_dir: str | Path, env
     onnx_module = _onnx_module(actor).to("cpu").eval()
 
     jit_path = out_dir / "policy.pt"
+    scripted = torch.jit.script(jit_module)
     tmp = atomic_target(jit_path)
-    torch.jit.script(jit_module).save(str(tmp))
-    os.replace(tmp, jit_path)
+    try:
+        scripted.save(str(tmp))  # a full disk: RuntimeError "PytorchStreamWriter failed writing file"
+        os.replace(tmp, jit_path)
+    except (OSError, RuntimeError) as exc:
+        raise WriteError(jit_path, str(exc).strip().splitlines()[0][:200] if str(exc).strip() else type(exc).__name__
+                         ) from exc
+    finally:
+        tmp.unlink(missing_ok=True)
 
     onnx_path = out_dir / "policy.onnx"
     tmp = atomic_target(onnx_path)

@@ -4,13 +4,19 @@
 
 * a checkpoint is written to a temporary name and renamed, so a full disk or a kill mid-write never leaves a
   truncated ``model_<it>.pt`` that would later be picked as "the latest";
-* Ctrl-C (SIGINT) stops at a consistent point and saves the last finished iteration: an interrupt during the
-  rollout discards the half-collected batch, an interrupt during the PPO update lets the update finish first.
-  ``learn`` then raises :class:`TrainingInterrupted`, which tells the caller which checkpoint to resume from.
+* Ctrl-C (SIGINT) and SIGTERM (what ``timeout``, a cluster scheduler or ``kill`` send) stop at a consistent point
+  and save the last finished iteration: an interrupt during the rollout discards the half-collected batch, an
+  interrupt during the PPO update lets the update finish first. ``learn`` then raises :class:`TrainingInterrupted`,
+  which tells the caller which checkpoint to resume from;
+* a checkpoint that cannot be written (full disk, the folder made read-only or removed) raises
+  :class:`CheckpointWriteError`, an ``OSError`` naming the file, which the scripts print as one line.
 
 :func:`make_task_runner` is what ``train.py`` calls: a registered task's runner with a fresh run folder
-(:class:`~legged_jump.utils.run_folder.RunFolder`), resumed (``--resume``) or fine-tuned (``--init_from``) when asked,
-and only rank 0 of a torchrun job writing (:mod:`legged_jump.rl.distributed`).
+(:class:`~legged_jump.utils.run_folder.RunFolder`, created exclusively: two runs never share one), resumed
+(``--resume``) or fine-tuned (``--init_from``) when asked, and only rank 0 of a torchrun job writing
+(:mod:`legged_jump.rl.distributed`). Everything that can be checked before the first iteration is checked before the
+folder is made: counts that rsl-rl divides by, a plan whose joints disagree with its feet, an episode that ends
+before the planned touch-down, flags that would be ignored.
 """
 
 from __future__ import annotations
@@ -18,32 +24,49 @@ from __future__ import annotations
 import argparse
 import math
 import os
+import re
+import shutil
 import signal
 import warnings
 from datetime import datetime
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import torch
 from rsl_rl.runners import OnPolicyRunner
 from rsl_rl.utils import resolve_callable
 
-from legged_jump import logs_dir
+from legged_jump import ROOT_DIR, logs_dir
 from legged_jump.rl.distributed import owns_run_folder
 from legged_jump.utils.config import class_to_dict, update_from_dict, validate_config
 from legged_jump.utils.helpers import checkpoint_problem, get_load_path
-from legged_jump.utils.io import atomic_target
+from legged_jump.utils.io import WriteError, atomic_target
 from legged_jump.utils.run_folder import RunFolder
 from legged_jump.utils.task_registry import TaskRegistry, split_overrides, task_registry
 
 
 class TrainingInterrupted(KeyboardInterrupt):
-    """Training stopped by SIGINT; ``checkpoint`` is the file that holds the last finished iteration (or None)."""
+    """Training stopped by SIGINT or SIGTERM; ``checkpoint`` is the file that holds the last finished iteration (or
+    None); ``signum`` the signal (the exit status is 128 + it, as a shell reports a process ended by it)."""
 
-    def __init__(self, checkpoint: Path | None, iteration: int) -> None:
+    def __init__(self, checkpoint: Path | None, iteration: int, signum: int = signal.SIGINT) -> None:
         super().__init__(f"interrupted after iteration {iteration}")
         self.checkpoint = checkpoint
         self.iteration = iteration
+        self.signum = int(signum)
+
+
+class CheckpointWriteError(WriteError):
+    """A checkpoint could not be written; ``last_saved`` is the newest checkpoint on disk from this run (or None)."""
+
+    def __init__(self, path: Path, reason: str, last_saved: Path | None) -> None:
+        super().__init__(path, reason)
+        self.last_saved = last_saved
+
+
+class NothingToTrain(ValueError):
+    """A resumed run is already at ``--max_iterations``: no folder is made, nothing runs."""
 
 
 def train_cfg_to_dict(train_cfg: Any) -> dict:
@@ -80,6 +103,10 @@ class JumpRunner(OnPolicyRunner):
         train_cfg = dict(train_cfg)
         self.std_cap = train_cfg.pop("std_cap", None)  # ours, not rsl-rl's
         super().__init__(env, train_cfg, log_dir=log_dir, device=device)
+        # rsl-rl records the git state of its own install (site-packages: "Could not find git repository" on every
+        # run, and an empty git/ folder); this repository's state is the one that says what code trained the run
+        self.logger.git_status_repos = [str(ROOT_DIR)] if (ROOT_DIR / ".git").exists() else []
+        self.last_saved: Path | None = None
 
     def apply_std_cap(self, iteration: int) -> float | None:
         """Set the actor distribution's upper std bound (rsl-rl clamps the std to ``std_range`` when it builds the
@@ -102,12 +129,18 @@ class JumpRunner(OnPolicyRunner):
         saved = self.alg.save()
         saved["iter"] = self.current_learning_iteration
         saved["infos"] = infos
-        tmp = atomic_target(path)
+        tmp = None
         try:
+            tmp = atomic_target(path)
             torch.save(saved, tmp)
             os.replace(tmp, path)
+        except (OSError, RuntimeError) as exc:  # torch.save reports a full disk as RuntimeError "unexpected pos"
+            reason = (exc.strerror if isinstance(exc, OSError) and exc.strerror else str(exc).strip().splitlines()[0])
+            raise CheckpointWriteError(path, reason[:200], self.last_saved) from exc
         finally:
-            Path(tmp).unlink(missing_ok=True)
+            if tmp is not None:
+                Path(tmp).unlink(missing_ok=True)
+        self.last_saved = path
         self.logger.save_model(str(path), self.current_learning_iteration)
 
     def load(self, path: str, load_cfg: dict | None = None, strict: bool = True,
@@ -120,9 +153,10 @@ class JumpRunner(OnPolicyRunner):
             raise ValueError(f"checkpoint {path} does not fit this task's network or is unreadable: {first}") from exc
 
     def learn(self, num_learning_iterations: int, init_at_random_ep_len: bool = False) -> None:
-        """rsl-rl's learning loop; on SIGINT save the last finished iteration and raise TrainingInterrupted."""
+        """rsl-rl's learning loop; on SIGINT or SIGTERM save the last finished iteration and raise
+        TrainingInterrupted."""
         start = self.current_learning_iteration
-        state = {"in_update": False, "pending": False, "done": 0}
+        state = {"in_update": False, "pending": False, "done": 0, "signum": signal.SIGINT}
         update = self.alg.update
 
         def guarded_update(*args: Any, **kwargs: Any) -> Any:
@@ -137,36 +171,46 @@ class JumpRunner(OnPolicyRunner):
                 raise KeyboardInterrupt
             return out
 
-        def on_sigint(signum: int, frame: Any) -> None:
+        def on_signal(signum: int, frame: Any) -> None:
+            state["signum"] = signum
             if state["in_update"]:
                 state["pending"] = True  # let the PPO update finish: its parameters must not be half-written
-                signal.signal(signal.SIGINT, signal.default_int_handler)  # a second Ctrl-C stops at once
+                for sig in _STOP_SIGNALS:  # a second signal stops at once
+                    signal.signal(sig, signal.default_int_handler)
                 return
             raise KeyboardInterrupt
 
         self.apply_std_cap(start)
-        previous = signal.signal(signal.SIGINT, on_sigint)
+        previous = {sig: signal.signal(sig, on_signal) for sig in _STOP_SIGNALS}
         self.alg.update = guarded_update  # type: ignore[method-assign]
         try:
             super().learn(num_learning_iterations, init_at_random_ep_len)
         except KeyboardInterrupt:
-            raise self._save_interrupted(start, state["done"]) from None
+            raise self._save_interrupted(start, state["done"], state["signum"]) from None
         finally:
             self.alg.update = update  # type: ignore[method-assign]
-            signal.signal(signal.SIGINT, previous)
+            for sig, handler in previous.items():
+                signal.signal(sig, handler)
+            log_dir = getattr(self.logger, "log_dir", None)
+            if log_dir is not None and (Path(log_dir) / "git").is_dir() and not any((Path(log_dir) / "git").iterdir()):
+                (Path(log_dir) / "git").rmdir()  # no repository to record: no empty folder either
 
-    def _save_interrupted(self, start: int, updates_done: int) -> TrainingInterrupted:
+    def _save_interrupted(self, start: int, updates_done: int, signum: int = signal.SIGINT) -> TrainingInterrupted:
         """Save the last finished iteration; rsl-rl numbers the first iteration of a run ``start``."""
         if updates_done == 0:
-            return TrainingInterrupted(None, start)
+            return TrainingInterrupted(None, start, signum)
         last = start + updates_done - 1
         self.current_learning_iteration = last
         log_dir = getattr(self.logger, "log_dir", None)
         if log_dir is None:
-            return TrainingInterrupted(None, last)
+            return TrainingInterrupted(None, last, signum)
         path = Path(log_dir) / f"model_{last}.pt"
         self.save(str(path))
-        return TrainingInterrupted(path, last)
+        return TrainingInterrupted(path, last, signum)
+
+
+#: The signals that stop a training cleanly: Ctrl-C, and what ``timeout``, ``kill`` and cluster schedulers send.
+_STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM)
 
 
 def make_runner(env: Any, cfg_dict: dict, log_dir: str | None, device: str = "cpu") -> JumpRunner:
@@ -179,22 +223,32 @@ def make_task_runner(env: Any, task: str, args: argparse.Namespace | None = None
                      ) -> tuple[JumpRunner, Any, Path]:
     """rsl-rl's runner for ``env`` of the registered ``task``, with a fresh run folder; resume or fine-tune if asked.
 
-    Returns (runner, train config, run folder). A resume is checked before anything is written: the run must be of
-    this task, its checkpoint must load into this network; a config that differs from the run's is reported (the new
-    folder records the new one). ``--init_from`` starts a new run from another run's actor and critic weights.
+    Returns (runner, train config, run folder). Everything is checked before anything is written: the counts rsl-rl
+    divides by, the run and experiment names (plain folder names), the plan against the robot and the episode; a
+    resume's run must be of this task and its checkpoint must load into this network, and a run already at
+    ``max_iterations`` raises :class:`NothingToTrain`; a config that differs from the run's is reported (the new
+    folder records the new one). ``--init_from`` starts a new run from another run's actor and critic weights. The
+    folder is made exclusively (:meth:`RunFolder.create`): a second run started in the same second under the same
+    name gets its own folder.
     """
     entry = registry.get(task)
     if train_cfg is None:
         train_cfg = entry.train_cfg()
     _apply_train_args(train_cfg, args)
     validate_config(train_cfg, entry.train_cfg())
+    check_train_counts(train_cfg)
+    check_plan(env)
+    resume = bool(args is not None and getattr(args, "resume", False))
+    load_run, checkpoint = (getattr(args, "load_run", None), getattr(args, "checkpoint", None)) if args else (None, None)
+    if not resume and (load_run or checkpoint is not None):
+        raise ValueError("--load_run / --checkpoint pick the run that --resume continues: add --resume, or start a new "
+                         "run from its weights with --init_from RUN_OR_CHECKPOINT")
     root = Path(log_root) if log_root is not None else logs_dir() / train_cfg.runner.experiment_name
     stamp = datetime.now().strftime("%b%d_%H-%M-%S")
     run = f"{stamp}_{train_cfg.runner.run_name}" if train_cfg.runner.run_name else stamp
-    log_dir = root / run
     resume_path = None
-    if args is not None and getattr(args, "resume", False):
-        resume_path = get_load_path(root, getattr(args, "load_run", None), getattr(args, "checkpoint", None))
+    if resume:
+        resume_path = get_load_path(root, load_run, checkpoint)
         previous = RunFolder(resume_path.parent)
         try:
             previous.check_task(task)
@@ -217,18 +271,101 @@ def make_task_runner(env: Any, task: str, args: argparse.Namespace | None = None
     if sym is not None:  # the task's mirror refuses an asymmetric jump now, not after the first rollout
         resolve_callable(sym["data_augmentation_func"])(env=env, obs=None, actions=None)
     owner = owns_run_folder()  # under torchrun only rank 0 writes the run folder (legged_jump/rl/distributed.py)
-    runner = make_runner(env, cfg_dict, log_dir=str(log_dir) if owner else None, device=train_cfg.device)
+    # the logger gets its folder once the folder exists (rsl-rl opens its writer only when learning starts)
+    runner = make_runner(env, cfg_dict, log_dir=None, device=train_cfg.device)
     if resume_path is not None:
         print(f"Resuming from {resume_path}")
         runner.load(str(resume_path))
+        if runner.current_learning_iteration >= int(train_cfg.runner.max_iterations):
+            raise NothingToTrain(f"run {resume_path.parent} is at iteration {runner.current_learning_iteration}, "
+                                 f"--max_iterations is {train_cfg.runner.max_iterations}: nothing to train (give a "
+                                 "larger --max_iterations to continue it)")
     if init_path is not None:
         # weights only: the optimizer's state and the iteration count belong to the other task's run
         print(f"Initialising the actor and critic from {init_path}")
         runner.load(str(init_path), load_cfg={"actor": True, "critic": True})
+    log_dir = root / run
     if owner:
-        RunFolder(log_dir).write(task, env.cfg, train_cfg, env.reference,
-                                 init_from=str(init_path) if init_path is not None else None)
+        folder = RunFolder.create(root, run)
+        try:
+            folder.write(task, env.cfg, train_cfg, env.reference,
+                         init_from=str(init_path) if init_path is not None else None)
+        except BaseException:
+            shutil.rmtree(folder.path, ignore_errors=True)  # never a half-written run folder
+            raise
+        log_dir = folder.path
+        runner.logger.log_dir = str(log_dir)
     return runner, train_cfg, log_dir
+
+
+#: Train-config counts that rsl-rl divides by or loops over: 0 is a ZeroDivisionError deep in a run, or a run that
+#: never checkpoints.
+_POSITIVE_COUNTS = ("runner.max_iterations", "runner.save_interval", "runner.num_steps_per_env",
+                    "algorithm.num_learning_epochs", "algorithm.num_mini_batches")
+#: What a run or experiment name may hold: it is one folder under logs/, never a path.
+_PLAIN_NAME = re.compile(r"[A-Za-z0-9][A-Za-z0-9._+=@-]*")
+
+
+def check_train_counts(train_cfg: Any) -> None:
+    """Refuse, naming the field, a count below 1 and a run or experiment name that is not a plain folder name."""
+    for dotted in _POSITIVE_COUNTS:
+        node = train_cfg
+        for part in dotted.split("."):
+            node = getattr(node, part)
+        if isinstance(node, bool) or not isinstance(node, int) or node < 1:
+            raise ValueError(f"train.{dotted} must be a whole number >= 1, got {node!r}")
+    for flag, name in (("--run_name", train_cfg.runner.run_name), ("--experiment_name",
+                                                                   train_cfg.runner.experiment_name)):
+        if name and not _PLAIN_NAME.fullmatch(str(name)):
+            raise ValueError(f"{flag} {name!r}: a run folder name is letters, digits and . _ + = @ - (no '/', no "
+                             "'..'), so that the run lands in logs/<experiment>/<date>_<name>/")
+
+
+#: How far (m) a plan's foot may lie from where its own joint angles put it on the robot before the plan is refused.
+PLAN_FOOT_TOLERANCE = 0.005
+
+
+def check_plan(env: Any) -> None:
+    """Refuse a plan the task cannot learn from, naming the plan's file and the field.
+
+    * its joint angles must put the feet where its ``foot_pos`` says (forward kinematics on the task's robot, every
+      sample): a hand-edited plan whose joints and feet disagree trains the policy on a jump the robot cannot make;
+    * the episode must last past the planned touch-down from the earliest trigger (``env.episode_length_s``): else no
+      robot that starts standing ever lands in training.
+
+    Envs without a plan and a MuJoCo model (tests' stand-ins) are not checked.
+    """
+    ref = getattr(env, "reference", None)
+    model = getattr(getattr(env, "sim", None), "model", None)
+    if ref is None or model is None or not hasattr(ref, "foot_pos"):
+        return
+    import mujoco
+
+    from legged_jump.conventions import LEGS
+
+    cfg = getattr(env, "cfg", None)
+    named = getattr(getattr(cfg, "reference", None), "file", "") if cfg is not None else ""
+    where = getattr(ref, "source_path", None) or (f"reference.file {named}" if named else "the task's plan")
+    sites = [mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SITE, f"{leg}_foot") for leg in LEGS]
+    if min(sites) >= 0 and model.nq == 7 + ref.joint_pos.shape[1]:
+        d = mujoco.MjData(model)
+        worst, at = 0.0, 0
+        for i in range(ref.num_samples):
+            d.qpos[:3], d.qpos[3:7], d.qpos[7:] = ref.base_pos[i], ref.base_quat[i], ref.joint_pos[i]
+            mujoco.mj_kinematics(model, d)
+            err = float(np.max(np.linalg.norm(d.site_xpos[sites] - ref.foot_pos[i], axis=-1)))
+            if err > worst:
+                worst, at = err, i
+        if worst > PLAN_FOOT_TOLERANCE:
+            raise ValueError(f"{where}: its joint_pos and foot_pos disagree (a foot {worst * 100:.1f} cm from where the "
+                             f"joints put it at t = {ref.t[at]:.3f} s, tolerance {PLAN_FOOT_TOLERANCE * 100:.1f} cm): "
+                             "plan it again (python -m legged_jump.planning) rather than editing it by hand")
+    if cfg is not None and hasattr(cfg, "trigger"):
+        needed = float(cfg.trigger.time_range[0]) + float(ref.t_touchdown)
+        if float(cfg.env.episode_length_s) <= needed:
+            raise ValueError(f"env.episode_length_s = {cfg.env.episode_length_s} s ends before the planned touch-down "
+                             f"(earliest trigger {cfg.trigger.time_range[0]} s + touch-down {ref.t_touchdown:.3f} s of "
+                             f"{where}): no robot would land in training; make it longer than {needed:.2f} s")
 
 
 def init_checkpoint(path: str | Path) -> Path:

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import errno
 import math
 import os
 import random
@@ -26,23 +27,41 @@ def positive_int(text: str) -> int:
     return value
 
 
+class DefaultsHelpFormatter(argparse.ArgumentDefaultsHelpFormatter):
+    """``--help`` with each flag's default, except where there is none to show (None, off, empty): the help text
+    says what happens then."""
+
+    def _get_help_string(self, action: argparse.Action) -> str:
+        if action.default in (None, False, "", []) or action.default is argparse.SUPPRESS:
+            return action.help or ""
+        return super()._get_help_string(action) or ""
+
+
 def get_args(description: str = "legged_jump", extra: list[dict] | None = None) -> argparse.Namespace:
     """Parse legged_gym-style flags: --task, --num_envs, --max_iterations, --seed, --resume, ..."""
-    p = argparse.ArgumentParser(description=description)
+    p = argparse.ArgumentParser(description=description, formatter_class=DefaultsHelpFormatter)
     p.add_argument("--task", type=str, default="a1_jump_rough", help="registered task name")
-    p.add_argument("--num_envs", type=positive_int, default=None, help="number of parallel worlds")
-    p.add_argument("--max_iterations", type=positive_int, default=None, help="PPO iterations")
-    p.add_argument("--seed", type=int, default=None, help="random seed")
+    p.add_argument("--num_envs", type=positive_int, default=None,
+                   help="number of parallel worlds (default: the task's env.num_envs; play: 16)")
+    p.add_argument("--max_iterations", type=positive_int, default=None,
+                   help="train: PPO iterations in all, a resumed run's included (default: the task's)")
+    p.add_argument("--seed", type=int, default=None, help="random seed (default: the task's train config)")
     p.add_argument("--headless", action="store_true", help="no viewer (always true without a display)")
-    p.add_argument("--resume", action="store_true", help="resume training from a checkpoint")
-    p.add_argument("--load_run", type=str, default=None, help="run folder name (default: the latest)")
-    p.add_argument("--checkpoint", type=int, default=None, help="checkpoint iteration (default: the latest)")
+    p.add_argument("--resume", action="store_true",
+                   help="train: load the latest run's latest checkpoint (or --load_run / --checkpoint) and train on "
+                        "up to --max_iterations into a new run folder")
+    p.add_argument("--load_run", type=str, default=None,
+                   help="run folder name or path (default: the latest run of the task's experiment)")
+    p.add_argument("--checkpoint", type=int, default=None,
+                   help="checkpoint iteration (default: the latest readable one)")
     p.add_argument("--init_from", type=str, default=None, metavar="RUN_OR_CHECKPOINT",
                    help="fine-tune: start a new run (iteration 0) from the actor/critic weights of another run, "
                         "of any task with the same network (a run folder = its latest checkpoint, or a model_<it>.pt)")
-    p.add_argument("--experiment_name", type=str, default=None, help="log folder name under logs/")
-    p.add_argument("--run_name", type=str, default=None, help="suffix of the run folder")
-    p.add_argument("--device", type=str, default=None, help="torch device, e.g. cpu or cuda:0")
+    p.add_argument("--experiment_name", type=str, default=None,
+                   help="log folder name under logs/ (default: the task's train.runner.experiment_name)")
+    p.add_argument("--run_name", type=str, default=None,
+                   help="train: suffix of the run folder <date_time>_<run_name> (letters, digits, . _ + = @ -)")
+    p.add_argument("--device", type=str, default=None, help="torch device, e.g. cpu or cuda:0 (default: cpu)")
     p.add_argument("--threads", type=positive_int, default=None,
                    help="CPU threads of this process, for torch's intra-op pool and MuJoCo's rollout alike (default: "
                         "sim.nthread when set, else $OMP_NUM_THREADS when set, else every core this process may use). "
@@ -247,8 +266,25 @@ def _non_finite(value):
     return None
 
 
+def os_error_message(exc: OSError) -> str:
+    """One line for an OS error at a read or write: what failed on which file, and what usually helps."""
+    from legged_jump.utils.io import WriteError
+
+    if isinstance(exc, WriteError):
+        return str(exc)
+    where = exc.filename if exc.filename is not None else "a file"
+    reason = exc.strerror or str(exc) or type(exc).__name__
+    hint = {errno.ENOSPC: " (the disk is full: free space, or point $LEGGED_JUMP_LOGS / --out elsewhere)",
+            errno.EDQUOT: " (disk quota exceeded)",
+            errno.EACCES: " (no permission: pick a folder you can write, e.g. with $LEGGED_JUMP_LOGS or --out)",
+            errno.EROFS: " (a read-only file system)",
+            errno.ENOTDIR: " (a part of the path is a file, not a folder)"}.get(exc.errno or 0, "")
+    return f"{reason}: {where}{hint}"
+
+
 def run_cli(main, args) -> None:
-    """Run a script's main; a user error (unknown task, missing run, bad config) exits with its message, no traceback."""
+    """Run a script's main; a user error (unknown task, missing run, bad config) and an OS error at a read or write
+    (permission, not a folder, disk full) exit with one line, no traceback."""
     import sys
 
     from legged_jump.planning import InfeasibleJumpError, ReferenceFileError
@@ -258,6 +294,8 @@ def run_cli(main, args) -> None:
     except (KeyError, FileNotFoundError, ValueError, InfeasibleJumpError, ReferenceFileError) as exc:
         msg = exc.args[0] if isinstance(exc, KeyError) and exc.args else str(exc)
         sys.exit(f"error: {msg}")
+    except OSError as exc:
+        sys.exit(f"error: {os_error_message(exc)}")
     except KeyboardInterrupt:  # train.py handles its own (it saves first); elsewhere nothing is half-written
         print("\ninterrupted", file=sys.stderr)
         sys.exit(130)

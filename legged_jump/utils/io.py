@@ -17,6 +17,20 @@ from typing import IO, Any
 import numpy as np
 
 
+class WriteError(OSError):
+    """A file that could not be written, with its path and why in one line (``run_cli`` prints it so): a full disk,
+    a folder made read-only, a path through a file. Writers that fail in their own words (torch.save's
+    ``unexpected pos``) are turned into this, so every write failure reads the same."""
+
+    def __init__(self, path: str | Path, reason: str) -> None:
+        super().__init__(f"cannot write {path}: {reason}")
+        self.filename = str(path)
+        self.reason = reason
+
+    def __str__(self) -> str:
+        return str(self.args[0])
+
+
 @contextmanager
 def atomic_write(path: str | Path, mode: str = "w") -> Iterator[IO[Any]]:
     """Open a temporary sibling of ``path`` for writing; on a clean exit it replaces ``path``, else it is removed.
@@ -26,17 +40,23 @@ def atomic_write(path: str | Path, mode: str = "w") -> Iterator[IO[Any]]:
     if mode not in ("w", "wb"):
         raise ValueError(f"atomic_write mode must be 'w' or 'wb', got {mode!r}")
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    tmp = None
     try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
         with os.fdopen(fd, mode) as fh:
             yield fh
             fh.flush()
             os.fsync(fh.fileno())
         os.chmod(tmp, 0o666 & ~_umask())  # mkstemp creates 0600; give the file the usual permissions
         os.replace(tmp, path)
+    except OSError as exc:  # a full disk, a read-only folder: say which file (a bare write error names none)
+        if isinstance(exc, WriteError):
+            raise
+        raise WriteError(path, exc.strerror or str(exc) or type(exc).__name__) from exc
     finally:
-        Path(tmp).unlink(missing_ok=True)
+        if tmp is not None:
+            Path(tmp).unlink(missing_ok=True)
 
 
 def atomic_target(path: str | Path) -> Path:

@@ -25,7 +25,7 @@ from typing import Any
 import yaml
 
 from legged_jump.utils.config import class_to_dict, config_schema, update_from_dict, validate_config
-from legged_jump.utils.io import atomic_target, atomic_write
+from legged_jump.utils.io import WriteError, atomic_target, atomic_write
 
 RUN_FILE = "run.yaml"
 ENV_CFG_FILE = "env_cfg.yaml"
@@ -40,6 +40,25 @@ class RunFolder:
     path: Path
 
     # ------------------------------------------------------------------ writing (train)
+    @classmethod
+    def create(cls, root: str | Path, name: str) -> RunFolder:
+        """A new, empty run folder ``root/name``, made exclusively: where the name is taken (a second training started
+        in the same second with the same ``--run_name``, or a folder left by an earlier run) the next free
+        ``name_1``, ``name_2``, ... is used. ``mkdir`` either creates the folder or fails, so two processes can never
+        both get the same one, and neither writes into the other's checkpoints or tensorboard files."""
+        root = Path(root)
+        if root.exists() and not root.is_dir():
+            raise WriteError(root, "it is a file, not a folder (the log root: see $LEGGED_JUMP_LOGS)")
+        root.mkdir(parents=True, exist_ok=True)
+        for k in range(10_000):
+            path = root / (name if k == 0 else f"{name}_{k}")
+            try:
+                path.mkdir()
+            except FileExistsError:
+                continue
+            return cls(path)
+        raise WriteError(root / name, "10000 folders of that name exist")
+
     def write(self, task: str, env_cfg: Any, train_cfg: Any, reference: Any, init_from: str | None = None) -> None:
         """Record the task, the resolved configs and the reference, each file atomically (``init_from``: the
         checkpoint a fine-tune started from, so the chain behind a policy can be read from its folder)."""
