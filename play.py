@@ -1,7 +1,13 @@
-"""Replay a trained jump policy: print its numbers, record a video, export TorchScript + ONNX.
+"""Replay a trained jump policy: print its numbers, record a video, export TorchScript + ONNX + the deployment.
 
     python play.py --task=a1_jump_flat                     # latest run, latest checkpoint
     python play.py --task=a1_jump_rough --load_run Dec14_18-00-00 --checkpoint 500 --num_envs 100
+
+Its numbers are play's own: ``survival_rate`` counts a robot upright only with its trunk above 0.18 m at the end (the
+shipped baseline lands in a crouch: 0.73 there), ``trunk_clear_rate`` the robots that never touched the ground with
+the trunk; the landing score the README quotes (S, stabilised) is ``evaluate.py``'s. The export goes to
+``<run>/exported/`` (``logs/play/<name>/exported/`` for a shipped policy): policy.pt, policy.onnx, reference.npz and
+deploy.json, what ``python -m legged_jump.deploy`` runs (docs/deploy.md).
 """
 
 from __future__ import annotations
@@ -20,8 +26,25 @@ from legged_jump.rl.playback import (
     rollout_jump,
 )
 from legged_jump.utils.helpers import get_args, run_cli
-from legged_jump.utils.io import atomic_write, check_writable
+from legged_jump.utils.io import atomic_write, check_writable, jsonable
 from legged_jump.utils.task_registry import task_registry
+
+#: train.py's flags that play.py would otherwise accept and ignore (get_args is shared by both scripts).
+TRAINING_ONLY = {"resume": "--resume", "max_iterations": "--max_iterations", "init_from": "--init_from",
+                 "run_name": "--run_name"}
+
+
+def refuse_training_flags(args) -> None:
+    """The command line gave a flag only train.py reads: say so instead of ignoring it."""
+    given = [flag for name, flag in TRAINING_ONLY.items() if getattr(args, name, None)]
+    if given:
+        raise ValueError(f"{', '.join(given)}: train.py's flag(s); play.py replays a run (pick it with --load_run and "
+                         "--checkpoint) and trains nothing")
+
+
+def play_cli(args) -> dict:
+    refuse_training_flags(args)
+    return play(args)
 
 
 def play(args) -> dict:
@@ -55,10 +78,11 @@ def play(args) -> dict:
     metrics = rollout_jump(env, policy, on_step=(lambda e: [cb(e) for cb in callbacks]) if callbacks else None)
     summary = metrics.summary(getattr(args, "min_distance", 0.6))
     summary["checkpoint"] = str(run.checkpoint)
+    summary = jsonable(summary)  # a number that is undefined (no robot landed: landed_distance_min) is null, not NaN
     print(json.dumps(summary, indent=2))
     if getattr(args, "json", ""):
-        with atomic_write(args.json) as f:  # never a half-written file
-            json.dump(summary, f, indent=2)
+        with atomic_write(args.json) as f:  # never a half-written file; strict JSON
+            json.dump(summary, f, indent=2, allow_nan=False)
     if recorder is not None:
         ext = getattr(args, "video_format", "mp4")
         video = recorder.save(out / "videos" / f"{run.checkpoint.stem}.{ext}", fps=int(round(1 / env.step_dt)))
@@ -102,7 +126,7 @@ def _view(env, policy) -> None:
 
 
 if __name__ == "__main__":
-    run_cli(play, get_args("Replay a trained legged_jump policy", extra=[
+    run_cli(play_cli, get_args("Replay a trained legged_jump policy", extra=[
         {"name": "--no_video", "action": "store_true", "help": "skip the MP4"},
         {"name": "--camera", "default": "side", "choices": ["side", "track", "follow"],
          "help": "video camera: side (fixed, frames the whole planned jump), track (side view sliding with the "

@@ -40,7 +40,10 @@ __all__ = ["BUILTIN_POLICIES", "build_parser", "main"]
 
 def build_parser() -> argparse.ArgumentParser:
     """legged_gym-style flags (``--task``, ``--load_run``, ``--checkpoint``) plus the protocol's own."""
-    p = argparse.ArgumentParser(description="Evaluate a jump policy: landing scenarios, scores, energy, plots")
+    from legged_jump.utils.helpers import DefaultsHelpFormatter
+
+    p = argparse.ArgumentParser(description="Evaluate a jump policy: landing scenarios, scores, energy, plots",
+                                formatter_class=DefaultsHelpFormatter)
     p.add_argument("--task", default="a1_jump_rough", help="registered task (its config and reference)")
     p.add_argument("--load_run", default=None, help="run folder name or path (default: the latest)")
     p.add_argument("--checkpoint", type=int, default=None, help="checkpoint iteration (default: the latest)")

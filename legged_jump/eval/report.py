@@ -23,7 +23,7 @@ from legged_jump.eval.runner import trial_boxes
 from legged_jump.eval.scenarios import FEET, Cell, Trial
 from legged_jump.eval.scoring import OUTCOMES
 from legged_jump.eval.traces import load_traces, save_traces
-from legged_jump.utils.io import atomic_write, safe_name
+from legged_jump.utils.io import atomic_write, jsonable, safe_name
 
 if TYPE_CHECKING:
     from legged_jump.eval.suite import EvalRun
@@ -48,8 +48,8 @@ def write_outputs(run: EvalRun, out_dir: str | Path, label: str = "policy", figu
     out.mkdir(parents=True, exist_ok=True)
     run.meta.setdefault("label", label)
     paths = {"json": out / "results.json", "markdown": out / "results.md", "traces": out / "traces.npz"}
-    with atomic_write(paths["json"]) as f:
-        f.write(json.dumps(run.to_dict(), indent=1))
+    with atomic_write(paths["json"]) as f:  # strict JSON: an undefined number (NaN) is null
+        f.write(json.dumps(jsonable(run.to_dict()), indent=1, allow_nan=False))
     with atomic_write(paths["markdown"]) as f:
         f.write(markdown_report({label: run.to_dict()}))
     save_traces(run.traces, paths["traces"])
@@ -111,12 +111,50 @@ def check_out_dir(out: Path, overwrite: bool) -> None:
                              f"replace them, or give another --out")
 
 
+def _claim_out_dir(out: Path) -> Path:
+    """Take ``out`` for this process: an exclusive lock file ``.<name>.lock`` beside it holding our pid.
+
+    Two evaluations into the same new ``--out`` would both pass :func:`check_out_dir` (it does not exist yet) and
+    the second's rename would silently replace the first's results; with the lock the second is refused at once. A
+    lock whose process is gone (killed) is taken over.
+    """
+    lock = out.parent / f".{out.name}.lock"
+    for _ in range(2):
+        try:
+            fd = os.open(lock, os.O_CREAT | os.O_EXCL | os.O_WRONLY, 0o644)
+        except FileExistsError:
+            try:
+                pid = int(lock.read_text().strip() or 0)
+            except (OSError, ValueError):
+                pid = 0
+            if pid and _alive(pid):
+                raise OutputDirError(f"--out {out} is being written by another evaluation (pid {pid}); wait for it "
+                                     "to finish, or give another --out") from None
+            lock.unlink(missing_ok=True)  # left by a process that no longer runs
+            continue
+        with os.fdopen(fd, "w") as f:
+            f.write(str(os.getpid()))
+        return lock
+    raise OutputDirError(f"--out {out}: cannot take its lock {lock}")
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:  # another user's process
+        return True
+    return True
+
+
 @contextmanager
 def staged_out_dir(out: str | Path, overwrite: bool = False) -> Iterator[Path]:
     """A fresh hidden folder next to ``out`` to write into; on success it replaces ``out`` in one rename.
 
-    Checked and created *before* the evaluation runs, so an unwritable or taken ``out`` fails in a second, not after
-    the whole suite; and a run that fails half-way (or is interrupted) leaves ``out`` as it was, never half-written.
+    Checked, locked (:func:`_claim_out_dir`: one evaluation per ``out`` at a time) and created *before* the evaluation
+    runs, so an unwritable or taken ``out`` fails in a second, not after the whole suite; and a run that fails
+    half-way (or is interrupted) leaves ``out`` as it was, never half-written.
     """
     out = Path(out)
     check_out_dir(out, overwrite)
@@ -125,9 +163,15 @@ def staged_out_dir(out: str | Path, overwrite: bool = False) -> Iterator[Path]:
         raise OutputDirError(f"--out {out}: {above} is a file, so no folder can be made under it")
     try:
         out.parent.mkdir(parents=True, exist_ok=True)
-        stage = Path(tempfile.mkdtemp(prefix=f".{out.name}.tmp-", dir=out.parent))
+        lock = _claim_out_dir(out)
     except OSError as exc:
         raise OutputDirError(f"--out {out}: cannot create it ({exc.strerror or exc})") from None
+    try:
+        check_out_dir(out, overwrite)  # again under the lock: an evaluation that just finished may have filled it
+        stage = Path(tempfile.mkdtemp(prefix=f".{out.name}.tmp-", dir=out.parent))
+    except BaseException:
+        lock.unlink(missing_ok=True)
+        raise
     try:
         yield stage
         old = None
@@ -140,6 +184,7 @@ def staged_out_dir(out: str | Path, overwrite: bool = False) -> Iterator[Path]:
     finally:
         if stage.exists():
             shutil.rmtree(stage, ignore_errors=True)
+        lock.unlink(missing_ok=True)
 
 
 def moved_paths(paths: dict[str, Path], stage: Path, out: Path) -> dict[str, Path]:
