@@ -1,0 +1,252 @@
+"""Issue 26's faults: each one gets the right behaviour or a one-line error naming the file or field, nothing
+half-written, nothing lost. Real components throughout: train.py / evaluate.py / play.py as subprocesses where the
+exit status and the one-line boundary are the point, rsl-rl's runner and MuJoCo in-process elsewhere; a full disk is
+a real write failure (the process's file-size limit, RLIMIT_FSIZE, makes the kernel refuse the write).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import resource
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+
+import envs  # noqa: F401  (registers the tasks)
+from legged_jump import RESOURCES_DIR
+from legged_jump.eval.report import OutputDirError, staged_out_dir
+from legged_jump.planning import JumpReference
+from legged_jump.rl.playback import JumpMetrics
+from legged_jump.rl.runner import NothingToTrain, make_task_runner
+from legged_jump.utils.io import jsonable
+from legged_jump.utils.run_folder import RunFolder
+from legged_jump.utils.task_registry import task_registry
+
+ROOT = Path(__file__).resolve().parent.parent
+TASK = "a1_jump_flat"
+SHIPPED = RESOURCES_DIR / "policies" / "a1_jump_flat"
+
+
+def _args(**kw) -> argparse.Namespace:
+    base = dict(task=TASK, num_envs=8, max_iterations=2, seed=3, headless=True, resume=False, load_run=None,
+                checkpoint=None, experiment_name=None, run_name="faults", device="cpu", overrides=[], init_from=None,
+                threads=1, sim_device=None)
+    base.update(kw)
+    return argparse.Namespace(**base)
+
+
+def _env(logs: Path) -> dict:
+    return dict(os.environ, LEGGED_JUMP_LOGS=str(logs), OMP_NUM_THREADS="1")
+
+
+def _script(*argv: str, logs: Path, timeout: float = 180, fsize: int | None = None) -> subprocess.CompletedProcess:
+    """Run a script; ``fsize``: the largest file (bytes) it may write, beyond which the kernel fails the write."""
+
+    def limit() -> None:
+        if fsize is not None:
+            signal.signal(signal.SIGXFSZ, signal.SIG_IGN)  # a failed write (EFBIG), not a killed process
+            resource.setrlimit(resource.RLIMIT_FSIZE, (fsize, fsize))
+
+    return subprocess.run([sys.executable, *argv], cwd=ROOT, env=_env(logs), capture_output=True, text=True,
+                          timeout=timeout, preexec_fn=limit)
+
+
+def _one_line_error(out: subprocess.CompletedProcess, *fragments: str) -> str:
+    assert out.returncode == 1, (out.returncode, out.stderr[-2000:])
+    assert "Traceback" not in out.stderr, out.stderr[-2000:]
+    last = out.stderr.strip().splitlines()[-1]
+    assert last.startswith("error: "), last
+    for frag in fragments:
+        assert frag in last, last
+    return last
+
+
+@pytest.fixture
+def logs(tmp_path, monkeypatch):
+    monkeypatch.setenv("LEGGED_JUMP_LOGS", str(tmp_path / "logs"))
+    return tmp_path / "logs"
+
+
+def _env_for(args: argparse.Namespace, **cfg_overrides):
+    env_cfg, _ = task_registry.get_cfgs(TASK)
+    env_cfg.env.num_envs = 8
+    env_cfg.sim.nthread = 1
+    for dotted, value in cfg_overrides.items():
+        node = env_cfg
+        *path, last = dotted.split(".")
+        for part in path:
+            node = getattr(node, part)
+        setattr(node, last, value)
+    env, _ = task_registry.make_env(TASK, env_cfg=env_cfg)
+    return env
+
+
+@pytest.fixture(scope="module")
+def flat_env():
+    return _env_for(_args())
+
+
+# ---------------------------------------------------------------- SIGTERM = SIGINT
+def test_sigterm_saves_the_last_iteration_like_ctrl_c(tmp_path):
+    proc = subprocess.Popen([sys.executable, "train.py", f"--task={TASK}", "--num_envs=8", "--max_iterations=5000",
+                             "--run_name=sigterm", "--seed=1", "--threads=1"], cwd=ROOT, env=_env(tmp_path),
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    deadline, first = time.time() + 120, None
+    while time.time() < deadline and first is None:
+        found = list((tmp_path / TASK).glob("*_sigterm/model_0.pt"))
+        first = found[0] if found else None
+        time.sleep(0.2)
+    assert first is not None, "training never saved iteration 0"
+    time.sleep(3.0)
+    proc.send_signal(signal.SIGTERM)
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode == 128 + signal.SIGTERM, err[-2000:]
+    assert "Interrupted (SIGTERM)" in err and "--resume" in err
+    last = max(first.parent.glob("model_*.pt"), key=lambda p: int(p.stem.split("_")[1]))
+    it = int(last.stem.split("_")[1])
+    assert it > 0 and torch.load(last, weights_only=False)["iter"] == it
+    assert not list(first.parent.glob(".*.tmp"))
+
+
+# ---------------------------------------------------------------- run folders
+def test_run_folders_are_created_exclusively(tmp_path):
+    a = RunFolder.create(tmp_path, "Dec15_10-00-00_same")
+    b = RunFolder.create(tmp_path, "Dec15_10-00-00_same")
+    assert a.path != b.path and b.path.name == "Dec15_10-00-00_same_1" and a.path.is_dir() and b.path.is_dir()
+
+
+def test_two_trainings_with_one_name_get_two_folders(logs, flat_env):
+    """Two runners made back to back (the same second, the same --run_name): each writes its own folder."""
+    dirs = [make_task_runner(flat_env, TASK, _args(run_name="twin"))[2] for _ in range(2)]
+    assert dirs[0] != dirs[1]
+    assert all((d / "run.yaml").is_file() and (d / "reference.npz").is_file() for d in dirs)
+
+
+@pytest.mark.parametrize("name", ["r/../x", "../up", "a b", ".."])
+def test_run_name_that_is_a_path_is_refused_before_anything_is_written(logs, flat_env, name):
+    with pytest.raises(ValueError, match="--run_name"):
+        make_task_runner(flat_env, TASK, _args(run_name=name))
+    assert not logs.exists() or not any(logs.rglob("run.yaml"))
+
+
+@pytest.mark.parametrize("field", ["train.runner.save_interval=0", "train.algorithm.num_learning_epochs=0",
+                                   "train.algorithm.num_mini_batches=0"])
+def test_zero_counts_are_refused_by_name_and_leave_no_folder(logs, flat_env, field):
+    with pytest.raises(ValueError, match=field.split("=")[0].replace(".", r"\.")):
+        make_task_runner(flat_env, TASK, _args(overrides=[field]))
+    assert not logs.exists() or not any(p.is_dir() for p in logs.rglob("*"))
+
+
+def test_load_run_without_resume_is_refused(logs, flat_env):
+    with pytest.raises(ValueError, match="add --resume"):
+        make_task_runner(flat_env, TASK, _args(load_run="somewhere", checkpoint=5))
+
+
+def test_resume_at_the_final_iteration_makes_no_folder(logs, flat_env):
+    import train
+
+    train.train(_args(run_name="done", max_iterations=2))
+    before = sorted(p.name for p in (logs / TASK).iterdir())
+    with pytest.raises(NothingToTrain, match="nothing to train"):
+        make_task_runner(flat_env, TASK, _args(resume=True, max_iterations=1, run_name="again"))
+    train.train(_args(resume=True, max_iterations=1, run_name="again"))  # the script: a message, exit 0
+    assert sorted(p.name for p in (logs / TASK).iterdir()) == before
+    run = logs / TASK / before[0]
+    assert not (run / "git").is_dir() or any((run / "git").iterdir())  # no empty git/ folder
+
+
+# ---------------------------------------------------------------- the plan and the episode
+def test_episode_shorter_than_the_touchdown_is_refused(logs):
+    env = _env_for(_args(), **{"env.episode_length_s": 0.5})
+    with pytest.raises(ValueError, match="env.episode_length_s"):
+        make_task_runner(env, TASK, _args())
+
+
+def test_plan_whose_joints_disagree_with_its_feet_is_refused(logs, tmp_path):
+    ref = JumpReference.load(SHIPPED / "reference.npz")
+    ref.joint_pos[120, 1] += 0.3  # a hand edit: one thigh, one sample
+    path = ref.save(tmp_path / "edited.npz")
+    env = _env_for(_args(), **{"reference.file": str(path)})
+    with pytest.raises(ValueError, match=r"edited\.npz: its joint_pos and foot_pos disagree"):
+        make_task_runner(env, TASK, _args())
+    assert not logs.exists() or not any(logs.rglob("run.yaml"))
+
+
+# ---------------------------------------------------------------- OS errors: one line, nothing half-written
+def test_logs_root_that_is_a_file_is_one_line(tmp_path):
+    root = tmp_path / "logs_file"
+    root.write_text("not a folder")
+    out = _script("train.py", f"--task={TASK}", "--num_envs=8", "--max_iterations=1", "--threads=1", logs=root)
+    _one_line_error(out, str(root))
+
+
+def test_disk_full_at_a_checkpoint_is_one_line_and_leaves_no_partial_file(tmp_path):
+    """A 1 MB file-size limit: the configs and the plan are written, the 4.7 MB checkpoint is not."""
+    out = _script("train.py", f"--task={TASK}", "--num_envs=8", "--max_iterations=3", "--threads=1",
+                  "--run_name=full", logs=tmp_path, fsize=1 << 20)
+    _one_line_error(out, "cannot write", "model_0.pt", "no checkpoint of this run was saved")
+    run = next((tmp_path / TASK).glob("*_full"))
+    assert not list(run.glob("model_*.pt")) and not list(run.glob(".*.tmp"))
+
+
+def test_disk_full_at_the_end_of_evaluate_is_one_line_and_leaves_out_untouched(tmp_path):
+    out_dir = tmp_path / "eval_out"
+    out = _script("evaluate.py", f"--task={TASK}", "--load_run", str(SHIPPED), "--policy", "zero", "--suite", "flat",
+                  "--trials", "1", "--no_figures", "--nthread", "1", "--out", str(out_dir), logs=tmp_path,
+                  fsize=16 << 10)
+    _one_line_error(out, "eval_out")
+    assert not out_dir.exists() and not list(tmp_path.glob(".eval_out*"))
+
+
+# ---------------------------------------------------------------- evaluate --out: one writer at a time
+def test_two_evaluations_into_one_new_out_the_second_is_refused(tmp_path):
+    out_dir = tmp_path / "shared_out"
+    with staged_out_dir(out_dir) as stage:
+        with pytest.raises(OutputDirError, match="being written by another evaluation"):
+            with staged_out_dir(out_dir):
+                pass
+        second = _script("evaluate.py", f"--task={TASK}", "--policy", "zero", "--suite", "flat", "--trials", "1",
+                         "--no_figures", "--nthread", "1", "--out", str(out_dir), logs=tmp_path)
+        _one_line_error(second, "being written by another evaluation")
+        (stage / "results.json").write_text("{}")
+    assert (out_dir / "results.json").read_text() == "{}"  # the first one's result is there, whole
+    assert not list(tmp_path.glob(".shared_out*"))  # lock and stage gone
+    with pytest.raises(OutputDirError, match="already holds results"):  # a later one, without --overwrite
+        with staged_out_dir(out_dir):
+            pass
+
+
+# ---------------------------------------------------------------- strict JSON
+def _strict(text: str):
+    return json.loads(text, parse_constant=lambda c: pytest.fail(f"not JSON: {c}"))
+
+
+def test_results_json_is_strict_json(tmp_path):
+    out_dir = tmp_path / "strict"
+    out = _script("evaluate.py", f"--task={TASK}", "--load_run", str(SHIPPED), "--policy", "zero", "--suite", "flat",
+                  "--trials", "1", "--no_figures", "--nthread", "1", "--out", str(out_dir), logs=tmp_path)
+    assert out.returncode == 0, out.stderr[-2000:]
+    _strict((out_dir / "results.json").read_text())
+
+
+def test_play_summary_with_undefined_numbers_is_strict_json():
+    """No robot landed: the landed minimum is undefined, written null (play.py passes its summary through jsonable)."""
+    m = JumpMetrics(np.array([0.1, 0.2]), np.zeros(2), np.ones(2), np.ones(2), np.zeros(2, bool))
+    summary = jsonable(m.summary())
+    assert summary["landed_distance_min"] is None and summary["trunk_clear_rate"] is None
+    _strict(json.dumps(summary, allow_nan=False))
+
+
+# ---------------------------------------------------------------- play takes no training flags
+@pytest.mark.parametrize("flag", ["--resume", "--max_iterations=5", "--init_from=x", "--run_name=y"])
+def test_play_refuses_training_flags(tmp_path, flag):
+    out = _script("play.py", f"--task={TASK}", "--load_run", str(SHIPPED), "--no_video", flag, logs=tmp_path)
+    _one_line_error(out, flag.split("=")[0], "train.py's flag")
