@@ -21,11 +21,12 @@ import numpy as np
 
 from legged_jump.conventions import LEGS
 from legged_jump.deploy.mujoco_loop import DeployTrace, MujocoRobot, load_controller, run_jump
+from legged_jump.utils.helpers import DefaultsHelpFormatter
 
 
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="python -m legged_jump.deploy", description=__doc__.split("\n\n")[0],
-                                formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+                                formatter_class=DefaultsHelpFormatter)
     p.add_argument("export_dir", help="folder with deploy.json, policy.onnx / policy.pt and reference.npz "
                                       "(play.py writes <run>/exported/, or logs/play/<name>/exported/ for a shipped one)")
     p.add_argument("--policy", default="policy.onnx", choices=("policy.onnx", "policy.pt"),
