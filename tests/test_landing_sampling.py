@@ -184,3 +184,13 @@ def test_curriculum_bands_grow_in_height_and_robots_move_between_them():
     for i, xy in enumerate(env.env_origins[:, :2].numpy()):  # each robot spawned on a pad of its band
         pad = np.argmin(np.abs(xy[None] - env.terrain.spawn_xy).max(-1))
         assert env.terrain.pad_level[pad] == env.terrain_level[i].item()
+
+
+def test_deployment_form_starts_standing_and_watches_to_the_end():
+    """Play and evaluation run a policy as a robot would: no flight starts, no early end after landing."""
+    cfg = A1JumpRoughCfg()
+    cfg.init_state.landing_init_prob = 0.3
+    cfg.termination.end_after_landing = 0.5
+    dep = deployment_cfg(cfg)
+    assert dep.init_state.landing_init_prob == 0.0 and dep.termination.end_after_landing == 0.0
+    assert cfg.init_state.landing_init_prob == 0.3  # the task's own config is left alone

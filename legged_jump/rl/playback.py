@@ -69,8 +69,10 @@ def deployment_cfg(env_cfg: Any) -> Any:
     Play and the evaluation both run a policy as it would run on the robot, so both start here:
 
     * no observation noise (``observations.add_noise``): it models sensor noise for robustness in training;
-    * every robot starts standing (``init_state.reference_init_prob = 0``): reference-state initialisation drops
-      robots mid-plan, which a deployed policy never sees;
+    * every robot starts standing (``init_state.reference_init_prob = 0``, ``landing_init_prob = 0``):
+      reference-state initialisation drops robots mid-plan, which a deployed policy never sees;
+    * no early end after a settled landing (``termination.end_after_landing``): it saves training samples, but a
+      deployed robot must be watched standing to the end;
     * no episode end for leaving the plan (``termination.max_base_pos_error``) or for tilting
       (``termination.max_tilt``): both cut hopeless training episodes short, but a deployed robot that tilts or
       drifts keeps going, and it must be *measured* doing so (the evaluation scores a tilted robot; a reset would
@@ -83,9 +85,10 @@ def deployment_cfg(env_cfg: Any) -> Any:
     """
     cfg = copy.deepcopy(env_cfg)
     cfg.observations.add_noise = False
-    if hasattr(cfg.init_state, "reference_init_prob"):
-        cfg.init_state.reference_init_prob = 0.0
-    for name in ("max_base_pos_error", "max_tilt"):
+    for name in ("reference_init_prob", "landing_init_prob"):
+        if hasattr(cfg.init_state, name):
+            setattr(cfg.init_state, name, 0.0)
+    for name in ("max_base_pos_error", "max_tilt", "end_after_landing"):
         if hasattr(cfg.termination, name):
             setattr(cfg.termination, name, 0.0)
     return cfg
