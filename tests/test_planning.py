@@ -406,12 +406,16 @@ def test_per_knot_momentum_derivatives_equal_casadis(robot):
     small = PlannerCfg(n_stance=6, n_flight=6)
     fast = JumpNLP(robot, small)
     plain = JumpNLP(robot, PlannerCfg(n_stance=6, n_flight=6, speed=SpeedCfg(structured_momentum_derivatives=False)))
+    from legged_jump.planning.nlp import N_PARAMS
+
     rng = np.random.default_rng(1)
-    x, p = rng.normal(size=fast.n_w) * 0.3, rng.normal(size=19)
+    x, p = rng.normal(size=fast.n_w) * 0.3, rng.normal(size=N_PARAMS) * 0.3
+    p[31:37] = [0.0, 0.1, -0.2, 0.3, -0.2, 0.2]  # a 10 cm step: the ground rows' ramps are in play
     lam = rng.normal(size=fast.n_g)
     for name, args in (("nlp_jac_g", [x, p]), ("nlp_hess_l", [x, p, 0.7, lam])):
         a = fast.solver.get_function(name)(*args)
         b = plain.solver.get_function(name)(*args)
         a, b = (a[-1], b[-1]) if isinstance(a, tuple | list) else (a, b)
-        assert a.sparsity() == b.sparsity(), name
+        # the per-knot ground Jacobian blocks are stored dense (structural zeros included)
+        assert b.sparsity().is_subset(a.sparsity()), name
         np.testing.assert_allclose(np.asarray(a.full()), np.asarray(b.full()), atol=1e-12, err_msg=name)

@@ -19,7 +19,7 @@ from legged_jump import REFERENCES_DIR, ROOT_DIR
 
 from .checks import check_ground, check_target_values
 from .config import JumpTarget, PlannerCfg, ReferenceFileError, plan_hash
-from .planner import JumpPlanner
+from .planner import JumpPlanner, nlp_layout, target_distance
 from .reference import JumpReference
 from .robot import RobotModel, default_robot
 
@@ -73,13 +73,61 @@ def find_plan(digest: str, cache_dir: Path | None = None) -> Path | None:
     return None
 
 
+def nearest_plan(
+    target: JumpTarget, planner: JumpPlanner, cache_dir: Path | None = None, max_distance: float = 0.5
+) -> tuple[JumpReference, Path] | None:
+    """The shipped or cached plan nearest to ``target`` (``planner.target_distance``) that ``planner`` can warm-start
+    from (same NLP layout and configuration apart from the flight record's fields), within ``max_distance`` [m].
+
+    Only the metadata of each file is read until the winner is loaded (~1 ms per file).
+    """
+    cfg_now = _warm_cfg(planner.cfg.to_dict())
+    best: tuple[float, Path] | None = None
+    for folder in (REFERENCES_DIR, cache_dir or default_cache_dir()):
+        if not folder.is_dir():
+            continue
+        for path in sorted(folder.glob("*.npz")):
+            try:
+                with np.load(path, allow_pickle=False) as npz:
+                    if "knots__nlp_w" not in npz.files:
+                        continue
+                    meta = json.loads(str(npz["meta_json"]))
+                    stored = json.loads(str(npz["target_json"]))
+            except Exception:  # noqa: BLE001 - an unreadable file is simply not a candidate
+                continue
+            if meta.get("solver", {}).get("nlp_layout") != nlp_layout(planner.nlp) or _warm_cfg(meta["cfg"]) != cfg_now:
+                continue
+            d = target_distance(stored, target)
+            if d <= max_distance and (best is None or d < best[0]):
+                best = (d, path)
+    if best is None:
+        return None
+    try:
+        return JumpReference.load(best[1]), best[1]
+    except ReferenceFileError:
+        return None
+
+
+def _warm_cfg(cfg: dict) -> str:
+    """The configuration fields that make a plan a valid warm start (all but the record's and IPOPT's verbosity)."""
+    skip = {"hold_time", "hold_dt", "flight_foot_clearance", "speed"}
+    out = {k: v for k, v in cfg.items() if k not in skip}
+    out["ipopt"] = {k: v for k, v in out.get("ipopt", {}).items() if k != "print_level"}
+    return json.dumps(out, sort_keys=True, default=str)
+
+
 def plan_jump(
     target: JumpTarget | None = None,
     cfg: PlannerCfg | None = None,
     cache_dir: str | Path | None = None,
     robot: RobotModel | None = None,
+    warm_start: bool = True,
 ) -> JumpReference:
     """The plan for ``target``: loaded if a shipped/cached file has the same hash, else solved and cached.
+
+    ``warm_start``: a new target starts from the nearest shipped or cached plan (``nearest_plan``; IPOPT's
+    warm-start instance, falling back to the analytic guess if that fails); False solves from the analytic guess,
+    as the shipped plans are made (reproducible to the bit on one machine).
 
     Raises ValueError for a target that is not a JumpTarget of finite numbers and InfeasibleJumpError (nothing is
     written) when the planner fails or refuses the target; a cached plan must pass the same ground check as a new one.
@@ -98,7 +146,10 @@ def plan_jump(
         else:
             check_ground(ref, robot, target)  # plans cached before the ground check existed
             return ref
-    ref = JumpPlanner(cfg, robot).solve(target)
+    planner = JumpPlanner(cfg, robot)
+    planner.precheck(target)  # refusals before the NLP is built (the warm-start lookup needs it)
+    near = nearest_plan(target, planner, cache) if warm_start else None
+    ref = planner.solve(target, warm=near[0] if near is not None else None)
     ref.save(cache / f"jump_{target.name()}_{digest}.npz")
     return ref
 

@@ -10,7 +10,7 @@ from dataclasses import asdict, dataclass, field
 import numpy as np
 
 #: Bumped whenever the formulation changes in a way that changes plans (part of the cache hash).
-PLANNER_VERSION = 3
+PLANNER_VERSION = 4  # 4: every collision geom above the terrain inside the NLP (issue 23)
 
 LANDINGS = ("default", "narrow", "wide")
 
@@ -232,6 +232,15 @@ class PlannerCfg:
     # bump over the swing until each peaks at this height. The stance (the NLP) is untouched, so the push, take-off
     # and landing state are those of the plan without it; the bump returns to zero, so it leaves no net trunk pitch.
     flight_foot_clearance: float = 0.0
+    # Every collision geom above the terrain at the knots, as NLP rows (``JumpNLP._ground_rows``): trunk corners,
+    # thigh and calf ends at least ``ground_clearance`` [m] above it in stance and flight, the feet above it in flight.
+    # The terrain is the start ground and the landing ground (at the target's height) over its footprint; the higher
+    # one's footprint is surrounded by a ``ground_ramp`` [m] wide smooth ramp down to the lower one (the edge of the
+    # step is not known, so a foot may not pass close to it below its top).
+    ground_rows: bool = True
+    ground_clearance: float = 0.01
+    ground_ramp: float = 0.04
+    ground_knot_stride: int = 2  # rows at every 2nd stance and flight knot (and the last of each phase)
     weights: CostWeights = field(default_factory=CostWeights)
     ipopt: IpoptCfg = field(default_factory=IpoptCfg)
     speed: SpeedCfg = field(default_factory=SpeedCfg)  # not hashed (see SpeedCfg)
@@ -261,6 +270,12 @@ class PlannerCfg:
             problems.append(f"landing_tolerance={self.landing_tolerance} (need >= 0)")
         if self.flight_foot_clearance < 0.0:
             problems.append(f"flight_foot_clearance={self.flight_foot_clearance} (need >= 0 m)")
+        if self.ground_clearance < 0.0:
+            problems.append(f"ground_clearance={self.ground_clearance} (need >= 0 m)")
+        if self.ground_knot_stride < 1:
+            problems.append(f"ground_knot_stride={self.ground_knot_stride} (need >= 1)")
+        if self.ground_ramp <= 0.0:
+            problems.append(f"ground_ramp={self.ground_ramp} (need > 0 m)")
         if self.homing_height <= 0.0:
             problems.append(f"homing_height={self.homing_height} (need > 0)")
         if problems:
@@ -277,7 +292,8 @@ class PlannerCfg:
             {
                 k: v
                 for k, v in self.to_dict().items()
-                if k not in ("hold_time", "hold_dt", "flight_swing_fraction", "flight_foot_clearance")
+                # flight_swing_fraction shapes the flight joint path, which the ground rows see: it is structure
+                if k not in ("hold_time", "hold_dt", "flight_foot_clearance")
             }
         )
 

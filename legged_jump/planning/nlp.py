@@ -18,11 +18,13 @@ NLP *parameter*, so one IPOPT instance serves every target of a configuration.
 from __future__ import annotations
 
 import ctypes
+import hashlib
 import os
-import shutil
+import subprocess
 import tempfile
 import time
 from dataclasses import dataclass
+from pathlib import Path
 
 import casadi as ca
 import numpy as np
@@ -34,6 +36,14 @@ NX = 43  # per-knot variables: r(3) v(3) q(12) u(12) dt(1) qd(12)
 GRAVITY = 9.81
 
 
+#: Length of the NLP parameter vector: start CoM (3), contacts (12), landing CoM (3), flight-time reference (1),
+#: landing joint angles (12), terrain (6: ``TERRAIN_FIELDS``).
+N_PARAMS = 37
+#: The terrain of a jump as the NLP sees it: ``z_lo`` everywhere, rising to ``z_hi`` on the axis-aligned rectangle
+#: ``[x_lo, x_hi] x [y_lo, y_hi]`` (the footprint of the higher of the start and landing grounds), over a C2 ramp.
+TERRAIN_FIELDS = ("z_lo", "z_hi", "x_lo", "x_hi", "y_lo", "y_hi")
+
+
 @dataclass
 class NLPParams:
     """Per-solve inputs (the NLP parameter vector, plus the start joint angles fixed through the bounds)."""
@@ -43,9 +53,48 @@ class NLPParams:
     contacts: np.ndarray  # (4,3) foot centres during stance, world frame
     com_land: np.ndarray  # (3,) CoM target at touch-down
     t_flight_ref: float
+    q_land: np.ndarray  # (12,) landing posture: where the flight's joint path ends
+    terrain: np.ndarray  # (6,) TERRAIN_FIELDS
 
     def vector(self) -> np.ndarray:
-        return np.concatenate([self.com_start, self.contacts.ravel(), self.com_land, [self.t_flight_ref]])
+        return np.concatenate(
+            [self.com_start, self.contacts.ravel(), self.com_land, [self.t_flight_ref], self.q_land, self.terrain]
+        )
+
+
+def min_jerk(s):
+    """Minimum-jerk progress 10 s^3 - 15 s^4 + 6 s^5 (numpy or CasADi), for s in [0, 1]."""
+    return 10 * s**3 - 15 * s**4 + 6 * s**5
+
+
+def flight_joint_weights(cfg: PlannerCfg) -> np.ndarray:
+    """h_j (N_f,): the flight joints at knot j are ``q_to + (q_land - q_to) h_j`` (``JumpPlanner._flight_joints``).
+
+    The flight knots sit at ``j T_f / N_f`` and the swing ends at ``flight_swing_fraction T_f``, so the weights do not
+    depend on ``T_f``: constants of the NLP.
+    """
+    s = np.clip(np.arange(1, cfg.n_flight + 1) / (cfg.n_flight * cfg.flight_swing_fraction), 0.0, 1.0)
+    return min_jerk(s)
+
+
+def terrain_height(x, y, terrain, grow: float, ramp: float):
+    """Ground height under (x, y) (CasADi): ``z_lo``, and ``z_hi`` on the rectangle grown by ``grow``.
+
+    Outside the rectangle the height falls to ``z_lo`` over ``ramp`` metres (a quintic smoothstep: zero slope and
+    curvature at both ends, so the rows are twice differentiable). The ramp lies outside the rectangle, so the NLP's
+    terrain is never below the after-check's (``checks.ground_violation``: the landing/start ground over its
+    footprint, the lower ground elsewhere).
+    """
+    z_lo, z_hi, x_lo, x_hi, y_lo, y_hi = (terrain[i] for i in range(6))
+
+    def step(t):
+        t = ca.fmin(ca.fmax(t, 0.0), 1.0)
+        return min_jerk(t)
+
+    def plateau(v, lo, hi):
+        return step((v - (lo - grow - ramp)) / ramp) * step(((hi + grow + ramp) - v) / ramp)
+
+    return z_lo + (z_hi - z_lo) * plateau(x, x_lo, x_hi) * plateau(y, y_lo, y_hi)
 
 
 @dataclass
@@ -66,6 +115,23 @@ class NLPSolution:
     cpu_time: float  # process CPU time [s] (the machine is shared: wall time is noisy)
     objective: float
     w: np.ndarray  # full decision vector (warm start for the next solve)
+    lam_x: np.ndarray | None = None  # bound multipliers (with lam_g: IPOPT's warm start)
+    lam_g: np.ndarray | None = None  # constraint multipliers
+
+
+#: IPOPT options of the warm-start instance (``JumpNLP.warm_solver``): start from the given primal point *and*
+#: multipliers, barely pushed off the bounds, with a small fixed barrier. From the primal point alone IPOPT pushes
+#: it 1 % into the interior and restarts the barrier at 0.1 (19 iterations even from the exact optimum).
+WARM_START_OPTIONS = {
+    "ipopt.warm_start_init_point": "yes",
+    "ipopt.warm_start_bound_push": 1e-6,
+    "ipopt.warm_start_bound_frac": 1e-6,
+    "ipopt.warm_start_slack_bound_push": 1e-6,
+    "ipopt.warm_start_slack_bound_frac": 1e-6,
+    "ipopt.warm_start_mult_bound_push": 1e-6,
+    "ipopt.mu_strategy": "monotone",
+    "ipopt.mu_init": 1e-4,
+}
 
 
 def set_blas_threads(threads: int | None) -> bool:
@@ -86,29 +152,75 @@ def set_blas_threads(threads: int | None) -> bool:
     return True
 
 
-def _knot_function(name: str, ins: list, outs: list, compile_c: bool) -> tuple[ca.Function, bool]:
-    """A function of one knot, compiled by the system C compiler (CasADi's JIT through the shell) if ``compile_c``;
-    the virtual-machine function where compiling fails (no compiler). Returns it and whether it is compiled.
+def compiled_cache_dir() -> Path:
+    """Where compiled per-knot functions are kept between processes: ``$LEGGED_JUMP_NLP_CACHE`` or
+    ``<repo>/.cache/nlp`` (git-ignored)."""
+    from legged_jump import ROOT_DIR
 
-    ``-O0``: one knot's momentum Hessian (~38k instructions) compiles in ~2 s CPU and ran as fast as with ``-O1``
-    (which takes ~12 s), ~12x faster than CasADi's virtual machine.
+    env = os.environ.get("LEGGED_JUMP_NLP_CACHE")
+    return Path(env) if env else ROOT_DIR / ".cache" / "nlp"
+
+
+def _knot_function(name: str, ins: list, outs: list, compile_c: bool) -> tuple[ca.Function, bool]:
+    """A function of one knot, compiled to a shared library by the system C compiler if ``compile_c``; the
+    virtual-machine function where compiling fails (no compiler). Returns it and whether it is compiled.
+
+    The library is kept in ``compiled_cache_dir()`` under the digest of the generated C source, so every later
+    process (and planner configuration) with the same function loads it in milliseconds instead of compiling it
+    again (the two momentum functions took ~2.8 s of each process's NLP build; CasADi's own JIT compiles in a
+    temporary folder every time). ``-O0``: one knot's momentum Hessian (~38k instructions) compiles in ~2 s CPU and
+    ran as fast as with ``-O1`` (~12 s to compile), ~12x faster than CasADi's virtual machine.
     """
-    if compile_c:
-        # in a folder of its own, removed once the library is loaded (not the working directory)
-        folder = tempfile.mkdtemp(prefix="legged_jump_jit_")
-        jit = {"flags": ["-O0"], "verbose": False, "directory": folder + os.sep, "cleanup": False}
-        opts = {"jit": True, "compiler": "shell", "jit_name": name, "jit_cleanup": False, "jit_options": jit}
-        try:
-            return ca.Function(name, ins, outs, opts), True
-        except RuntimeError:
-            pass
-        finally:
-            shutil.rmtree(folder, ignore_errors=True)
-    return ca.Function(name, ins, outs), False
+    fn = ca.Function(name, ins, outs)
+    if not compile_c:
+        return fn, False
+    try:
+        folder = compiled_cache_dir()
+        folder.mkdir(parents=True, exist_ok=True)
+        with tempfile.TemporaryDirectory(prefix=f".{name}.", dir=folder) as tmp:
+            source = Path(tmp) / f"{name}.c"
+            gen = ca.CodeGenerator(source.name, {"with_header": False})
+            gen.add(fn)
+            gen.generate(tmp + os.sep)
+            code = source.read_bytes()
+            digest = hashlib.sha256(code + b"-O0 " + ca.__version__.encode()).hexdigest()[:16]
+            lib = folder / f"{name}_{digest}.so"
+            if not lib.exists():
+                built = Path(tmp) / lib.name
+                cc = os.environ.get("CC", "gcc")
+                subprocess.run(
+                    [cc, "-O0", "-fPIC", "-shared", str(source), "-o", str(built)],
+                    check=True,
+                    capture_output=True,
+                    timeout=600,
+                )
+                os.replace(built, lib)  # whole or absent, even with several processes compiling at once
+        return ca.external(name, str(lib)), True
+    except (OSError, subprocess.SubprocessError, RuntimeError):
+        return fn, False
 
 
 def _cross(a, b):
     return ca.vertcat(a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0])
+
+
+def _block_sparsity(block_rows: int | None, idx: np.ndarray, n_w: int, block: ca.Sparsity) -> ca.Sparsity:
+    """The sparsity of per-knot blocks placed in the NLP's matrices, in the nonzero order of their horizontal
+    concatenation (what ``Function.map`` returns), so that ``sparsity_cast`` moves them into place.
+
+    ``idx`` (m, c): the global columns of block k (ascending within and across blocks, which the knot-major layout
+    gives). ``block_rows`` set: Jacobian blocks, block k in rows ``k * block_rows...`` (shape m block_rows x n_w);
+    None: Hessian blocks, rows and columns both ``idx[k]`` (shape n_w x n_w).
+    """
+    rows, cols = [], []
+    colind, row = block.colind(), block.row()
+    for k in range(idx.shape[0]):
+        for c in range(block.size2()):
+            for rr in row[colind[c] : colind[c + 1]]:
+                rows.append(k * block_rows + rr if block_rows is not None else int(idx[k, rr]))
+                cols.append(int(idx[k, c]))
+    shape = (idx.shape[0] * block_rows, n_w) if block_rows is not None else (n_w, n_w)
+    return ca.Sparsity.triplet(*shape, rows, cols)
 
 
 class JumpNLP:
@@ -154,13 +266,14 @@ class JumpNLP:
         robot, cfg, n = self.robot, self.cfg, self.n
         wts = cfg.weights
         w = ca.SX.sym("w", self.n_w)
-        p = ca.SX.sym("p", 3 + 12 + 3 + 1)
+        p = ca.SX.sym("p", N_PARAMS)
         knots = ca.reshape(w[: NX * n], NX, n)
         r, v, q, u, dts = knots[0:3, :], knots[3:6, :], knots[6:18, :], knots[18:30, :], knots[30, :]
         qd = knots[31:43, :]
         t_f, xi = w[NX * n], w[NX * n + 1]
         t_s = dts[n - 1] * (n - 1)
         com_start, contacts, com_land, t_f_ref = p[0:3], ca.reshape(p[3:15], 3, 4), p[15:18], p[18]
+        q_land, terrain = p[19:31], p[31:37]
         del com_start  # fixed through the variable bounds instead (keeps the first knot out of the KKT system)
 
         qs = ca.SX.sym("q", 12)
@@ -277,14 +390,23 @@ class JumpNLP:
             [ca.vertcat(j_stance, j_takeoff, j_flight, j_land, j_t, j_q, j_xi)],
         )
 
-        self._lbg = np.concatenate(lbg)
-        self._ubg = np.concatenate(ubg)
+        self.n_rest = int(sum(x.size for x in lbg))  # rows before the ground rows
         g_ph = ca.vertcat(*g)  # the rows with L_k as placeholders
         if cfg.leg_momentum:
             leg_true = ca.horzcat(*[ang_mom(q[:, k], qd[:, k]) for k in range(n - 1)])
             g_all = ca.substitute(g_ph, ca.vec(leg_sym), ca.vec(leg_true))
         else:
             g_all = g_ph
+        self._ground = None
+        if cfg.ground_rows:
+            self._ground = self._ground_functions()
+            g_ground = self._ground_expr(r, q, r_to, v_to, t_f, q_land, terrain)
+            g_all = ca.vertcat(g_all, g_ground)
+            lo, hi = self._ground_bounds()
+            lbg.append(lo)
+            ubg.append(hi)
+        self._lbg = np.concatenate(lbg)
+        self._ubg = np.concatenate(ubg)
         ip = cfg.ipopt
         opts = {
             "print_time": False,
@@ -313,6 +435,157 @@ class JumpNLP:
         self.solver = self.make_solver()
         self.n_g = int(self._lbg.size)
 
+    # ------------------------------------------------------------------ bodies above the terrain
+    def _ground_functions(self) -> dict:
+        """Per-knot functions of the ground rows (``RobotModel.ground_probes``), with their first and second derivatives.
+
+        Every collision geom above the terrain at every stance and flight knot: stance knots 1... (knot 0 is the
+        fixed start) hold the trunk's lowest corners and the thigh and calf ends (the feet stand on their contacts:
+        kinematic rows); flight knots 1..N_f hold the same plus the feet, with the trunk from the closed-form ballistic
+        CoM and the joints on the record's minimum-jerk path from the take-off angles to the landing posture
+        (``flight_joint_weights``): the very samples ``checks.ground_violation`` later judges. Each row is
+        ``z_low - terrain(x, y)`` with lower bound ``ground_clearance`` for the bodies, 0 for the feet, which leave and
+        meet the ground (at the touch-down knot the landing rows put them on the landing ground: lower bound -1 m,
+        inactive). Without these rows the NLP only bounded the CoM height: a sideways jump of 0.35 m put a thigh
+        12 mm into the start ground, a 0.12 m platform a front foot 8 mm into the landing one.
+
+        A stance knot's rows depend on z = (r_k, q_k) (15), a flight knot's on the take-off state z = (r, v, q at the
+        last stance knot, T_f) (19): derivatives per knot and mapped, as for the legs' momentum (the same rows
+        differentiated through the whole SX graph took the build from ~5 to ~31 s CPU).
+        """
+        robot, cfg = self.robot, self.cfg
+        probes = robot.ground_probes
+        qs = ca.SX.sym("q", 12)
+        z_rel, xy_rel = robot.ground_probe_expr(qs)
+        com_rel = robot.com_expr(qs)
+        terrain = ca.SX.sym("terrain", 6)
+        ramp = cfg.ground_ramp
+
+        def heights(com, feet: bool):
+            base = com - com_rel
+            out = []
+            for i, pr in enumerate(probes):
+                if pr.is_foot and not feet:
+                    continue
+                x, y = base[0] + xy_rel[0, i], base[1] + xy_rel[1, i]
+                out.append(base[2] + z_rel[i] - terrain_height(x, y, terrain, pr.radius, ramp))
+            return ca.vertcat(*out)
+
+        r = ca.SX.sym("r", 3)
+        zs = ca.vertcat(r, qs)
+        rows_s = heights(r, feet=False)
+        stance = ca.Function("ground_stance", [zs, terrain], [rows_s])
+        # flight: z = (r_to, v_to, q_to, T_f); the joints q = q_to + (q_land - q_to) h at flight time frac * T_f
+        r_to, v_to, q_to, t_f = ca.SX.sym("r", 3), ca.SX.sym("v", 3), ca.SX.sym("q_to", 12), ca.SX.sym("t_f")
+        q_land, h, frac = ca.SX.sym("q_land", 12), ca.SX.sym("h"), ca.SX.sym("frac")
+        zf = ca.vertcat(r_to, v_to, q_to, t_f)
+        tau = frac * t_f
+        com = r_to + v_to * tau + 0.5 * ca.DM([0.0, 0.0, -GRAVITY]) * tau**2
+        rows_f = ca.substitute(heights(com, feet=True), qs, q_to + (q_land - q_to) * h)
+        flight = ca.Function("ground_flight", [zf, q_land, terrain, h, frac], [rows_f])
+        mu_s, mu_f = ca.SX.sym("mu", rows_s.shape[0]), ca.SX.sym("mu", rows_f.shape[0])
+        cc = self.cfg.speed.compile_momentum
+        fins = [zf, q_land, terrain, h, frac]
+        derivs = {
+            "stance_jac": _knot_function("gs_jac", [zs, terrain], [ca.densify(ca.jacobian(rows_s, zs))], cc),
+            "stance_hess": _knot_function(
+                "gs_hess", [zs, terrain, mu_s], [ca.triu(ca.hessian(ca.dot(mu_s, rows_s), zs)[0])], cc
+            ),
+            "flight_jac_t": _knot_function("gf_jac", fins, [ca.densify(ca.jacobian(rows_f, zf)).T], cc),
+            "flight_hess": _knot_function(
+                "gf_hess", [*fins, mu_f], [ca.triu(ca.hessian(ca.dot(mu_f, rows_f), zf)[0])], cc
+            ),
+        }
+        self.ground_compiled = all(c for _, c in derivs.values())
+        return {
+            "stance": stance,
+            "flight": flight,
+            **{k: f for k, (f, _) in derivs.items()},
+            "n_stance_rows": int(rows_s.shape[0]),
+            "n_flight_rows": int(rows_f.shape[0]),
+            "feet": np.array([pr.is_foot for pr in probes]),
+        }
+
+    def ground_knots(self) -> tuple[np.ndarray, np.ndarray]:
+        """The stance knots (1..N_s-1) and flight knots (0-based: knot j is at (j+1) T_f / N_f) with ground rows:
+        every ``ground_knot_stride``-th one and the last of each phase.
+
+        Between two such knots a body path bends by at most ~a dt^2 / 8 below their chord (0.1 mm for a stride of 2
+        at 20 m/s^2), far inside the after-check's 1 mm tolerance; every row costs IPOPT time.
+        """
+        n, n_f, st = self.n, self.cfg.n_flight, self.cfg.ground_knot_stride
+        stance = np.array([k for k in range(1, n) if k % st == 0 or k == n - 1])
+        flight = np.array([j for j in range(n_f) if (j + 1) % st == 0 or j == n_f - 1])
+        return stance, flight
+
+    def _flight_knot_inputs(self) -> tuple[np.ndarray, np.ndarray]:
+        """Per flight knot with ground rows: the joint-path weight h_j and the fraction of T_f at which it lies."""
+        flight = self.ground_knots()[1]
+        return flight_joint_weights(self.cfg)[flight], (flight + 1) / self.cfg.n_flight
+
+    def _ground_index(self) -> tuple[np.ndarray, np.ndarray]:
+        """Columns of w: z of each stance knot with ground rows (m, 15) and the flight rows' z (19,)."""
+        n = self.n
+        local_s = np.r_[0:3, 6:18]
+        idx_s = (NX * self.ground_knots()[0][:, None] + local_s[None, :]).astype(int)
+        idx_f = np.r_[NX * (n - 1) + np.arange(18), NX * n].astype(int)
+        return idx_s, idx_f
+
+    def _ground_expr(self, r, q, r_to, v_to, t_f, q_land, terrain):
+        """The ground rows as one SX column (their values; the derivatives come from ``_ground_derivatives``)."""
+        gf = self._ground
+        rows = [gf["stance"](ca.vertcat(r[:, k], q[:, k]), terrain) for k in self.ground_knots()[0]]
+        zf = ca.vertcat(r_to, v_to, q[:, self.n - 1], t_f)
+        for h, frac in zip(*self._flight_knot_inputs(), strict=True):
+            rows.append(gf["flight"](zf, q_land, terrain, float(h), float(frac)))
+        return ca.vertcat(*rows)
+
+    def _ground_bounds(self) -> tuple[np.ndarray, np.ndarray]:
+        gf, cfg = self._ground, self.cfg
+        feet = gf["feet"]
+        stance_knots, flight_knots = self.ground_knots()
+        body = np.full(int((~feet).sum()), cfg.ground_clearance)
+        lo_s = np.tile(body, stance_knots.size)
+        flight = np.where(feet, 0.0, cfg.ground_clearance)
+        lo_f = np.tile(flight, (flight_knots.size, 1))
+        lo_f[-1, feet] = -1.0  # touch-down: the landing rows place the feet (within the slack)
+        lo = np.concatenate([lo_s, lo_f.ravel()])
+        return lo, np.full(lo.size, np.inf)
+
+    def _ground_derivatives(self, xs, ps, lam_ground) -> tuple:
+        """MX Jacobian rows (n_ground, n_w) and Lagrangian Hessian part (n_w, n_w, upper triangle) of the ground rows."""
+        gf, n = self._ground, self.n
+        stance_knots, flight_knots = self.ground_knots()
+        m, n_f = stance_knots.size, flight_knots.size
+        idx_s, idx_f = self._ground_index()
+        rs, rf = gf["n_stance_rows"], gf["n_flight_rows"]
+        knots = ca.reshape(xs[: NX * n], NX, n)
+        cols = stance_knots.tolist()
+        zs = ca.vertcat(knots[0:3, cols], knots[6:18, cols])  # (15, m)
+        zf = ca.vertcat(knots[0:18, n - 1], xs[NX * n])
+        q_land, terrain = ps[19:31], ps[31:37]
+        h, frac = (ca.DM(a).T for a in self._flight_knot_inputs())
+        # Jacobian: stance blocks (block diagonal), then the flight rows (dense in the 19 take-off columns)
+        js = gf["stance_jac"].map(m, [False, True], [False])(zs, terrain)
+        js_sp = _block_sparsity(rs, idx_s, self.n_w, ca.Sparsity.dense(rs, 15))
+        jf = gf["flight_jac_t"].map(n_f, [True, True, True, False, False], [False])(zf, q_land, terrain, h, frac)
+        rows = np.repeat(np.arange(rf * n_f), 19).reshape(-1, 19)
+        jf_sp = ca.Sparsity.triplet(
+            rf * n_f, self.n_w, rows.T.ravel().tolist(), np.repeat(idx_f, rf * n_f).tolist()
+        )
+        jac = ca.vertcat(ca.sparsity_cast(js, js_sp), ca.sparsity_cast(jf.T, jf_sp))
+        # Hessian: stance blocks, plus one 19 x 19 block summed over the flight knots
+        mu_s = ca.reshape(lam_ground[: rs * m], rs, m)
+        mu_f = ca.reshape(lam_ground[rs * m :], rf, n_f)
+        hs_fn = gf["stance_hess"]
+        hs = hs_fn.map(m, [False, True, False], [False])(zs, terrain, mu_s)
+        hs_sp = _block_sparsity(None, idx_s, self.n_w, hs_fn.sparsity_out(0))
+        hf_fn = gf["flight_hess"]
+        hf = hf_fn.map(n_f, [True, True, True, False, False, False], [True])(zf, q_land, terrain, h, frac, mu_f)
+        hf_sp = _block_sparsity(None, idx_f[None, :], self.n_w, hf_fn.sparsity_out(0))
+        hess = ca.sparsity_cast(hs, hs_sp) + ca.sparsity_cast(hf, hf_sp)
+        return jac, hess
+
     def _momentum_derivatives(self, w, p, cost, g_ph, leg_sym, ang_mom: ca.Function) -> dict:
         """IPOPT's constraint Jacobian and Lagrangian Hessian with the legs' momentum differentiated per knot.
 
@@ -327,11 +600,11 @@ class JumpNLP:
         virtual machine) and mapped over the knots; the rest stays SX. Same numbers as differentiating the whole
         SX graph, to rounding. Returns the nlpsol options ``jac_g`` and ``hess_lag``.
         """
-        n, n_g = self.n, int(self._lbg.size)
+        n, n_g, n_rest = self.n, int(self._lbg.size), self.n_rest
         m = n - 1  # knots with a momentum (the take-off knot has no interval after it)
         zero_l = ca.substitute(g_ph, ca.vec(leg_sym), ca.SX.zeros(3 * m))
-        coeff = ca.sparsify(ca.evalf(ca.jacobian(g_ph, ca.vec(leg_sym))))  # C: constant, (n_g, 3m)
-        lam_f, lam_g = ca.SX.sym("lam_f"), ca.SX.sym("lam_g", n_g)
+        coeff = ca.sparsify(ca.evalf(ca.jacobian(g_ph, ca.vec(leg_sym))))  # C: constant, (n_rest, 3m)
+        lam_f, lam_g = ca.SX.sym("lam_f"), ca.SX.sym("lam_g", n_rest)
         jac_rest = ca.Function("jac_rest", [w, p], [ca.jacobian(zero_l, w)])
         hess_rest = ca.Function(
             "hess_rest", [w, p, lam_f, lam_g], [ca.triu(ca.hessian(lam_f * cost + ca.dot(lam_g, zero_l), w)[0])]
@@ -366,17 +639,23 @@ class JumpNLP:
         hb_sp = ca.Sparsity.triplet(self.n_w, self.n_w, rows, cols)
         assert bd_sp.nnz() == 72 * m and hb_sp.nnz() == hsp.nnz() * m
 
-        xs, ps, lfs, lgs = ca.MX.sym("x", self.n_w), ca.MX.sym("p", p.shape[0]), ca.MX.sym("lam_f"), ca.MX.sym("lam_g", n_g)
+        xs, ps = ca.MX.sym("x", self.n_w), ca.MX.sym("p", p.shape[0])
+        lfs, lgs = ca.MX.sym("lam_f"), ca.MX.sym("lam_g", n_g)
         knots = ca.reshape(xs[: NX * n], NX, n)
         qs, qds = knots[6:18, :m], knots[31:43, :m]
         cmx = ca.DM(coeff)
         bd = ca.sparsity_cast(knot_jac.map(m)(qs, qds), bd_sp)  # (3m, n_w) block diagonal
         jac = jac_rest(xs, ps) + ca.mtimes(cmx, bd)
+        lg_rest = lgs[:n_rest]
+        mus = ca.reshape(ca.mtimes(cmx.T, lg_rest), 3, m)
+        hb = ca.sparsity_cast(knot_hess.map(m)(qs, qds, mus), hb_sp)
+        hess = hess_rest(xs, ps, lfs, lg_rest) + hb
+        if self._ground is not None:
+            jac_ground, hess_ground = self._ground_derivatives(xs, ps, lgs[n_rest:])
+            jac = ca.vertcat(jac, jac_ground)
+            hess = hess + hess_ground
         g_fn = ca.Function("g", [w, p], [self._problem["g"]])
         jac_g = ca.Function("nlp_jac_g", [xs, ps], [g_fn(xs, ps), jac], ["x", "p"], ["g", "jac_g_x"])
-        mus = ca.reshape(ca.mtimes(cmx.T, lgs), 3, m)
-        hb = ca.sparsity_cast(knot_hess.map(m)(qs, qds, mus), hb_sp)
-        hess = hess_rest(xs, ps, lfs, lgs) + hb
         hess_lag = ca.Function(
             "nlp_hess_l", [xs, ps, lfs, lgs], [hess], ["x", "p", "lam_f", "lam_g"], ["triu_hess_gamma_x_x"]
         )
@@ -411,15 +690,31 @@ class JumpNLP:
         ubx = np.concatenate([hi.ravel(), [cfg.t_flight_bounds[1], np.inf]])  # xi is checked after the solve
         return lbx, ubx
 
-    def solve(self, params: NLPParams, w0: np.ndarray) -> NLPSolution:
-        """Run IPOPT from ``w0`` and unpack the result (no exception on failure: check ``success``)."""
+    @property
+    def warm_solver(self):
+        """The IPOPT instance for warm starts (``WARM_START_OPTIONS``), made on first use (~1-2 s: CasADi derives
+        the objective's gradient again; the constraint derivatives are shared)."""
+        if getattr(self, "_warm_solver", None) is None:
+            self._warm_solver = self.make_solver(WARM_START_OPTIONS)
+        return self._warm_solver
+
+    def solve(
+        self, params: NLPParams, w0: np.ndarray, lam_x0: np.ndarray | None = None, lam_g0: np.ndarray | None = None
+    ) -> NLPSolution:
+        """Run IPOPT from ``w0`` and unpack the result (no exception on failure: check ``success``).
+
+        With multipliers (``lam_x0``, ``lam_g0``: a previous solution's, same layout) the warm-start instance runs.
+        """
         lbx, ubx = self.bounds(params)
         w0 = np.clip(w0, lbx, ubx)
         set_blas_threads(self.cfg.speed.blas_threads)
+        warm = lam_x0 is not None and lam_g0 is not None
+        solver = self.warm_solver if warm else self.solver
+        extra = {"lam_x0": lam_x0, "lam_g0": lam_g0} if warm else {}
         t0, c0 = time.perf_counter(), time.process_time()
-        res = self.solver(x0=w0, p=params.vector(), lbx=lbx, ubx=ubx, lbg=self._lbg, ubg=self._ubg)
+        res = solver(x0=w0, p=params.vector(), lbx=lbx, ubx=ubx, lbg=self._lbg, ubg=self._ubg, **extra)
         elapsed, cpu = time.perf_counter() - t0, time.process_time() - c0
-        stats = self.solver.stats()
+        stats = solver.stats()
         w = np.asarray(res["x"]).ravel()
         parts = self.unpack(w)
         weight = self.robot.mass * GRAVITY
@@ -438,6 +733,8 @@ class JumpNLP:
             cpu_time=cpu,
             objective=float(res["f"]),
             w=w,
+            lam_x=np.asarray(res["lam_x"]).ravel(),
+            lam_g=np.asarray(res["lam_g"]).ravel(),
         )
 
     def cost_terms(self, w: np.ndarray, params: NLPParams) -> dict[str, float]:

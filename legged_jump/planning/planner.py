@@ -14,8 +14,8 @@ from functools import cached_property
 import numpy as np
 
 from .checks import ReachLimits, check_ground, check_reachable, check_target_values, sigint_guard
-from .config import LANDING_POLYGONS, InfeasibleJumpError, JumpTarget, PlannerCfg, plan_hash
-from .nlp import GRAVITY, JumpNLP, NLPParams, NLPSolution
+from .config import LANDING_POLYGONS, PLANNER_VERSION, InfeasibleJumpError, JumpTarget, PlannerCfg, plan_hash
+from .nlp import GRAVITY, JumpNLP, NLPParams, NLPSolution, min_jerk
 from .reference import JumpReference
 from .robot import LEGS, BatchKinematics, RobotModel, default_robot
 
@@ -35,6 +35,7 @@ class JumpGeometry:
     q_land: np.ndarray
     com_land: np.ndarray
     landing_contacts: np.ndarray  # (4,3)
+    terrain: np.ndarray  # (6,) nlp.TERRAIN_FIELDS: the start and landing grounds as the NLP's ground rows see them
 
 
 def get_nlp(robot: RobotModel, cfg: PlannerCfg) -> JumpNLP:
@@ -53,6 +54,7 @@ class JumpPlanner:
         self.cfg.validate()
         self.robot = robot or default_robot()
         self._batch = BatchKinematics(self.robot, self.cfg.n_stance)
+        self._solved: list[JumpReference] = []  # the last plans solved here (warm starts, ``nearest_solved``)
 
     @property
     def nlp(self) -> JumpNLP:
@@ -81,16 +83,54 @@ class JumpPlanner:
                 f"landing polygon {target.landing!r}: {exc}", status="unreachable_landing"
             ) from exc
         base_land = base_start + target.displacement
+        contacts = base_start + robot.feet(q_start)
+        landing_contacts = base_land + robot.feet(q_land)
         return JumpGeometry(
             base_start=base_start,
             q_start=q_start,
             com_start=base_start + robot.com_rel(q_start),
-            contacts=base_start + robot.feet(q_start),
+            contacts=contacts,
             base_land=base_land,
             q_land=q_land,
             com_land=base_land + robot.com_rel(q_land),
-            landing_contacts=base_land + robot.feet(q_land),
+            landing_contacts=landing_contacts,
+            terrain=self.terrain(contacts, landing_contacts),
         )
+
+    def terrain(self, contacts: np.ndarray, landing_contacts: np.ndarray) -> np.ndarray:
+        """The NLP's terrain (``nlp.TERRAIN_FIELDS``): the lower ground everywhere, the higher one on its footprint.
+
+        The footprints are the after-check's (``checks.ground_violation``): the rectangle under a set of foot
+        centres, grown by the foot radius. On flat ground (same height) the rectangle is irrelevant.
+        """
+        r = self.robot.foot_radius
+        z_start = float(np.min(contacts[:, 2]) - r)
+        z_land = float(np.min(landing_contacts[:, 2]) - r)
+        high = landing_contacts if z_land > z_start else contacts
+        lo_xy, hi_xy = high[:, :2].min(axis=0) - r, high[:, :2].max(axis=0) + r
+        return np.array([min(z_start, z_land), max(z_start, z_land), lo_xy[0], hi_xy[0], lo_xy[1], hi_xy[1]])
+
+    def check_footholds_apart(self, target: JumpTarget, geo: JumpGeometry) -> None:
+        """Refuse a target whose start and landing footholds are on two grounds of different heights closer than
+        the NLP's terrain ramp (``PlannerCfg.ground_ramp``): a step edge would run under (or right beside) a planted
+        foot, so no plan can stand on one ground and land on the other there."""
+        z_lo, z_hi, x_lo, x_hi, y_lo, y_hi = geo.terrain
+        if z_hi - z_lo < 1e-9:
+            return
+        up = geo.landing_contacts[0, 2] > geo.contacts[0, 2]
+        low = geo.contacts if up else geo.landing_contacts  # foot centres on the lower ground
+        gap_x = max(x_lo - low[:, 0].max(), low[:, 0].min() - x_hi)
+        gap_y = max(y_lo - low[:, 1].max(), low[:, 1].min() - y_hi)
+        ramp = self.cfg.ground_ramp
+        if max(gap_x, gap_y) < ramp:
+            low_name, high_name = ("start", "landing") if up else ("landing", "start")
+            raise InfeasibleJumpError(
+                f"footholds too close for a {1e3 * (z_hi - z_lo):.0f} mm step: {target} puts the {low_name} feet "
+                f"{1e3 * max(gap_x, gap_y):.0f} mm from the {high_name} footprint {1e3 * (z_hi - z_lo):.0f} mm "
+                f"higher (at least {1e3 * ramp:.0f} mm needed, PlannerCfg.ground_ramp: the step's edge would run "
+                "under or against a planted foot)",
+                status="Footholds_Overlap",
+            )
 
     def _flight_time_guess(self, r_to: np.ndarray, com_land: np.ndarray) -> float:
         """Flight time of the slowest ballistic arc from ``r_to`` to ``com_land`` (within the configured bounds)."""
@@ -157,8 +197,31 @@ class JumpPlanner:
         return out
 
     # ------------------------------------------------------------------ solve
-    def solve(self, target: JumpTarget, w0: np.ndarray | None = None) -> JumpReference:
-        """Plan ``target``; ``w0`` optionally warm-starts IPOPT from a previous solution's decision vector.
+    def precheck(self, target: JumpTarget) -> JumpGeometry:
+        """What ``solve`` refuses before any NLP is built or run (InfeasibleJumpError): a landing posture out of
+        reach, a target beyond the reach bound, footholds on two grounds too close together. Returns the geometry."""
+        target = check_target_values(target)
+        geo = self.geometry(target)
+        check_reachable(target, self.limits, geo.com_start, geo.com_land)
+        if self.cfg.ground_rows:
+            self.check_footholds_apart(target, geo)
+        return geo
+
+    def nearest_solved(self, target: JumpTarget) -> JumpReference | None:
+        """The plan this planner solved last that is nearest to ``target`` (``target_distance``), if any."""
+        usable = [r for r in self._solved if warm_start_vectors(r, self.nlp) is not None]
+        return min(usable, key=lambda r: target_distance(r.target, target), default=None)
+
+    def solve(
+        self, target: JumpTarget, w0: np.ndarray | None = None, warm: JumpReference | str | None = None
+    ) -> JumpReference:
+        """Plan ``target``; ``w0`` optionally starts IPOPT from a decision vector (primal only).
+
+        ``warm``: a solved plan (its stored decision vector and multipliers, ``warm_start_vectors``) to start IPOPT's
+        warm-start instance from, or ``"auto"``: the nearest plan this planner has solved. A warm run that fails
+        falls back to the analytic guess (and its retry), so ``warm`` changes how fast a target solves, never
+        whether; the plan can differ from the cold one within IPOPT's tolerance, or where the problem has two
+        optima nearby, by more (``meta.solver.initial_guess`` says where it started).
 
         Raises ValueError for a non-finite target, InfeasibleJumpError for a target beyond ``self.limits`` (before
         IPOPT runs), a failed solve, or a plan that puts a body below the ground; KeyboardInterrupt on Ctrl-C, which
@@ -166,8 +229,11 @@ class JumpPlanner:
         """
         t_start = time.perf_counter()
         target = check_target_values(target)
-        geo = self.geometry(target)
-        check_reachable(target, self.limits, geo.com_start, geo.com_land)
+        if isinstance(warm, str):
+            if warm != "auto":
+                raise ValueError(f"warm must be a JumpReference, 'auto' or None, got {warm!r}")
+            warm = self.nearest_solved(target)
+        geo = self.precheck(target)
         guess, t_f_ref = self.initial_guess(geo)
         params = NLPParams(
             com_start=geo.com_start,
@@ -175,9 +241,22 @@ class JumpPlanner:
             contacts=geo.contacts,
             com_land=geo.com_land,
             t_flight_ref=t_f_ref,
+            q_land=geo.q_land,
+            terrain=geo.terrain,
         )
-        sol = self._run_ipopt(target, params, guess if w0 is None else w0)
-        guess_kind = "analytic" if w0 is None else "given"
+        start = warm_start_vectors(warm, self.nlp) if warm is not None else None
+        failed_warm = None
+        sol = None
+        if start is not None:
+            sol = self._run_ipopt(target, params, *start)
+            guess_kind = f"warm from {JumpTarget(**warm.target).name()} ({target_distance(warm.target, target):.3f} m away)"
+            if not sol.success or sol.slack > self.cfg.landing_tolerance:
+                failed_warm, sol = sol, None
+        if sol is None:
+            sol = self._run_ipopt(target, params, guess if w0 is None else w0)
+            guess_kind = "analytic" if w0 is None else "given"
+            if failed_warm is not None:
+                guess_kind += f" (after a failed warm start: {failed_warm.status})"
         if not sol.success and w0 is None and self.cfg.speed.retry_balanced_guess and self.cfg.leg_momentum:
             # see SpeedCfg: a target that fails from the plain guess gets one more try from the balanced one
             first = sol
@@ -186,6 +265,10 @@ class JumpPlanner:
             sol.solve_time += first.solve_time
             sol.cpu_time += first.cpu_time
             guess_kind = f"balanced (retry after {first.status})"
+        if failed_warm is not None:
+            sol.iterations += failed_warm.iterations
+            sol.solve_time += failed_warm.solve_time
+            sol.cpu_time += failed_warm.cpu_time
         stats = {"iterations": sol.iterations, "solve_time": sol.solve_time, "slack": sol.slack}
         if not sol.success:
             raise InfeasibleJumpError(
@@ -206,13 +289,21 @@ class JumpPlanner:
         ref.meta["solver"]["initial_guess"] = guess_kind
         check_ground(ref, self.robot, target)
         ref.meta["solver"]["total_time"] = time.perf_counter() - t_start
+        self._solved = [*self._solved[-(MAX_REMEMBERED - 1) :], ref]
         return ref
 
-    def _run_ipopt(self, target: JumpTarget, params: NLPParams, w0: np.ndarray) -> NLPSolution:
+    def _run_ipopt(
+        self,
+        target: JumpTarget,
+        params: NLPParams,
+        w0: np.ndarray,
+        lam_x0: np.ndarray | None = None,
+        lam_g0: np.ndarray | None = None,
+    ) -> NLPSolution:
         """One IPOPT run under the Ctrl-C guard (KeyboardInterrupt within about one iteration)."""
         with sigint_guard() as guard:
             try:
-                sol = self.nlp.solve(params, w0)
+                sol = self.nlp.solve(params, w0, lam_x0, lam_g0)
             except Exception as exc:  # an interrupt can surface from CasADi as another error
                 if guard.interrupted:
                     raise KeyboardInterrupt(f"planning {target} interrupted") from exc
@@ -231,7 +322,7 @@ class JumpPlanner:
         into a scuff.
         """
         s = self._swing_phase(tau, t_f)[:, None]
-        return q_to + (q_land - q_to) * (10 * s**3 - 15 * s**4 + 6 * s**5)
+        return q_to + (q_land - q_to) * min_jerk(s)  # the path the NLP's ground rows see (nlp.flight_joint_weights)
 
     def _swing_phase(self, tau: np.ndarray, t_f: float) -> np.ndarray:
         """Swing progress in [0, 1] at flight times ``tau``: 1 from ``flight_swing_fraction`` of the flight on."""
@@ -335,6 +426,10 @@ class JumpPlanner:
             "landing_com_target": geo.com_land,
             "durations": np.array([t_s, t_f]),
             "slack": np.array(sol.slack),
+            # IPOPT's solution itself, so that any later solve can warm-start from this plan (warm_start_vectors)
+            "nlp_w": sol.w,
+            "nlp_lam_x": sol.lam_x,
+            "nlp_lam_g": sol.lam_g,
         }
         meta = {
             "planner": "kino-dynamic centroidal jump TO (legged_jump.planning)",
@@ -350,6 +445,7 @@ class JumpPlanner:
                 "objective": sol.objective,
                 "cost_terms": self.nlp.cost_terms(sol.w, params),
                 "nlp_build_time": self.nlp.build_time,
+                "nlp_layout": nlp_layout(self.nlp),
             },
             "summary": {
                 "t_stance": t_s,
@@ -383,6 +479,31 @@ class JumpPlanner:
             knots=knots,
             joint_tau=tau_id,
         )
+
+
+#: How many solved plans a planner keeps for ``solve(warm="auto")``.
+MAX_REMEMBERED = 32
+
+
+def nlp_layout(nlp: JumpNLP) -> str:
+    """What a warm start needs to match: the formulation version, the knots and the sizes of w and g."""
+    return f"v{PLANNER_VERSION}/ns{nlp.n}/nf{nlp.cfg.n_flight}/w{nlp.n_w}/g{nlp.n_g}"
+
+
+def target_distance(a: dict | JumpTarget, b: dict | JumpTarget) -> float:
+    """How far apart two targets are for a warm start [m]: the displacement difference, + 0.1 for another landing
+    polygon (its landing posture differs by up to 8 cm per foot)."""
+    a, b = (t.to_dict() if isinstance(t, JumpTarget) else t for t in (a, b))
+    d = np.array([a["distance"] - b["distance"], a["lateral"] - b["lateral"], a["height"] - b["height"]])
+    return float(np.linalg.norm(d)) + (0.1 if a.get("landing", "default") != b.get("landing", "default") else 0.0)
+
+
+def warm_start_vectors(ref: JumpReference, nlp: JumpNLP) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
+    """(w, lam_x, lam_g) stored with a plan, if it was solved by an NLP of the same layout (``nlp_layout``)."""
+    k = ref.knots
+    if ref.meta.get("solver", {}).get("nlp_layout") != nlp_layout(nlp) or "nlp_w" not in k:
+        return None
+    return np.asarray(k["nlp_w"], float), np.asarray(k["nlp_lam_x"], float), np.asarray(k["nlp_lam_g"], float)
 
 
 def _batch_eval(robot: RobotModel, q: np.ndarray):

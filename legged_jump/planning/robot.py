@@ -56,6 +56,24 @@ class _Body:
     ipos: np.ndarray  # CoM in the body frame
 
 
+@dataclass(frozen=True)
+class GroundProbe:
+    """A point of a collision geom that the NLP keeps above the terrain (``RobotModel.ground_probes``)."""
+
+    name: str
+    body: int  # flattened body index, -1 = the trunk
+    pos: np.ndarray  # point (sphere centre, face centre or box corner) in the body frame
+    rot: np.ndarray  # the geom's rotation in the body frame
+    shape: str  # "sphere" (lowest point one radius down), "face" (lowest corner of a box face), "point"
+    size: np.ndarray  # sphere: (radius,); face: the half sizes across the face (0 along its normal)
+    is_foot: bool  # a foot: it stands on the ground in stance, so it is only constrained in flight
+
+    @property
+    def radius(self) -> float:
+        """Horizontal distance from the probe's (x, y) to the real lowest point, at most."""
+        return float(np.linalg.norm(self.size)) if self.shape == "face" else 0.0
+
+
 @dataclass
 class RobotModel:
     """Planner view of a floating-base quadruped compiled from an MJCF file.
@@ -374,6 +392,109 @@ class RobotModel:
         q = ca.SX.sym("q", 12)
         f = ca.SX.sym("f", 3, 4)
         return ca.Function("tau", [q, f], [self.joint_torques_expr(q, f)], ["q", "f"], ["tau"])
+
+    @cached_property
+    def ground_probes(self) -> tuple[GroundProbe, ...]:
+        """The points whose height above the terrain the NLP constrains: the lowest points of every collision geom.
+
+        Read from the MJCF's collision geoms (``contype``/``conaffinity`` non-zero) below the trunk, so they are the
+        geoms ``checks.ground_violation`` judges a plan by:
+
+        * a sphere: its bottom (the feet; ``is_foot`` when a foot site sits on its body);
+        * a box welded to the trunk (the trunk itself; the trunk keeps its homing orientation): its lowest corners,
+          exactly;
+        * a box on a leg (thigh, calf): its two end faces along the longest axis; each face's lowest corner is
+          ``centre_z - sum_i |R_zi| s_i`` over the face's two half sizes, with ``|x|`` smoothed as
+          ``sqrt(x^2 + eps^2)`` (at most ``eps * sum s_i`` = 0.3 mm too low: conservative) so the row is smooth.
+          Its horizontal position is the face centre, off the real corner by at most ``radius`` (the face's
+          half-diagonal), which the NLP's terrain grows by.
+        * a capsule: the bottoms of its two end spheres.
+        """
+        m = self.model
+        flat = {b.body_id: i for i, b in enumerate(self._bodies)}
+        foot_bodies = {int(m.site_bodyid[s]) for s in self.foot_site_ids}
+        feet_on: dict[int, list[tuple[np.ndarray, float]]] = {}  # body -> foot sphere centres in its frame, radii
+        for g in range(m.ngeom):
+            fb = int(m.geom_bodyid[g])
+            if fb in foot_bodies and m.geom_type[g] == mujoco.mjtGeom.mjGEOM_SPHERE and m.body_jntnum[fb] == 0:
+                parent = int(m.body_parentid[fb])
+                centre = m.body_pos[fb] + quat_to_mat(m.body_quat[fb]) @ m.geom_pos[g]
+                feet_on.setdefault(parent, []).append((centre, float(m.geom_size[g, 0])))
+        probes: list[GroundProbe] = []
+        for g in range(m.ngeom):
+            body = int(m.geom_bodyid[g])
+            if (m.geom_contype[g] == 0 and m.geom_conaffinity[g] == 0) or (body != self.trunk_body_id and body not in flat):
+                continue
+            name = m.geom(g).name or f"geom{g}"
+            idx = flat.get(body, -1)
+            welded = idx < 0 or not any(
+                self._bodies[j].axis is not None for j in self._ancestors(idx)
+            )
+            kind, size = int(m.geom_type[g]), m.geom_size[g]
+            pos, rot = m.geom_pos[g].copy(), quat_to_mat(m.geom_quat[g])
+            if kind == mujoco.mjtGeom.mjGEOM_SPHERE:
+                probes.append(GroundProbe(name, idx, pos, rot, "sphere", np.array([size[0]]), body in foot_bodies))
+            elif kind == mujoco.mjtGeom.mjGEOM_CAPSULE:
+                for sgn in (-1.0, 1.0):
+                    end = pos + rot @ np.array([0.0, 0.0, sgn * size[1]])
+                    probes.append(GroundProbe(f"{name} end", idx, end, rot, "sphere", np.array([size[0]]), False))
+            elif kind == mujoco.mjtGeom.mjGEOM_BOX and welded:
+                corners = np.array([[x, y, z] for x in (-1, 1) for y in (-1, 1) for z in (-1, 1)]) * size[:3]
+                world = corners @ (self._welded_rotation(idx) @ rot).T
+                for c in corners[world[:, 2] <= world[:, 2].min() + 1e-9]:
+                    probes.append(GroundProbe(f"{name} corner", idx, pos + rot @ c, rot, "point", np.zeros(0), False))
+            elif kind == mujoco.mjtGeom.mjGEOM_BOX:
+                axis = int(np.argmax(size[:3]))
+                others = [i for i in range(3) if i != axis]
+                for sgn in (-1.0, 1.0):
+                    centre = pos + rot @ (sgn * size[axis] * np.eye(3)[axis])
+                    face = np.zeros(3)
+                    face[others[0]], face[others[1]] = size[others[0]], size[others[1]]
+                    if any(
+                        np.linalg.norm(centre - c) < 1e-9 and np.linalg.norm(face) < r for c, r in feet_on.get(body, [])
+                    ):
+                        # the calf's lower end: within a foot radius of a foot centre, so above the ground whenever
+                        # that foot's sphere is (the foot's own row); a margin on it would lift the standing foot
+                        continue
+                    probes.append(GroundProbe(f"{name} end", idx, centre, rot, "face", face, False))
+            else:
+                raise ValueError(f"collision geom {name}: type {kind} is not supported by the planner's ground rows")
+        return tuple(probes)
+
+    def _ancestors(self, idx: int) -> list[int]:
+        """Flattened indices from body ``idx`` up to (not including) the trunk."""
+        out = []
+        while idx >= 0:
+            out.append(idx)
+            idx = self._bodies[idx].parent
+        return out
+
+    def _welded_rotation(self, idx: int) -> np.ndarray:
+        """Rotation of a body welded to the trunk, in the trunk frame (product of the fixed body rotations)."""
+        rot = np.eye(3)
+        for j in reversed(self._ancestors(idx)):
+            rot = rot @ self._bodies[j].rot
+        return rot
+
+    def ground_probe_expr(self, q, eps: float = 1e-2):
+        """Lowest heights (P,) and horizontal positions (2,P) of the ground probes, trunk frame, for joints ``q``."""
+        frames = self._frames(q)
+        zs, xys = [], []
+        for pr in self.ground_probes:
+            p_b, r_b = (ca.DM.zeros(3), ca.DM.eye(3)) if pr.body < 0 else frames[pr.body]
+            centre = p_b + r_b @ ca.DM(pr.pos)
+            if pr.shape == "sphere":
+                low = centre[2] - float(pr.size[0])
+            elif pr.shape == "face":
+                r_g = r_b @ ca.DM(pr.rot)
+                low = centre[2] - sum(
+                    ca.sqrt(r_g[2, i] ** 2 + eps**2) * float(pr.size[i]) for i in range(3) if pr.size[i] > 0.0
+                )
+            else:
+                low = centre[2]
+            zs.append(low)
+            xys.append(centre[0:2])
+        return ca.vertcat(*zs), ca.horzcat(*xys)
 
     # ------------------------------------------------------------------ numeric helpers
     def feet(self, q: np.ndarray) -> np.ndarray:
