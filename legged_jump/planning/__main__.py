@@ -1,6 +1,7 @@
 """Command line: plan one jump, or regenerate the shipped default plans.
 
-    python -m legged_jump.planning --distance 0.8 [--lateral Y] [--height Z] [--landing narrow|wide] --out FILE [--plot]
+    python -m legged_jump.planning --distance 0.8 [--lateral Y] [--height Z] [--yaw PSI] [--landing narrow|wide]
+                                   [--out FILE] [--plot] [--no-cache] [--cold]
     python -m legged_jump.planning --regenerate-defaults
 
 Exit status: 0 on success; 2 on bad input (a number that is not finite, an --out that cannot be written, a
@@ -26,7 +27,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .cache import DEFAULT_PLANS, default_cache_dir, find_plan, regenerate_defaults
+from .cache import DEFAULT_PLANS, default_cache_dir, find_plan, nearest_plan, regenerate_defaults
 from .checks import check_ground
 from .config import LANDINGS, InfeasibleJumpError, JumpTarget, PlannerCfg, ReferenceFileError, plan_hash
 from .planner import JumpPlanner
@@ -34,7 +35,7 @@ from .reference import JumpReference
 from .robot import default_robot
 
 #: The figures ``plots.plot_reference`` writes next to ``--out`` (``<stem>_<name>.png``).
-PLOT_NAMES = ("com", "grf", "joints", "torques")
+PLOT_NAMES = ("com", "grf", "joints", "torques", "terrain")
 
 
 def _finite_float(text: str) -> float:
@@ -57,6 +58,9 @@ def _parser() -> argparse.ArgumentParser:
     ap.add_argument("--distance", type=_finite_float, default=0.8, help="forward displacement of the trunk [m]")
     ap.add_argument("--lateral", type=_finite_float, default=0.0, help="leftward displacement [m]")
     ap.add_argument("--height", type=_finite_float, default=0.0, help="landing ground height (platform) [m]")
+    ap.add_argument(
+        "--yaw", type=_finite_float, default=0.0, help="turn in flight [rad]; refused until yaw jumps are planned"
+    )
     ap.add_argument("--landing", choices=LANDINGS, default="default", help="landing feet polygon")
     ap.add_argument("--mu", type=_finite_float, default=None, help="friction coefficient (default: PlannerCfg.mu)")
     ap.add_argument(
@@ -72,16 +76,26 @@ def _parser() -> argparse.ArgumentParser:
     ap.add_argument("--plot", action="store_true", help="also write PNG figures next to --out")
     ap.add_argument("--no-cache", action="store_true", help="solve even if a plan with the same hash exists")
     ap.add_argument(
+        "--cold", action="store_true", help="solve from the analytic guess, not from the nearest shipped/cached plan"
+    )
+    ap.add_argument(
         "--regenerate-defaults", action="store_true", help=f"rewrite the shipped plans {list(DEFAULT_PLANS)}"
     )
     return ap
 
 
-def _summary(ref: JumpReference) -> str:
+def _summary(ref: JumpReference, solved_now: bool = True) -> str:
+    """What the plan is, and whether this run solved it (with its start) or reused one solved earlier."""
     s, so = ref.meta["summary"], ref.meta["solver"]
     v = np.round(s["takeoff_vel"], 3).tolist()
+    how = (
+        f"solved now from the {so.get('initial_guess', 'analytic')} guess: "
+        if solved_now
+        else "reused, not solved (when it was solved: "
+    )
+    end = "" if solved_now else ")"
     return (
-        f"status {so['status']}  iterations {so['iterations']}  solve {so['solve_time']:.2f} s\n"
+        f"{how}status {so['status']}  iterations {so['iterations']}  solve {so['solve_time']:.2f} s{end}\n"
         f"  stance {s['t_stance']:.3f} s  flight {s['t_flight']:.3f} s  take-off velocity {v} m/s\n"
         f"  peak |tau| {s['peak_torque']:.1f} N m  peak |qdot| {s['peak_joint_speed']:.1f} rad/s  "
         f"peak f_z {s['peak_grf_z']:.0f} N  landing error {1e3 * s['landing_error']:.2f} mm  "
@@ -138,7 +152,9 @@ class _Run:
     def plan(self) -> int:
         args = self.args
         try:
-            target = JumpTarget(distance=args.distance, lateral=args.lateral, height=args.height, landing=args.landing)
+            target = JumpTarget(
+                distance=args.distance, lateral=args.lateral, height=args.height, yaw=args.yaw, landing=args.landing
+            )
         except ValueError as exc:
             return _fail(str(exc))
         cfg = PlannerCfg()
@@ -163,10 +179,15 @@ class _Run:
 
         try:
             ref = None if args.no_cache else self._cached(digest, robot, target)
+            solved_now = ref is None
             if ref is None:
-                print(f"planning {target.name()} (Ctrl-C stops it) ...", flush=True)
                 with exit_at_once_on_sigint():
-                    ref = JumpPlanner(cfg, robot).solve(target)
+                    planner = JumpPlanner(cfg, robot)
+                    planner.precheck(target)  # refusals first: the warm-start lookup builds the NLP
+                    near = None if args.cold else nearest_plan(target, planner)
+                    start = f"from {near[1].name}" if near is not None else "from the analytic guess"
+                    print(f"planning {target.name()} {start} (Ctrl-C stops it) ...", flush=True)
+                    ref = planner.solve(target, warm=near[0] if near is not None else None)
         except InfeasibleJumpError as exc:
             print(f"infeasible: {exc}", file=sys.stderr)
             return 2
@@ -174,7 +195,7 @@ class _Run:
             self._write(ref, out)
         except Exception as exc:  # noqa: BLE001 - a one-line error, never a traceback; _write left whole files only
             return _fail(f"cannot write {out}: {type(exc).__name__}: {exc}")
-        print(_summary(ref))
+        print(_summary(ref, solved_now))
         for path in self.written:
             print(f"wrote {path}")
         return 0

@@ -302,9 +302,12 @@ class JumpNLP:
 
         g, lbg, ubg = [], [], []
 
-        def add(expr, lo, hi):
+        groups: list[np.ndarray] = []
+
+        def add(expr, lo, hi, group: str = ""):
             g.append(expr)
             size = expr.shape[0]
+            groups.append(np.full(size, group, dtype=object))
             lbg.append(np.broadcast_to(lo, (size,)).astype(float))
             ubg.append(np.broadcast_to(hi, (size,)).astype(float))
 
@@ -347,8 +350,8 @@ class JumpNLP:
                 for i in range(4):
                     fx, fy, fz = uk[0, i], uk[1, i], uk[2, i]
                     e = ca.vertcat(fx, fy, (fx + fy) / np.sqrt(2), (fx - fy) / np.sqrt(2))
-                    add(e - cone_mu * fz, -np.inf, 0.0)
-                    add(e + cone_mu * fz, 0.0, np.inf)
+                    add(e - cone_mu * fz, -np.inf, 0.0, "friction cone")
+                    add(e + cone_mu * fz, 0.0, np.inf, "friction cone")
                 # + the rotors: armature x qdd (qdd from the chained speeds; the robot starts at rest) -- 3.4 N m on
                 # the calves near lift-off, which -J^T f alone leaves to the PD. The speed difference is divided by
                 # the *nominal* stance step (t_stance_ref), not the variable one: linear rows keep IPOPT at ~25 ms
@@ -356,7 +359,7 @@ class JumpNLP:
                 # stays within a few % of its reference (regularised), so the term is off by that much (< 0.2 N m).
                 qd_prev = qd[:, k - 1] if k > 0 else ca.DM.zeros(12)
                 rotor = armature * (qd[:, k] - qd_prev) * ((n - 1) / cfg.t_stance_ref)
-                add((tau(q[:, k], uk) * weight + rotor) * inv_limit, -1.0, 1.0)
+                add((tau(q[:, k], uk) * weight + rotor) * inv_limit, -1.0, 1.0, "torque limit")
         # start: static equilibrium at the trigger
         add(ca.sum2(ca.reshape(u[:, 0], 3, 4)), np.array([0.0, 0.0, 1.0]), np.array([0.0, 0.0, 1.0]))
         # ballistic flight in closed form and the landing single-knot constraints
@@ -365,11 +368,11 @@ class JumpNLP:
         v_td = v_to + gvec * t_f
         add(r_td - com_land - xi, -np.inf, 0.0)
         add(r_td - com_land + xi, 0.0, np.inf)
-        add(v_td[2], -np.inf, 0.0)  # touch down while descending
+        add(v_td[2], -np.inf, 0.0, "descending touch-down")  # touch down while descending
         if cfg.leg_momentum:
             # what the legs carry at lift-off turns the whole robot in flight once they stop: bound it
             l_max = cfg.max_takeoff_angular_momentum
-            add(leg_l[n - 2], -l_max, l_max)
+            add(leg_l[n - 2], -l_max, l_max, "lift-off angular momentum")
 
         # cost
         inv = 1.0 / n
@@ -398,6 +401,7 @@ class JumpNLP:
         else:
             g_all = g_ph
         self._ground = None
+        self.row_groups = np.concatenate(groups)
         if cfg.ground_rows:
             self._ground = self._ground_functions()
             g_ground = self._ground_expr(r, q, r_to, v_to, t_f, q_land, terrain)
@@ -405,6 +409,7 @@ class JumpNLP:
             lo, hi = self._ground_bounds()
             lbg.append(lo)
             ubg.append(hi)
+            self.row_groups = np.concatenate([self.row_groups, np.full(lo.size, "ground clearance", dtype=object)])
         self._lbg = np.concatenate(lbg)
         self._ubg = np.concatenate(ubg)
         ip = cfg.ipopt
@@ -736,6 +741,40 @@ class JumpNLP:
             lam_x=np.asarray(res["lam_x"]).ravel(),
             lam_g=np.asarray(res["lam_g"]).ravel(),
         )
+
+    def active_limits(self, sol: NLPSolution, params: NLPParams, tol: float = 1e-5) -> dict[str, int]:
+        """The physical limits a solution presses against: how many rows or variables sit at each kind of bound.
+
+        Why a target is out of reach: at the closest jump the robot can make, what holds it back (the joint speed
+        limit, the torque limit, the friction cone, the flight-time bound, ...). Counted on the primal values,
+        within ``tol`` of a finite bound (rows and variables are scaled to order 1: body weights, radians, m).
+        """
+        out: dict[str, int] = {}
+        if getattr(self, "_g_fn", None) is None:
+            self._g_fn = ca.Function("g_eval", [self._problem["x"], self._problem["p"]], [self._problem["g"]])
+        g = np.asarray(self._g_fn(sol.w, params.vector())).ravel()
+        ineq = self._lbg < self._ubg
+        hit = ineq & ((np.isfinite(self._lbg) & (g - self._lbg < tol)) | (np.isfinite(self._ubg) & (self._ubg - g < tol)))
+        for name in self.row_groups[hit]:
+            if name:
+                out[name] = out.get(name, 0) + 1
+        lbx, ubx = self.bounds(params)
+        labels = self.variable_groups()
+        free = lbx < ubx
+        at = free & ((np.isfinite(lbx) & (sol.w - lbx < tol)) | (np.isfinite(ubx) & (ubx - sol.w < tol)))
+        for name in labels[at]:
+            if name:
+                out[name] = out.get(name, 0) + 1
+        return out
+
+    def variable_groups(self) -> np.ndarray:
+        """A label per decision variable for ``active_limits`` (empty: bounds that say nothing physical)."""
+        knot = np.array(
+            [""] * 2 + ["lowest CoM height"] + [""] * 3 + ["joint range"] * 12 + ["least normal force"] * 12
+            + ["stance duration"] + ["joint speed limit"] * 12,
+            dtype=object,
+        )
+        return np.concatenate([np.tile(knot, self.n), np.array(["flight duration", ""], dtype=object)])
 
     def cost_terms(self, w: np.ndarray, params: NLPParams) -> dict[str, float]:
         """The seven cost terms at ``w`` (for the metadata and for tuning)."""

@@ -279,11 +279,14 @@ class JumpPlanner:
         if sol.slack > self.cfg.landing_tolerance:
             # The landing slack is unbounded in the NLP, so an out-of-reach target converges to the closest jump
             # the robot can do (fast and informative) instead of IPOPT wandering to its iteration limit.
+            active = self.nlp.active_limits(sol, params)
+            held = ", ".join(f"{name} ({count})" for name, count in sorted(active.items(), key=lambda kv: -kv[1]))
             raise InfeasibleJumpError(
                 f"target out of reach: the best plan for {target} misses the landing CoM by up to "
-                f"{sol.slack:.3f} m per axis (tolerance {self.cfg.landing_tolerance} m; IPOPT: {sol.status})",
+                f"{sol.slack:.3f} m per axis (tolerance {self.cfg.landing_tolerance} m; IPOPT: {sol.status}); "
+                f"it presses against: {held or 'no bound'} (rows or knots at the limit)",
                 status="Target_Out_Of_Reach",
-                stats=stats,
+                stats=stats | {"active_limits": active},
             )
         ref = self._assemble(target, geo, sol, params)
         ref.meta["solver"]["initial_guess"] = guess_kind

@@ -71,7 +71,49 @@ def plot_reference(ref: JumpReference, prefix: str | Path) -> list[Path]:
     axes[0].legend()
     fig.suptitle("joint torques -J(q)^T f (stance)")
     paths.append(_save(fig, prefix, "torques"))
+    paths.append(_terrain_figure(ref, prefix))
     return paths
+
+
+def _terrain_figure(ref: JumpReference, prefix: Path) -> Path:
+    """Top and side views: the start and landing grounds (footprints, heights), the footholds, feet and trunk paths.
+
+    The grounds are the ones the plan was judged by (``checks.ground_violation``): each footprint is the rectangle
+    under its four foot centres grown by the foot radius, at the height of its feet's bottoms.
+    """
+    import matplotlib.pyplot as plt
+    from matplotlib.patches import Rectangle
+
+    k = ref.knots
+    radius = float(ref.meta["robot"]["foot_radius"])
+    start, land = np.asarray(k["stance_contacts"]), np.asarray(k["landing_contacts"])
+    grounds = [(start, "start ground", "tab:green"), (land, "landing ground", "tab:orange")]
+    fig, (top, side) = plt.subplots(1, 2, figsize=(13, 4.8))
+    for feet, label, color in grounds:
+        lo, hi = feet[:, :2].min(axis=0) - radius, feet[:, :2].max(axis=0) + radius
+        z = float(feet[:, 2].min()) - radius
+        top.add_patch(Rectangle(lo, *(hi - lo), color=color, alpha=0.25, label=f"{label} (z = {z:.2f} m)"))
+        side.plot([lo[0], hi[0]], [z, z], color=color, lw=4, alpha=0.6, label=label)
+    for i, leg in enumerate(LEGS):
+        line = top.plot(ref.foot_pos[:, i, 0], ref.foot_pos[:, i, 1], lw=0.8, label=f"{leg} foot")[0]
+        side.plot(ref.foot_pos[:, i, 0], ref.foot_pos[:, i, 2] - radius, lw=0.8, color=line.get_color())
+    top.scatter(start[:, 0], start[:, 1], marker="o", color="k", zorder=3, label="start footholds")
+    top.scatter(land[:, 0], land[:, 1], marker="x", color="m", s=60, zorder=3, label="landing footholds")
+    top.plot(ref.base_pos[:, 0], ref.base_pos[:, 1], "k--", lw=1, label="trunk")
+    side.plot(ref.base_pos[:, 0], ref.base_pos[:, 2], "k--", lw=1, label="trunk origin")
+    side.scatter(land[:, 0], land[:, 2] - radius, marker="x", color="m", s=60, zorder=3)
+    t = ref.target
+    top.set(xlabel="x [m]", ylabel="y [m]", aspect="equal", title="top view: footholds and grounds")
+    side.set(
+        xlabel="x [m]",
+        ylabel="z [m]",
+        title=f"side view (feet: sphere bottoms); target d={t['distance']:g} y={t['lateral']:g} z={t['height']:g}",
+    )
+    top.legend(fontsize=7, loc="best")
+    side.legend(fontsize=7, loc="best")
+    top.grid(alpha=0.3)
+    side.grid(alpha=0.3)
+    return _save(fig, prefix, "terrain")
 
 
 def _save(fig, prefix: Path, name: str) -> Path:
