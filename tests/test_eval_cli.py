@@ -21,7 +21,10 @@ from legged_jump import RESOURCES_DIR, ROOT_DIR
 from legged_jump.eval import OutputDirError, PolicyFileError
 from legged_jump.eval import cli as cli_mod
 from legged_jump.eval.cli import main
-from legged_jump.eval.report import staged_out_dir
+from legged_jump.eval.report import compare_results, staged_out_dir
+from legged_jump.eval.runner import BandCfg
+from legged_jump.eval.scenarios import PlankCfg
+from legged_jump.eval.suite import EvalCfg
 
 SHIPPED = RESOURCES_DIR / "policies" / "a1_jump_flat"
 FAST = ["--task", "a1_jump_flat", "--policy", "zero", "--suite", "flat", "--trials", "1", "--nthread", "1",
@@ -108,6 +111,50 @@ def test_bad_counts_are_refused_clearly(tmp_path, no_simulation, flag, value, ma
         main([*FAST, flag, value, "--out", str(tmp_path / "res")])
 
 
+@pytest.mark.parametrize("flag, value, match", [
+    ("--band_anchor", "nan,0,0", "--band_anchor needs three finite numbers"),
+    ("--band_anchor", "0.4,inf,0.1", "--band_anchor needs three finite numbers"),
+    ("--band_anchor", "0.4,-1", "--band_anchor needs three finite numbers"),
+    ("--band_anchor", "0.4,-1,0.1,0", "--band_anchor needs three finite numbers"),
+    ("--band_anchor", "x,y,z", "--band_anchor needs three finite numbers"),
+    ("--band_stiffness", "nan", "--band_stiffness must be"), ("--band_stiffness", "inf", "--band_stiffness must be"),
+    ("--band_stiffness", "-40", "--band_stiffness must be"),
+    ("--band_rest_length", "nan", "--band_rest_length must be"), ("--band_rest_length", "inf", "--band_rest_length"),
+    ("--band_rest_length", "-0.8", "--band_rest_length must be"),
+    ("--start_platform", "nan", "--start_platform must be"), ("--start_platform", "inf", "--start_platform must be"),
+    ("--start_platform", "-0.1", "--start_platform must be"), ("--start_platform", "10", "0.10 is 10 cm"),
+    ("--action_noise", "nan", "--action_noise must be"), ("--action_noise", "inf", "--action_noise must be"),
+    ("--action_noise", "-0.3", "--action_noise must be"),
+    ("--heights", "nan", "--heights: height nan"), ("--heights", "0.05,inf", "--heights: height inf"),
+    ("--heights", "-0.05", "--heights: height -0.05"),
+    ("--seed", "-1", r"\(--seed\) must be non-negative"),
+])
+def test_non_finite_or_negative_numbers_are_refused_by_flag(tmp_path, no_simulation, flag, value, match):
+    """argparse's float() takes 'nan' and 'inf': a NaN band anchor ran the suite and scored the policy as failed
+    (sim_diverged). Every such value is refused by its flag's name, before anything is loaded or written."""
+    with pytest.raises(ValueError, match=match):
+        main([*FAST, flag, value, "--out", str(tmp_path / "res")])
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_good_band_and_platform_values_pass():
+    """The check refuses only what is meaningless: zero (no band pull, no platform) and a negative anchor pass."""
+    cfg = cli_mod._eval_cfg_from_args(cli_mod.build_parser().parse_args(
+        ["--band_stiffness", "0", "--band_rest_length", "0", "--band_anchor", "0.4,-1.5,-0.1", "--start_platform", "0"]))
+    assert (cfg.band.stiffness, cfg.band.rest_length, cfg.band.anchor) == (0.0, 0.0, (0.4, -1.5, -0.1))
+    assert cfg.planks.start_platform_height == 0.0
+
+
+def test_eval_cfg_refuses_a_non_finite_band_or_platform_from_the_api():
+    """The library's own entry (EvalCfg) names the field and its flag too: BandCfg / PlankCfg let NaN and inf in."""
+    with pytest.raises(ValueError, match="--band_anchor"):
+        EvalCfg(band=BandCfg(anchor=(float("nan"), 0.0, 0.0)))
+    with pytest.raises(ValueError, match="--band_stiffness"):
+        EvalCfg(band=BandCfg(stiffness=float("inf")))
+    with pytest.raises(ValueError, match="--start_platform"):
+        EvalCfg(planks=PlankCfg(start_platform_height=float("nan")))
+
+
 @pytest.mark.skipif(torch.cuda.is_available(), reason="checks the message of a CPU-only torch")
 def test_cuda_device_on_a_cpu_only_torch_is_refused_clearly(tmp_path, no_simulation):
     with pytest.raises(ValueError, match=r"--device cuda:0: this torch .* has no usable CUDA.*--device cpu"):
@@ -136,6 +183,8 @@ def test_unloadable_policy_file_is_refused_by_name(tmp_path, no_simulation, name
 @pytest.mark.parametrize("extra, words", [
     (["--sim_dt", "0"], "--sim_dt must be a positive number"),
     (["--policy", "BAD"], "not a loadable ONNX policy"),
+    (["--band_anchor", "nan,0,0"], "--band_anchor needs three finite numbers x,y,z"),
+    (["--compare", "A,B", "--labels", "x"], "--labels: 1 label given for 2 --compare folders"),
 ])
 def test_script_prints_one_line_and_exits_1(tmp_path, extra, words):
     if "BAD" in extra:
@@ -163,7 +212,9 @@ def test_evaluating_the_shipped_policy_writes_nothing_into_resources(tmp_path, m
                   "--nthread", "1", "--no_figures"])
     out = tmp_path / "logs" / "eval" / "a1_jump_flat_a1_jump_flat" / "flat"
     assert paths["json"] == out / "results.json" and paths["json"].is_file()
-    assert f"Results written to {out.resolve()}" in capsys.readouterr().out
+    printed = capsys.readouterr().out
+    assert f"Results written to {out.resolve()}" in printed
+    assert printed.index("| flat | flat/flat | ") < printed.index("Results written")  # the scores come first
     assert _digest(SHIPPED) == before
     assert sorted(str(p) for p in (RESOURCES_DIR / "policies").rglob("*")) == listing
     res = json.loads(paths["json"].read_text())
@@ -202,5 +253,18 @@ def test_rescore_turns_an_old_missed_plank_ws_into_a_miss(tmp_path, monkeypatch)
                 "--no_figures"])
     table = cmp["markdown"].read_text()
     assert "| landing/front@0.05 | 0.00 / 1.00 (0/0/1/0) | " in table and "| landing mean @ 5 cm | 0.00 / 1.00, falls 0.00 |" in table
+    # fewer or more labels than folders: refused with both counts, nothing written (they were cut or padded)
+    folders = f"{old},{tmp_path / 'a'}"
+    for labels, counts in (("old", "1 label given for 2"), ("old,new,third", "3 labels given for 2"),
+                           ("old,", "1 label given for 2")):
+        with pytest.raises(ValueError, match=f"--labels: {counts} --compare folders"):
+            main(["--compare", folders, "--labels", labels, "--out", str(tmp_path / "cmp2"), "--no_figures"])
+    with pytest.raises(ValueError, match="--compare takes --labels"):
+        main(["--compare", folders, "--label", "x", "--out", str(tmp_path / "cmp2"), "--no_figures"])
+    with pytest.raises(ValueError, match="--labels goes with --compare"):
+        main(["--rescore", str(old), "--labels", "x,y", "--out", str(tmp_path / "cmp2")])
+    with pytest.raises(ValueError, match="1 labels for 2 result folders"):  # the library function itself
+        compare_results([old, tmp_path / "a"], tmp_path / "cmp2", ["old"], figures=False)
+    assert not (tmp_path / "cmp2").exists()
     with pytest.raises(ValueError, match="needs --out"):
         main(["--rescore", str(old)])

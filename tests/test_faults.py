@@ -204,6 +204,9 @@ def test_disk_full_at_the_end_of_evaluate_is_one_line_and_leaves_out_untouched(t
                   fsize=16 << 10)
     _one_line_error(out, "eval_out")
     assert not out_dir.exists() and not list(tmp_path.glob(".eval_out*"))
+    # the work is not lost: the cell scores were printed before the first result file was written
+    assert "# Landing evaluation: zero" in out.stdout, out.stdout[-2000:]
+    assert "| flat | flat/flat | " in out.stdout and "Results written" not in out.stdout
 
 
 # ---------------------------------------------------------------- evaluate --out: one writer at a time

@@ -28,7 +28,7 @@ from legged_jump.eval.report import (
     write_outputs,
 )
 from legged_jump.eval.runner import BandCfg, eval_env_cfg, open_exported_policy
-from legged_jump.eval.scenarios import PAPER_HEIGHTS, PAPER_SCENARIOS, PlankCfg
+from legged_jump.eval.scenarios import MAX_PLANK_HEIGHT, PAPER_HEIGHTS, PAPER_SCENARIOS, PlankCfg, parse_heights
 from legged_jump.eval.suite import EvalCfg, EvalRun, PolicySource, build_cells, evaluate, sample_all_trials
 from legged_jump.eval.traces import load_traces
 from legged_jump.sim.model import robot_file
@@ -93,25 +93,64 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def _eval_cfg_from_args(args: argparse.Namespace) -> EvalCfg:
+    """The evaluation settings from the flags, every number checked here and refused by its flag's name.
+
+    argparse's ``float`` takes ``nan`` and ``inf``: unchecked, ``--band_anchor nan,0,0`` ran the whole suite and
+    reported the policy as failed (``sim_diverged``), which reads as a verdict on the policy, not on the input.
+    """
     if args.sim_dt is not None and not (math.isfinite(args.sim_dt) and args.sim_dt > 0):
         raise ValueError(f"--sim_dt must be a positive number of seconds (e.g. 0.001 for the PD at 1 kHz), "
                          f"got {args.sim_dt:g}")
-    cfg = EvalCfg(num_trials=args.trials, seed=args.seed, max_envs=args.max_envs, nthread=args.nthread,
-                  sim_dt=args.sim_dt, action_noise=args.action_noise)
+    _check_number("--action_noise", args.action_noise, "an action std (action units; 0 = deterministic)")
+    planks = PlankCfg()
     if args.start_platform is not None:
-        cfg.planks = PlankCfg(start_platform_height=float(args.start_platform))
-    band = asdict(cfg.band)
+        height = _check_number("--start_platform", args.start_platform, "a height in m (0 disables it)",
+                               maximum=MAX_PLANK_HEIGHT)
+        planks = PlankCfg(start_platform_height=height)
+    band = asdict(BandCfg())
     if args.band_stiffness is not None:
-        band["stiffness"] = args.band_stiffness
+        band["stiffness"] = _check_number("--band_stiffness", args.band_stiffness, "a stiffness in N/m")
     if args.band_rest_length is not None:
-        band["rest_length"] = args.band_rest_length
+        band["rest_length"] = _check_number("--band_rest_length", args.band_rest_length, "a length in m")
     if args.band_anchor is not None:
-        xyz = [float(v) for v in args.band_anchor.split(",")]
-        if len(xyz) != 3:
-            raise ValueError(f"--band_anchor needs x,y,z, got {args.band_anchor!r}")
-        band["anchor"] = tuple(xyz)
-    cfg.band = BandCfg(**band)
-    return cfg
+        band["anchor"] = _parse_anchor(args.band_anchor)
+    return EvalCfg(num_trials=args.trials, seed=args.seed, max_envs=args.max_envs, nthread=args.nthread,
+                   sim_dt=args.sim_dt, action_noise=args.action_noise, planks=planks, band=BandCfg(**band))
+
+
+def _check_number(flag: str, value: float, what: str, maximum: float | None = None) -> float:
+    """``value`` when it is finite and in ``[0, maximum]``, else a ValueError naming ``flag``.
+
+    Every float flag checked here is a size (a std, a height, a stiffness, a length), so a negative value is as
+    meaningless as NaN or infinity; ``maximum`` catches a unit slip (a platform of ``10``: 10 m, not 10 cm).
+    """
+    if math.isfinite(value) and value >= 0 and (maximum is None or value <= maximum):
+        return float(value)
+    bound = ">= 0" if maximum is None else f"in [0, {maximum:g}]"
+    slip = maximum is not None and math.isfinite(value) and value > 1
+    hint = " (heights are in metres: 0.10 is 10 cm)" if slip else ""
+    raise ValueError(f"{flag} must be {what}: a finite number {bound}, got {value:g}{hint}")
+
+
+def _parse_anchor(text: str) -> tuple[float, float, float]:
+    """``--band_anchor x,y,z``: exactly three finite numbers (m, in the start frame; any sign: y < 0 is the right)."""
+    try:
+        xyz = tuple(float(v) for v in text.split(","))
+    except ValueError:
+        xyz = ()
+    if len(xyz) != 3 or not all(math.isfinite(v) for v in xyz):
+        raise ValueError(f"--band_anchor needs three finite numbers x,y,z (m, start frame), got {text!r}")
+    x, y, z = xyz
+    return x, y, z
+
+
+def _heights_from_args(args: argparse.Namespace) -> list[float]:
+    """``--heights`` parsed and checked whatever the suite, the error prefixed with the flag's name (the parser's
+    own message names the height, not the flag)."""
+    try:
+        return parse_heights(args.heights)
+    except ValueError as exc:
+        raise ValueError(f"--heights: {exc}") from None
 
 
 def _resolve_policy(args: argparse.Namespace, registry: TaskRegistry) -> tuple[PolicySource, Any, Any, dict]:
@@ -206,6 +245,8 @@ def main(argv: Sequence[str] | None = None, registry: TaskRegistry = task_regist
     """
     argv = list(sys.argv[1:] if argv is None else argv)
     args = build_parser().parse_args(argv)
+    if args.labels is not None and not args.compare:  # else silently unused
+        raise ValueError("--labels goes with --compare (the name of one evaluation's policy is --label)")
     if args.compare or args.rescore:
         return _main_offline(args)
     check_torch_device(args.device, cpu_only="evaluate.py runs the policy and the MuJoCo C backend on the CPU")
@@ -217,7 +258,8 @@ def main(argv: Sequence[str] | None = None, registry: TaskRegistry = task_regist
                              "set MUJOCO_GL=egl, or drop --video")
     cfg = _eval_cfg_from_args(args)
     configure_threads(cfg.nthread)  # torch takes the rollout's count: no oversubscribed cores (its docstring)
-    cells = build_cells(args.suite, args.scenarios, args.heights, cfg)  # bad names fail here, before any loading
+    heights = _heights_from_args(args)
+    cells = build_cells(args.suite, args.scenarios, heights, cfg)  # bad names fail here, before any loading
     source, env_cfg, reference, meta = _resolve_policy(args, registry)
     if cfg.sim_dt is not None:  # the policy period must be a whole number of physics steps
         eval_env_cfg(env_cfg, 1, 1, cfg.sim_dt)
@@ -227,17 +269,44 @@ def main(argv: Sequence[str] | None = None, registry: TaskRegistry = task_regist
     label = args.label or (args.policy and Path(args.policy).stem) or Path(meta.get("run_dir", args.task)).name
     with staged_out_dir(out, args.overwrite) as stage:
         run = evaluate(source, env_class, env_cfg, reference, cells, cfg, meta=meta)
+        _print_summary(label, run)  # first: a write that fails (a full disk) still leaves the numbers on screen
         written = write_outputs(run, stage, label=label, figures=not args.no_figures)
         if args.video:
             written.update(write_cell_clips(run, cells, sample_all_trials(cells, reference, cfg), reference,
                                             stage / "videos", camera=args.camera,
                                             robot_xml=robot_file(env_cfg.asset.file)))
         paths = moved_paths(written, stage, out)
-    print(markdown_report({label: run.to_dict()}).split("## Reasons")[0])
     print(f"Results written to {out.resolve()}")
     for k, v in paths.items():
         print(f"  {k}: {v}")
     return paths
+
+
+def _print_summary(label: str, run: EvalRun) -> None:
+    """The cell scores (the report's tables before its per-cell reasons) on stdout, flushed.
+
+    Printed before any result file is written: when the disk fills at the end of an evaluation, the one-line
+    ``cannot write`` error (:class:`legged_jump.utils.io.WriteError`) leaves nothing on disk, but the numbers of
+    the work already done stay on screen (and in a redirected stdout on another disk).
+    """
+    print(markdown_report({label: run.to_dict()}).split("## Reasons")[0], flush=True)
+
+
+def _compare_labels(args: argparse.Namespace, dirs: Sequence[str]) -> list[str] | None:
+    """``--labels`` for ``--compare``: one per folder, in order, or none (each run's own label).
+
+    A count that does not match was silently cut or padded with the runs' own labels, so a table could name a
+    policy after another one's label; it is refused with both counts instead.
+    """
+    if args.label is not None:
+        raise ValueError("--compare takes --labels (one per folder, comma-separated), not --label")
+    if args.labels is None:
+        return None
+    labels = [lab.strip() for lab in args.labels.split(",") if lab.strip()]
+    if len(labels) != len(dirs):
+        raise ValueError(f"--labels: {len(labels)} label{'s' * (len(labels) != 1)} given for {len(dirs)} --compare "
+                         f"folder{'s' * (len(dirs) != 1)}; give one label per folder, in order")
+    return labels
 
 
 def _main_offline(args: argparse.Namespace) -> dict[str, Path]:
@@ -247,11 +316,13 @@ def _main_offline(args: argparse.Namespace) -> dict[str, Path]:
     if args.compare and args.rescore:
         raise ValueError("--compare and --rescore do not go together: give one")
     if args.compare:
+        dirs = [d for d in args.compare.split(",") if d.strip()]
+        if not dirs:
+            raise ValueError(f"--compare needs result folders, comma-separated, got {args.compare!r}")
+        labels = _compare_labels(args, dirs)  # before the output folder is made
         out = Path(args.out) if args.out else logs_dir() / "eval" / "compare"
-        labels = args.labels.split(",") if args.labels else None
         with staged_out_dir(out, args.overwrite) as stage:
-            paths = moved_paths(compare_results([d for d in args.compare.split(",") if d], stage, labels,
-                                           figures=not args.no_figures), stage, out)
+            paths = moved_paths(compare_results(dirs, stage, labels, figures=not args.no_figures), stage, out)
         print(f"Comparison written to {out.resolve()}")
     else:
         src = Path(args.rescore)
@@ -271,9 +342,9 @@ def _main_offline(args: argparse.Namespace) -> dict[str, Path]:
         traces = load_traces(src / "traces.npz") if (src / "traces.npz").is_file() else {}
         with staged_out_dir(out, args.overwrite) as stage:
             run = EvalRun(res["meta"], res["cells"], traces)
+            _print_summary(label, run)
             paths = moved_paths(write_outputs(run, stage, label=label, figures=not args.no_figures and bool(traces)),
-                           stage, out)
-        print(markdown_report({label: run.to_dict()}).split("## Reasons")[0])
+                                stage, out)
         print(f"Results scored again ({res['meta'].get('rescored_from', SCORING)} -> {SCORING}) written to "
               f"{out.resolve()}")
     for k, v in paths.items():

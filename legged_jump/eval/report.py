@@ -299,6 +299,8 @@ def compare_results(dirs: Sequence[str | Path], out_dir: str | Path, labels: Seq
     """Several result folders (policies, or one policy at two sim dts) in one table and one set of figures."""
     dirs = [Path(d) for d in dirs]
     labels = list(labels) if labels else []
+    if labels and len(labels) != len(dirs):  # cut or padded with the runs' own labels, a table would misname runs
+        raise ValueError(f"{len(labels)} labels for {len(dirs)} result folders: give one label per folder, or none")
     runs: dict[str, tuple[dict, dict]] = {}
     for k, d in enumerate(dirs):
         f = d / "results.json"

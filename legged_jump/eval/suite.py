@@ -105,6 +105,17 @@ class EvalCfg:
             raise ValueError(f"keep_traces must be non-negative, got {self.keep_traces}")
         if not (math.isfinite(self.action_noise) and self.action_noise >= 0):
             raise ValueError(f"action noise (--action_noise) must be a non-negative std, got {self.action_noise}")
+        if self.seed < 0:  # numpy's generators refuse it, but only once the trials are drawn
+            raise ValueError(f"seed (--seed) must be non-negative, got {self.seed}")
+        # BandCfg and PlankCfg let NaN / inf through (NaN fails their own >= 0 test with a message naming no flag),
+        # and a NaN band or platform makes every trial diverge: a failed policy instead of a refused input
+        b = self.band
+        if not all(math.isfinite(v) for v in (b.stiffness, b.rest_length, *b.anchor)):
+            raise ValueError(f"band stiffness, rest length and anchor (--band_stiffness, --band_rest_length, "
+                             f"--band_anchor) must be finite, got {b.stiffness}, {b.rest_length}, {b.anchor}")
+        h = self.planks.start_platform_height
+        if not (math.isfinite(h) and h >= 0):
+            raise ValueError(f"start platform height (--start_platform) must be a finite number >= 0 m, got {h}")
 
 
 def parse_suites(spec: str | Sequence[str]) -> list[str]:
