@@ -72,8 +72,9 @@ def test_a_plan_of_another_layout_is_no_warm_start(shipped):
 
 
 def test_plan_jump_starts_from_the_nearest_shipped_plan(tmp_path, planner):
-    ref = plan_jump(JumpTarget(distance=0.82), cache_dir=tmp_path)
+    ref = plan_jump(JumpTarget(distance=0.82), cache_dir=tmp_path, warm_start=True)
     assert ref.meta["solver"]["initial_guess"].startswith("warm from forward_0.8 (0.020 m away)")
+    assert ref.meta["solver"]["status"] == "Solve_Succeeded"
     assert len(list(tmp_path.glob("*.npz"))) == 1
 
 

@@ -35,6 +35,12 @@ TARGETS = {
     "platform_down_0.1": JumpTarget(distance=0.6, height=-0.1),
     "narrow": JumpTarget(distance=0.8, landing="narrow"),
     "wide": JumpTarget(distance=0.8, landing="wide"),
+    # issue 23: across the envelope map (benchmarks/planner_envelope.py), edges included. The two kinds of target
+    # the after-check refused before the NLP kept every body above the terrain (Below_Ground):
+    "lateral_0.4": JumpTarget(distance=0.0, lateral=0.4),  # a thigh was 12 mm into the start ground at 0.35 m
+    "platform_up_0.15": JumpTarget(distance=0.6, height=0.15),  # a front foot 8 mm into the platform at 0.12 m
+    "in_place": JumpTarget(distance=0.0),  # the map's corner: straight up and down
+    "far_diagonal": JumpTarget(distance=1.0, lateral=-0.2),  # the last solved column before 1.2 m (out of reach)
 }
 
 

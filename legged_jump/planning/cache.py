@@ -121,13 +121,16 @@ def plan_jump(
     cfg: PlannerCfg | None = None,
     cache_dir: str | Path | None = None,
     robot: RobotModel | None = None,
-    warm_start: bool = True,
+    warm_start: bool = False,
 ) -> JumpReference:
     """The plan for ``target``: loaded if a shipped/cached file has the same hash, else solved and cached.
 
     ``warm_start``: a new target starts from the nearest shipped or cached plan (``nearest_plan``; IPOPT's
-    warm-start instance, falling back to the analytic guess if that fails); False solves from the analytic guess,
-    as the shipped plans are made (reproducible to the bit on one machine).
+    warm-start instance, falling back to the analytic guess if that fails). Off by default: the tasks plan their
+    references through here, and a warm plan depends on which plans happen to be cached -- measured on the 100-knot
+    NLP it saved 0-30 % of the iterations and once (0.9 m from the 0.8 m plan) ended in another optimum 0.097 rad
+    from the cold plan. From the analytic guess a plan is reproducible to the bit on one machine (the shipped ones
+    are made so). The CLI warm-starts (``--cold`` to not).
 
     Raises ValueError for a target that is not a JumpTarget of finite numbers and InfeasibleJumpError (nothing is
     written) when the planner fails or refuses the target; a cached plan must pass the same ground check as a new one.

@@ -437,7 +437,7 @@ class JumpNLP:
         if cfg.leg_momentum and cfg.speed.structured_momentum_derivatives:
             opts |= self._momentum_derivatives(w, p, cost, g_ph, leg_sym, ang_mom)
         self._opts = opts
-        self.solver = self.make_solver()
+        self._solver = None  # made on first use (``solver``): a warm-started process may never need it
         self.n_g = int(self._lbg.size)
 
     # ------------------------------------------------------------------ bodies above the terrain
@@ -694,6 +694,18 @@ class JumpNLP:
         lbx = np.concatenate([lo.ravel(), [cfg.t_flight_bounds[0], 0.0]])
         ubx = np.concatenate([hi.ravel(), [cfg.t_flight_bounds[1], np.inf]])  # xi is checked after the solve
         return lbx, ubx
+
+    @property
+    def solver(self):
+        """The IPOPT instance for solves from a guess without multipliers (made on first use: CasADi's nlpsol
+        construction is ~2.5 s of the build, and a process that only warm-starts needs the other instance)."""
+        if self._solver is None:
+            self._solver = self.make_solver()
+        return self._solver
+
+    @solver.setter
+    def solver(self, value) -> None:
+        self._solver = value
 
     @property
     def warm_solver(self):
