@@ -109,7 +109,7 @@ def _terrain_figure(ref: JumpReference, prefix: Path) -> Path:
         ylabel="z [m]",
         title=f"side view (feet: sphere bottoms); target d={t['distance']:g} y={t['lateral']:g} z={t['height']:g}",
     )
-    top.legend(fontsize=7, loc="best")
+    top.legend(fontsize=7, loc="upper center", bbox_to_anchor=(0.5, -0.18), ncol=4)
     side.legend(fontsize=7, loc="best")
     top.grid(alpha=0.3)
     side.grid(alpha=0.3)
