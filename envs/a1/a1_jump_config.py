@@ -72,29 +72,45 @@ class A1JumpFlatCfg(A1JumpCfg):
             base_rot = 5.0
 
 
-class A1JumpRoughNoRelaxCfg(A1JumpCfg):
-    """The ablation: discrete obstacles (Table III), no reward relaxation (Kd = 1.0)."""
-
-    class control(A1JumpCfg.control):
-        kd = 1.0
+class A1JumpRoughBaseCfg(A1JumpCfg):
+    """What the ablation and the proposed task share: Table III's obstacles as legged_gym builds them (the base
+    terrain's defaults: four height levels, a new spawn every reset), and the training that learns landings on them
+    (docs/training.md, session 7): 30 % of episodes start in the planned flight, an episode ends 0.5 s after a
+    settled landing, and a fall on the hips pays what a fall on the trunk pays."""
 
     class terrain(A1JumpCfg.terrain):
         kind = "discrete_obstacles"
 
+    class init_state(A1JumpCfg.init_state):
+        # session 7's A/B (same seed, same wall time, 20 trials a cell at 10 cm): with these two the 5-scenario mean
+        # was 0.70 / 0.65 / 0.72 at it. 50 / 100 / 150 against 0.31 / 0.44 / 0.52 without
+        landing_init_prob = 0.3
+
+    class termination(A1JumpCfg.termination):
+        end_after_landing = 0.5
+
     class rewards(A1JumpCfg.rewards):
+        class scales(A1JumpCfg.rewards.scales):
+            fall = -10.0  # = base_collision
+
+
+class A1JumpRoughNoRelaxCfg(A1JumpRoughBaseCfg):
+    """The ablation: discrete obstacles (Table III), no reward relaxation (Kd = 1.0)."""
+
+    class control(A1JumpRoughBaseCfg.control):
+        kd = 1.0
+
+    class rewards(A1JumpRoughBaseCfg.rewards):
         relaxation = False
 
 
-class A1JumpRoughCfg(A1JumpCfg):
+class A1JumpRoughCfg(A1JumpRoughBaseCfg):
     """The proposed method: discrete obstacles and reward relaxation (Kd = 0.95)."""
 
-    class control(A1JumpCfg.control):
+    class control(A1JumpRoughBaseCfg.control):
         kd = 0.95
 
-    class terrain(A1JumpCfg.terrain):
-        kind = "discrete_obstacles"
-
-    class rewards(A1JumpCfg.rewards):
+    class rewards(A1JumpRoughBaseCfg.rewards):
         relaxation = True
 
 
@@ -142,6 +158,10 @@ class A1JumpPaperFlatCfg(JumpTaskCfg):
 #: 26-29 minutes here, where without it seed 2 learnt to pitch forward onto its trunk after landing; seed 3 still
 #: does (docs/training.md, session 6).
 FLAT_STD_CAP = {"start_iteration": 200, "end_iteration": 300, "start": 0.5, "end": 0.2}
+#: The rough tasks' ceiling, for their fine-tune from the flat policy (its std 0.54): 0.45 -> 0.25 over the first 200
+#: iterations. Without one, 250 iterations of the earlier rough fine-tunes held the std at 0.58 and drifted the front
+#: feet 7-16 cm off their footholds (issue 22); with it, session 7's runs kept them within 2-4 cm on flat ground.
+ROUGH_STD_CAP = {"start_iteration": 0, "end_iteration": 200, "start": 0.45, "end": 0.25}
 
 
 def train_cfg(experiment: str, init_std: float = 0.5, std_cap: dict | None = None) -> type[JumpTrainCfg]:
