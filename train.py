@@ -64,6 +64,8 @@ def resume_command(args, log_dir, total: int) -> str:
         cmd.append(f"--seed={args.seed}")
     if args.experiment_name:
         cmd.append(f"--experiment_name={args.experiment_name}")
+    if getattr(args, "threads", None):
+        cmd.append(f"--threads={args.threads}")
     for item in getattr(args, "overrides", None) or []:
         cmd += ["--set", item]
     return shlex.join(cmd)
