@@ -268,3 +268,22 @@ def test_rescore_turns_an_old_missed_plank_ws_into_a_miss(tmp_path, monkeypatch)
     assert not (tmp_path / "cmp2").exists()
     with pytest.raises(ValueError, match="needs --out"):
         main(["--rescore", str(old)])
+
+
+def test_progress_table_reads_checkpoint_folders(tmp_path):
+    """legged_jump.eval.progress: one row per <label>_it<N> results folder, iterations in order, figure drawn."""
+    from legged_jump.eval.progress import checkpoint_rows, plot_progress, progress_table
+
+    base = ["--task", "a1_jump_flat", "--policy", "zero", "--suite", "flat,landing", "--scenarios", "front",
+            "--heights", "0.05", "--trials", "1", "--nthread", "1", "--no_figures"]
+    main([*base, "--out", str(tmp_path / "zero_it10")])
+    main([*base, "--out", str(tmp_path / "zero_it2")])
+    rows = checkpoint_rows(tmp_path)
+    assert [r["iteration"] for r in rows["zero"]] == [2, 10]
+    r = rows["zero"][0]
+    assert r["cells"]["flat/flat"]["counts"]["S"] == 0 and r["landing_mean"] == 0.0  # the zero policy never jumps
+    table = progress_table(rows)
+    assert "| zero | 2 | 0/1 |" in table and "front@0.05" in table
+    assert plot_progress(rows, tmp_path / "p.png").stat().st_size > 5000
+    with pytest.raises(FileNotFoundError, match="results.json"):
+        checkpoint_rows(tmp_path / "zero_it2" / "figures")

@@ -22,6 +22,8 @@ DEFAULT_TAGS = (
     "Episode/rew_base_pos",
     "Episode/rew_joint_pos",
     "Episode/rew_feet_landing",
+    "Episode/fall_rate",  # ended by tilt with the trunk clear (the rough tasks' falls)
+    "Episode/settled_rate",  # ended early after a settled landing (termination.end_after_landing)
     "Policy/mean_std",  # PPO's exploration noise (train.runner.std_cap lowers it)
 )
 
