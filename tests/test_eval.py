@@ -534,3 +534,20 @@ def test_failures_split_into_falls_touches_and_others():
     assert fail_kind("F", ["base_collision"]) == "touch"  # touched, then stabilised in time
     assert fail_kind("F", ["no_takeoff"]) == "other" and fail_kind("F", ["torque_limit"]) == "other"
     assert fail_kind("S", []) is None and fail_kind("M", []) is None
+
+
+def test_tracking_trace_records_the_setpoint_the_pd_ran():
+    """In residual mode (the A1 tasks) a zero action steers the PD to the plan: the trace's q_a is then the plan's
+    angle at every step (it used to be the homing posture, which no A1 task ever commanded)."""
+    from legged_jump.eval.runner import make_eval_env, rollout_batch
+    from legged_jump.eval.scenarios import sample_trials
+
+    env_cfg, _ = task_registry.get_cfgs("a1_jump_flat")
+    env_cfg.sim.nthread = 1
+    ref = task_registry.get("a1_jump_flat").reference_loader(env_cfg)
+    cell = build_cells(["flat"], "front", "0.05", _small_cfg())[0]
+    trials = sample_trials(cell, 0, 2, ref, np.random.default_rng(0))
+    env = make_eval_env(JumpEnv, eval_env_cfg(env_cfg, 2, 60), ref, trials, nthread=1)
+    tr = rollout_batch(env, zero_policy, trials, num_steps=60)
+    np.testing.assert_allclose(tr.arrays["joint_target"], tr.arrays["ref_joint_pos"], atol=1e-6)
+    assert np.ptp(tr.arrays["joint_target"][:, 0, 1]) > 0.3  # the plan moves the thigh: not a constant posture

@@ -395,6 +395,17 @@ class JumpEnv(VecEnv):
             return self.substep_offsets() + scaled.unsqueeze(1)
         return self.action_offset() + scaled
 
+    def joint_setpoint(self) -> torch.Tensor:
+        """The joint angles the PD steered to over the last step (N, 12): the scaled action around the homing posture,
+        or around the plan at the end of the step in residual mode, without the feedforward's torque term (which
+        ``action_offset`` folds into the PD target as an angle). What a tracking figure compares with the measured
+        and the planned angles."""
+        scaled = self.cfg.control.action_scale * self.actions
+        if self.cfg.control.action_offset != "reference":
+            return self.default_joint_pos + scaled
+        end = torch.clamp(self.episode_length_buf - self.trigger_step, 0, self.ref_len - 1)
+        return self.ref_joint_pos[end] + scaled
+
     def substep_offsets(self) -> torch.Tensor:
         """Per-substep PD targets of a zero action (N, decimation, 12): q*(t_i) + (tau*_i + kd qd*_i) / kp with the
         interval-mean torque and speed of each physics substep i of this policy step (``physics_rate`` sampling)."""

@@ -123,7 +123,7 @@ def plot_joint_tracking(trace: TrialTrace, phases: Phases, path: str | Path, leg
         col = 3 * i + j
         _shade(ax, phases, t0)
         ax.plot(t, trace.joint_pos[:, col], "k-", lw=1.4, label="$q_m$ measured")
-        ax.plot(t, trace.joint_target[:, col], "b--", lw=1.0, label="$q_a$ policy")
+        ax.plot(t, trace.joint_target[:, col], "b--", lw=1.0, label="$q_a$ policy setpoint")
         ax.plot(t, trace.ref_joint_pos[:, col], "r:", lw=1.4, label="$q_r$ reference")
         ax.set_ylabel(f"{leg} {JOINT_NAMES[j]} (rad)")
         ax.grid(alpha=0.3)

@@ -238,7 +238,6 @@ def rollout_batch(env, policy: Policy, trials: Sequence[Trial], num_steps: int, 
         anchor[:, :2] += torch.tensor(band.anchor[:2], dtype=torch.float)
         anchor[:, 2] = torch.tensor(band.anchor[2], dtype=torch.float)  # above the ground, not the platform
         mask = torch.ones(n, 1) if band_mask is None else torch.as_tensor(band_mask, dtype=torch.float).reshape(n, 1)
-    scale = float(env.cfg.control.action_scale)
     noise_gen = torch.Generator().manual_seed(int(noise_seed)) if action_noise > 0 else None
     for k in range(num_steps):
         if band is not None:
@@ -253,7 +252,7 @@ def rollout_batch(env, policy: Policy, trials: Sequence[Trial], num_steps: int, 
         obs, _, _, _ = env.step(actions)
         for name in _STEP_FIELDS:
             rec[name][k] = getattr(st, name).numpy()
-        rec["joint_target"][k] = (env.default_joint_pos + scale * env.actions).numpy()
+        rec["joint_target"][k] = env.joint_setpoint().numpy()  # the residual around the plan, as the PD ran it
         rec["ref_joint_pos"][k] = env.ref_joint_pos[env.ref_step].numpy()
         # With every termination off, the env resets a world only when its physics diverged (NaN): the state
         # seen after such a step is the reset one, so the step is marked non-finite for the scorer.
