@@ -19,11 +19,13 @@ from __future__ import annotations
 
 import ctypes
 import hashlib
+import json
 import os
 import subprocess
 import tempfile
 import time
 from dataclasses import dataclass
+from functools import cached_property
 from pathlib import Path
 
 import casadi as ca
@@ -161,43 +163,51 @@ def compiled_cache_dir() -> Path:
     return Path(env) if env else ROOT_DIR / ".cache" / "nlp"
 
 
-def _knot_function(name: str, ins: list, outs: list, compile_c: bool) -> tuple[ca.Function, bool]:
+def _knot_function(name: str, make, compile_c: bool, key: str = "") -> tuple[ca.Function, bool]:
     """A function of one knot, compiled to a shared library by the system C compiler if ``compile_c``; the
     virtual-machine function where compiling fails (no compiler). Returns it and whether it is compiled.
+    ``make()`` returns the function's (inputs, outputs); it is only called when the library is not on disk yet (the
+    symbolic derivatives are most of the work).
 
-    The library is kept in ``compiled_cache_dir()`` under the digest of the generated C source, so every later
-    process (and planner configuration) with the same function loads it in milliseconds instead of compiling it
-    again (the two momentum functions took ~2.8 s of each process's NLP build; CasADi's own JIT compiles in a
-    temporary folder every time). ``-O0``: one knot's momentum Hessian (~38k instructions) compiles in ~2 s CPU and
-    ran as fast as with ``-O1`` (~12 s to compile), ~12x faster than CasADi's virtual machine.
+    The library is kept in ``compiled_cache_dir()`` under a digest of ``key`` (what the function is made from: the
+    planner's source, the robot's numbers, the configuration; ``JumpNLP._compile_key``) and CasADi's version, so every
+    later process loads it in milliseconds instead of compiling it again (the two momentum functions took ~2.8 s of
+    each process's NLP build; CasADi's own JIT compiles in a temporary folder every time). Without a key the digest
+    is the generated C source's (~0.1 s per function to generate). ``-O0``: one knot's momentum Hessian (~38k
+    instructions) compiles in ~2 s CPU and ran as fast as with ``-O1`` (~12 s to compile), ~12x faster than CasADi's
+    virtual machine.
     """
-    fn = ca.Function(name, ins, outs)
     if not compile_c:
-        return fn, False
+        return ca.Function(name, *make()), False
+    fn = None
     try:
         folder = compiled_cache_dir()
         folder.mkdir(parents=True, exist_ok=True)
-        with tempfile.TemporaryDirectory(prefix=f".{name}.", dir=folder) as tmp:
-            source = Path(tmp) / f"{name}.c"
-            gen = ca.CodeGenerator(source.name, {"with_header": False})
-            gen.add(fn)
-            gen.generate(tmp + os.sep)
-            code = source.read_bytes()
-            digest = hashlib.sha256(code + b"-O0 " + ca.__version__.encode()).hexdigest()[:16]
-            lib = folder / f"{name}_{digest}.so"
-            if not lib.exists():
-                built = Path(tmp) / lib.name
-                cc = os.environ.get("CC", "gcc")
-                subprocess.run(
-                    [cc, "-O0", "-fPIC", "-shared", str(source), "-o", str(built)],
-                    check=True,
-                    capture_output=True,
-                    timeout=600,
-                )
-                os.replace(built, lib)  # whole or absent, even with several processes compiling at once
+        tag = hashlib.sha256(f"{name}|{key}|-O0|{ca.__version__}".encode()).hexdigest()[:16] if key else None
+        lib = folder / f"{name}_{tag}.so" if tag else None
+        if lib is None or not lib.exists():
+            fn = ca.Function(name, *make())
+            with tempfile.TemporaryDirectory(prefix=f".{name}.", dir=folder) as tmp:
+                source = Path(tmp) / f"{name}.c"
+                gen = ca.CodeGenerator(source.name, {"with_header": False})
+                gen.add(fn)
+                gen.generate(tmp + os.sep)
+                if lib is None:
+                    digest = hashlib.sha256(source.read_bytes() + b"-O0 " + ca.__version__.encode()).hexdigest()[:16]
+                    lib = folder / f"{name}_{digest}.so"
+                if not lib.exists():
+                    built = Path(tmp) / lib.name
+                    cc = os.environ.get("CC", "gcc")
+                    subprocess.run(
+                        [cc, "-O0", "-fPIC", "-shared", str(source), "-o", str(built)],
+                        check=True,
+                        capture_output=True,
+                        timeout=600,
+                    )
+                    os.replace(built, lib)  # whole or absent, even with several processes compiling at once
         return ca.external(name, str(lib)), True
     except (OSError, subprocess.SubprocessError, RuntimeError):
-        return fn, False
+        return (fn if fn is not None else ca.Function(name, *make())), False
 
 
 def _cross(a, b):
@@ -235,6 +245,17 @@ class JumpNLP:
         t0 = time.perf_counter()
         self._build()
         self.build_time = time.perf_counter() - t0
+
+    @cached_property
+    def _compile_key(self) -> str:
+        """What the per-knot functions are made from: this package's planner source, the robot's numbers and ground
+        probes, the configuration (a change to any of them compiles new libraries; stale ones are never loaded)."""
+        here = Path(__file__).resolve().parent
+        src = b"".join((here / f).read_bytes() for f in ("nlp.py", "robot.py"))
+        probes = [(pr.name, pr.body, pr.pos.tolist(), pr.rot.tolist(), pr.shape, pr.size.tolist(), pr.is_foot)
+                  for pr in self.robot.ground_probes]
+        blob = json.dumps([self.robot.fingerprint(), probes, self.cfg.to_dict()], sort_keys=True, default=str)
+        return hashlib.sha256(src + blob.encode()).hexdigest()
 
     # ------------------------------------------------------------------ layout helpers
     @property
@@ -489,16 +510,20 @@ class JumpNLP:
         rows_f = ca.substitute(heights(com, feet=True), qs, q_to + (q_land - q_to) * h)
         flight = ca.Function("ground_flight", [zf, q_land, terrain, h, frac], [rows_f])
         mu_s, mu_f = ca.SX.sym("mu", rows_s.shape[0]), ca.SX.sym("mu", rows_f.shape[0])
-        cc = self.cfg.speed.compile_momentum
+        cc, key = self.cfg.speed.compile_momentum, self._compile_key
         fins = [zf, q_land, terrain, h, frac]
         derivs = {
-            "stance_jac": _knot_function("gs_jac", [zs, terrain], [ca.densify(ca.jacobian(rows_s, zs))], cc),
-            "stance_hess": _knot_function(
-                "gs_hess", [zs, terrain, mu_s], [ca.triu(ca.hessian(ca.dot(mu_s, rows_s), zs)[0])], cc
+            "stance_jac": _knot_function(
+                "gs_jac", lambda: ([zs, terrain], [ca.densify(ca.jacobian(rows_s, zs))]), cc, key
             ),
-            "flight_jac_t": _knot_function("gf_jac", fins, [ca.densify(ca.jacobian(rows_f, zf)).T], cc),
+            "stance_hess": _knot_function(
+                "gs_hess", lambda: ([zs, terrain, mu_s], [ca.triu(ca.hessian(ca.dot(mu_s, rows_s), zs)[0])]), cc, key
+            ),
+            "flight_jac_t": _knot_function(
+                "gf_jac", lambda: (fins, [ca.densify(ca.jacobian(rows_f, zf)).T]), cc, key
+            ),
             "flight_hess": _knot_function(
-                "gf_hess", [*fins, mu_f], [ca.triu(ca.hessian(ca.dot(mu_f, rows_f), zf)[0])], cc
+                "gf_hess", lambda: ([*fins, mu_f], [ca.triu(ca.hessian(ca.dot(mu_f, rows_f), zf)[0])]), cc, key
             ),
         }
         self.ground_compiled = all(c for _, c in derivs.values())
@@ -619,9 +644,12 @@ class JumpNLP:
         z = ca.vertcat(qz, qdz)
         l_k = ang_mom(qz, qdz)
         compile_c = self.cfg.speed.compile_momentum
-        knot_jac, c1 = _knot_function("mom_jac", [qz, qdz], [ca.densify(ca.jacobian(l_k, z))], compile_c)
+        key = self._compile_key
+        knot_jac, c1 = _knot_function(
+            "mom_jac", lambda: ([qz, qdz], [ca.densify(ca.jacobian(l_k, z))]), compile_c, key
+        )
         knot_hess, c2 = _knot_function(
-            "mom_hess", [qz, qdz, mu], [ca.triu(ca.hessian(ca.dot(mu, l_k), z)[0])], compile_c
+            "mom_hess", lambda: ([qz, qdz, mu], [ca.triu(ca.hessian(ca.dot(mu, l_k), z)[0])]), compile_c, key
         )
         self.momentum_compiled = c1 and c2
         # global index of each knot's z: q at columns 6..17 and qd at 31..42 of the knot's block (ascending in z)
