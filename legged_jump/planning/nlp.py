@@ -628,7 +628,7 @@ class JumpNLP:
         The per-knot parts are one small function of one knot (``3 x 24`` Jacobian, ``24 x 24`` Hessian), compiled
         with the system C compiler where one is found (``SpeedCfg.compile_momentum``: ~12x faster than CasADi's
         virtual machine) and mapped over the knots; the rest stays SX. Same numbers as differentiating the whole
-        SX graph, to rounding. Returns the nlpsol options ``jac_g`` and ``hess_lag``.
+        SX graph, to rounding. Returns the nlpsol options ``jac_g``, ``hess_lag`` (and ``grad_f``).
         """
         n, n_g, n_rest = self.n, int(self._lbg.size), self.n_rest
         m = n - 1  # knots with a momentum (the take-off knot has no interval after it)
@@ -692,11 +692,29 @@ class JumpNLP:
         hess_lag = ca.Function(
             "nlp_hess_l", [xs, ps, lfs, lgs], [hess], ["x", "p", "lam_f", "lam_g"], ["triu_hess_gamma_x_x"]
         )
-        return {"jac_g": jac_g, "hess_lag": hess_lag}
+        # the objective's gradient from the cost alone: nlpsol would derive it from the whole oracle (f and g), ~0.6 s
+        # CPU of each IPOPT instance's construction; the same numbers (the 0.8 m plan is identical to the bit)
+        grad_f = ca.Function("nlp_grad_f", [w, p], [cost, ca.gradient(cost, w)], ["x", "p"], ["f", "grad_f_x"])
+        return {"jac_g": jac_g, "hess_lag": hess_lag, "grad_f": grad_f}
 
     def make_solver(self, extra: dict | None = None):
         """An IPOPT instance of this problem, with ``extra`` nlpsol/IPOPT options on top of the configured ones."""
-        return ca.nlpsol("jump", "ipopt", self._problem, self._opts | (extra or {}))
+        return ca.nlpsol("jump", "ipopt", self._oracle(), self._opts | (extra or {}))
+
+    def _oracle(self):
+        """What nlpsol is built from. With the structured derivatives (which bring their own Jacobian, Hessian and
+        objective gradient) an MX function calling the SX objective and the SX constraints separately: nlpsol then
+        derives nothing from the whole graph, and its construction takes 1.5 s instead of 2.7 s CPU (3.3 s without
+        the own gradient); the values are the same operations, so the 0.8 m plan is identical to the bit."""
+        if not (self.cfg.leg_momentum and self.cfg.speed.structured_momentum_derivatives):
+            return self._problem
+        if getattr(self, "_oracle_fn", None) is None:
+            pr = self._problem
+            f_fn = ca.Function("f_sx", [pr["x"], pr["p"]], [pr["f"]])
+            g_fn = ca.Function("g_sx", [pr["x"], pr["p"]], [pr["g"]])
+            x, p = ca.MX.sym("x", pr["x"].shape[0]), ca.MX.sym("p", pr["p"].shape[0])
+            self._oracle_fn = ca.Function("nlp", [x, p], [f_fn(x, p), g_fn(x, p)], ["x", "p"], ["f", "g"])
+        return self._oracle_fn
 
     def bounds(self, params: NLPParams) -> tuple[np.ndarray, np.ndarray]:
         """Variable bounds; the first knot (homing at rest) and the take-off forces (zero) are fixed here."""
