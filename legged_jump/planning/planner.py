@@ -124,11 +124,13 @@ class JumpPlanner:
         ramp = self.cfg.ground_ramp
         if max(gap_x, gap_y) < ramp:
             low_name, high_name = ("start", "landing") if up else ("landing", "start")
+            gap = max(gap_x, gap_y)
+            where = f"{1e3 * gap:.0f} mm from" if gap >= 0.0 else f"{-1e3 * gap:.0f} mm inside"
             raise InfeasibleJumpError(
                 f"footholds too close for a {1e3 * (z_hi - z_lo):.0f} mm step: {target} puts the {low_name} feet "
-                f"{1e3 * max(gap_x, gap_y):.0f} mm from the {high_name} footprint {1e3 * (z_hi - z_lo):.0f} mm "
-                f"higher (at least {1e3 * ramp:.0f} mm needed, PlannerCfg.ground_ramp: the step's edge would run "
-                "under or against a planted foot)",
+                f"{where} the {high_name} footprint {1e3 * (z_hi - z_lo):.0f} mm higher (at least "
+                f"{1e3 * ramp:.0f} mm apart needed, PlannerCfg.ground_ramp: the step's edge would run under or "
+                "against a planted foot)",
                 status="Footholds_Overlap",
             )
 
