@@ -1,4 +1,5 @@
-"""Issue 23: warm starts from solved plans, refusals for footholds on two grounds, the CLI's whole target, and the
+"""Issue 23: the NLP's ground probes against MuJoCo, warm starts from solved plans, refusals for footholds on two
+grounds, the CLI's whole target, and the
 open-loop replay of a sideways plan that the ground rows now make (it was refused with a thigh below the ground).
 
 Real CasADi, IPOPT and MuJoCo. The full-size NLP is shared with tests/test_planning.py when both run in one process
@@ -138,3 +139,36 @@ def test_open_loop_replay_of_the_sideways_plan_lands_near_its_footholds(sideways
     assert np.all(np.isfinite(err["feet"])), err
     assert err["trunk"] < 0.05, err
     assert np.max(err["feet"]) < 0.15, err
+
+
+def test_ground_probes_are_the_lowest_points_mujoco_sees():
+    """Independent of the planner's kinematics: at random joint angles, each geom's lowest point by MuJoCo's forward
+    kinematics (``checks._geom_low_points``: box corners, sphere bottoms) is what the NLP's probes say, to the
+    0.3 mm of the smoothed |x| (never higher than MuJoCo's: the rows are conservative). The calf's lower end is
+    not probed; it stays above its foot sphere's bottom."""
+    import casadi as ca
+    import mujoco
+
+    from legged_jump.planning.checks import _geom_low_points
+
+    robot = default_robot()
+    m = robot.model
+    q_sym = ca.SX.sym("q", 12)
+    fn = ca.Function("probes", [q_sym], list(robot.ground_probe_expr(q_sym)))
+    names = [p.name.split(" ")[0] for p in robot.ground_probes]
+    data = mujoco.MjData(m)
+    rng = np.random.default_rng(3)
+    for _ in range(20):
+        q = rng.uniform(robot.q_lower, robot.q_upper)
+        data.qpos[:3], data.qpos[3:7], data.qpos[robot.qpos_adr] = 0.0, (1.0, 0.0, 0.0, 0.0), q
+        mujoco.mj_kinematics(m, data)
+        z = np.asarray(fn(q)[0]).ravel()
+        for name in set(names):
+            g = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, name)
+            low = _geom_low_points(m, g, data.geom_xpos[g][None], data.geom_xmat[g].reshape(1, 3, 3))[0, :, 2].min()
+            probed = min(zz for zz, n in zip(z, names, strict=True) if n == name)
+            if name.endswith("calf"):
+                foot = z[names.index(name.replace("calf", "foot"))]
+                assert min(probed, foot) <= low + 1e-9, name  # the lower end is covered by the foot sphere
+                continue
+            assert low - 3e-4 <= probed <= low + 1e-9, (name, probed, low)
