@@ -1,6 +1,6 @@
 """Issue 23: the NLP's ground probes against MuJoCo, warm starts from solved plans, refusals for footholds on two
-grounds, the CLI's whole target, and the
-open-loop replay of a sideways plan that the ground rows now make (it was refused with a thigh below the ground).
+grounds, the CLI's whole target, and the open-loop replay of a sideways plan that the ground rows now make (it was
+refused with a thigh below the ground).
 
 Real CasADi, IPOPT and MuJoCo. The full-size NLP is shared with tests/test_planning.py when both run in one process
 (``planner.get_nlp`` caches it per configuration).
