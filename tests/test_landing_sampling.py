@@ -98,10 +98,12 @@ def _shipped_flat(n: int, **changes):
     return env, policy
 
 
-def test_a_settled_landing_ends_the_episode_as_a_time_out():
-    """The shipped flat policy lands and stands: with end_after_landing every episode ends as a time-out soon after
-    the planned touch-down, standing upright on its feet, well before the 3 s episode."""
-    env, policy = _shipped_flat(8, termination__end_after_landing=0.3, init_state__joint_noise=0.0)
+@pytest.mark.parametrize("wait", [0.3, 1.2])  # 1.2 s: past the end of the plan, where the reference clock stops
+def test_a_settled_landing_ends_the_episode_as_a_time_out(wait):
+    """The shipped flat policy lands and stands: with end_after_landing every episode ends as a time-out that long
+    after the planned touch-down, standing upright on its feet, before the 3 s episode."""
+    env, policy = _shipped_flat(8, termination__end_after_landing=wait, init_state__joint_noise=0.0)
+    assert env.touchdown_step + round(1.2 / env.step_dt) > env.ref_len  # the long wait outlasts the plan
     env.trigger_step[:] = 20
     ended_at = torch.full((env.num_envs,), -1)
     settled = torch.zeros(env.num_envs, dtype=torch.bool)
@@ -116,7 +118,7 @@ def test_a_settled_landing_ends_the_episode_as_a_time_out():
                 break
     after_td = ended_at - (20 + env.touchdown_step)
     assert settled.all(), "every robot lands, settles and ends as a time-out"
-    assert (after_td >= round(0.3 / env.step_dt)).all() and (ended_at < env.max_episode_length - 30).all()
+    assert (after_td >= round(wait / env.step_dt)).all() and (ended_at < env.max_episode_length).all()
 
 
 def test_fall_term_pays_once_when_tilt_ends_the_episode():

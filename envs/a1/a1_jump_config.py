@@ -75,19 +75,23 @@ class A1JumpFlatCfg(A1JumpCfg):
 class A1JumpRoughBaseCfg(A1JumpCfg):
     """What the ablation and the proposed task share: Table III's obstacles as legged_gym builds them (the base
     terrain's defaults: four height levels, a new spawn every reset), and the training that learns landings on them
-    (docs/training.md, session 7): 30 % of episodes start in the planned flight, an episode ends 0.5 s after a
-    settled landing, and a fall on the hips pays what a fall on the trunk pays."""
+    (docs/training.md, session 7): 30 % of episodes start in the planned flight, and a fall on the hips pays what a
+    fall on the trunk pays."""
 
     class terrain(A1JumpCfg.terrain):
         kind = "discrete_obstacles"
 
     class init_state(A1JumpCfg.init_state):
-        # session 7's A/B (same seed, same wall time, 20 trials a cell at 10 cm): with these two the 5-scenario mean
-        # was 0.70 / 0.65 / 0.72 at it. 50 / 100 / 150 against 0.31 / 0.44 / 0.52 without
+        # session 7's A/B (same seed, same wall time, 20 trials a cell at 10 cm): with these starts and the early end
+        # below at 0.5 s the 5-scenario mean was 0.70 / 0.65 / 0.72 / 0.62 at it. 50-200 against 0.31 / 0.44 / 0.52 /
+        # 0.23 without either
         landing_init_prob = 0.3
 
     class termination(A1JumpCfg.termination):
-        end_after_landing = 0.5
+        # off: at 0.5 s (the A/B's B) the feet drifted from their footholds after it. 200 (flat, 20 trials: 3.8 cm at
+        # it. 200, 5.8-6.9 cm at it. 250 on three continuations), the same continuation without it held 3.8 cm. The
+        # critic sees no foot position, so the value it bootstraps at the early end cannot carry the foothold reward
+        end_after_landing = 0.0
 
     class rewards(A1JumpCfg.rewards):
         class scales(A1JumpCfg.rewards.scales):

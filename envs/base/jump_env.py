@@ -462,8 +462,8 @@ class JumpEnv(VecEnv):
         """Worlds ``termination.end_after_landing`` or longer past the planned touch-down that stand still upright
         on all feet (the settled thresholds of ``termination``): their episode has nothing left to teach."""
         t = self.cfg.termination
-        after = (self.ref_step >= self.touchdown_step + int(round(t.end_after_landing / self.step_dt)))
-        after &= self.episode_length_buf > self.trigger_step
+        clock = self.episode_length_buf - self.trigger_step  # policy steps since the trigger; the reference clock
+        after = clock >= self.touchdown_step + int(round(t.end_after_landing / self.step_dt))  # stops at the plan's end
         still = torch.linalg.norm(self.state.base_lin_vel, dim=-1) < t.settled_speed
         upright = ~self.tilted(t.settled_tilt)
         return after & still & upright & self.state.foot_contact.bool().all(dim=-1)
