@@ -35,7 +35,8 @@ def _env(cfg_cls, n: int = 8, task: str = "a1_jump_flat", **changes):
 
 @pytest.fixture(scope="module")
 def rough():
-    return _env(A1JumpRoughCfg, n=16, task="a1_jump_rough", init_state__reference_init_prob=0.0)
+    return _env(A1JumpRoughCfg, n=16, task="a1_jump_rough", init_state__reference_init_prob=0.0,
+                init_state__landing_init_prob=0.0)
 
 
 def test_every_reset_draws_a_new_spawn_on_a_level_pad(rough):
@@ -196,3 +197,13 @@ def test_deployment_form_starts_standing_and_watches_to_the_end():
     dep = deployment_cfg(cfg)
     assert dep.init_state.landing_init_prob == 0.0 and dep.termination.end_after_landing == 0.0
     assert cfg.init_state.landing_init_prob == 0.3  # the task's own config is left alone
+
+
+def test_critic_sees_the_ground_under_the_planned_footholds():
+    env = _env(A1JumpRoughCfg, n=6, task="a1_jump_rough", observations__critic_footholds=True)
+    sl = env.privileged_obs_layout["foothold_height"]
+    planned = env.ref_touchdown_feet_xy.numpy()
+    for i, xyz in enumerate(env.env_origins.numpy()):  # after every reset: this episode's landing ground
+        want = env.terrain.height_at(xyz[None, :2] + planned) - xyz[2]
+        np.testing.assert_allclose(env.get_observations()["privileged"][i, sl].numpy(), want, atol=1e-6)
+    assert env.num_privileged_obs == _env(A1JumpRoughCfg, n=2, task="a1_jump_rough").num_privileged_obs + 12

@@ -11,7 +11,7 @@ import torch
 
 import envs  # noqa: F401
 from envs.a1.a1_jump_config import A1JumpNarrowCfg
-from envs.base.jump_env import OBS_MIRROR, POLICY_OBS, PRIVILEGED_OBS
+from envs.base.jump_env import FOOTHOLD_OBS, OBS_MIRROR, POLICY_OBS, PRIVILEGED_OBS
 from envs.base.symmetry import PLAN_ASYMMETRY_TOL, JumpMirror, mirror_samples
 from legged_jump.conventions import LEGS
 from legged_jump.rl.runner import make_runner, make_task_runner, train_cfg_to_dict
@@ -20,9 +20,10 @@ from legged_jump.sim.mirror import mirror_axial, mirror_joint_map, mirror_leg_or
 from legged_jump.utils.task_registry import task_registry
 
 
-def _env(n: int = 4, **reference):
+def _env(n: int = 4, critic_footholds: bool = False, **reference):
     cfg = A1JumpNarrowCfg()
     cfg.env.num_envs = n
+    cfg.observations.critic_footholds = critic_footholds
     cfg.observations.add_noise = False
     cfg.domain_rand.randomize_friction = False
     cfg.sim.nthread = 1
@@ -50,7 +51,7 @@ def test_the_a1_joint_mirror_comes_from_its_mjcf():
 
 
 def test_every_observation_term_says_how_it_mirrors():
-    assert {name for name, _ in POLICY_OBS + PRIVILEGED_OBS} == set(OBS_MIRROR)
+    assert {name for name, _ in POLICY_OBS + PRIVILEGED_OBS + FOOTHOLD_OBS} == set(OBS_MIRROR)
 
 
 def _mirrored_state(qpos: torch.Tensor, qvel: torch.Tensor, origin_from: torch.Tensor, origin_to: torch.Tensor,
@@ -141,3 +142,27 @@ def test_ppo_learns_with_mirrored_samples(env, tmp_path):
     assert (tmp_path / "model_0.pt").is_file()
     sym.use_data_augmentation = False
     assert train_cfg_to_dict(train_cfg)["algorithm"]["symmetry_cfg"] is None
+
+
+def test_critic_foothold_terms_mirror_foot_by_foot():
+    """With observations.critic_footholds the critic sees each foot's offset from its planned foothold: world 1
+    mirrored from world 0 gives the mirrored offsets, the partner foot's with y flipped (the narrow plan's footholds
+    are symmetric to a few mm)."""
+    e = _env(n=2, critic_footholds=True)
+    m = JumpMirror(e)
+    qpos = torch.zeros(2, e.nq)
+    qpos[:, :3] = e.env_origins + torch.tensor([0.3, 0.04, 0.3])
+    qpos[:, 3] = 1.0
+    qpos[:, 7:] = e.default_joint_pos + torch.linspace(-0.2, 0.2, 12)
+    qvel = torch.zeros(2, e.nv)
+    qpos[1], qvel[1] = _mirrored_state(qpos[0], qvel[0], e.env_origins[0], e.env_origins[1], m)
+    e.sim.reset(torch.arange(2), qpos, qvel)
+    e._compute_observations()
+    obs = e.get_observations()
+    sl = e.privileged_obs_layout["foothold_offset"]
+    assert sl.stop - sl.start == 8 and e.num_privileged_obs == obs["privileged"].shape[1]
+    got, want = obs["privileged"][1, sl], m.observations(obs[0:1])["privileged"][0, sl]
+    torch.testing.assert_close(got, want, atol=0.01, rtol=0)
+    feet = e.state.foot_pos[0, :, :2] - e.env_origins[0, :2] - e.ref_touchdown_feet_xy
+    torch.testing.assert_close(obs["privileged"][0, sl], feet.flatten(), atol=1e-6, rtol=0)
+    e.sim.close()

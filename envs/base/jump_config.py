@@ -143,6 +143,11 @@ class JumpTaskCfg(BaseConfig):
     class observations:
         add_noise = True
         noise_level = 1.0
+        # The critic also sees each foot's offset from its planned foothold and the ground under the footholds
+        # (FOOTHOLD_OBS in envs/base/jump_env.py; not in the paper). Without them the value bootstrapped at an early end
+        # (termination.end_after_landing) cannot tell feet on their footholds from feet 10 cm off (docs/training.md,
+        # session 7). Changes the critic's input size: a checkpoint trained without it does not resume with it.
+        critic_footholds = False
 
         class scales:
             ang_vel = 0.25

@@ -50,6 +50,14 @@ PRIVILEGED_OBS: tuple[tuple[str, int | str], ...] = (
     ("friction", 1),
     ("foot_contact", "feet"),
 )
+#: What the critic also sees with ``observations.critic_footholds`` (not in the paper): each foot's xy offset from its
+#: planned touch-down foothold (metres, world frame; "feet_xy" = 2 per foot, FR x, FR y, FL x, ...) and the ground
+#: height under each planned foothold relative to the spawn (the terrain the landing meets). The value of a landing
+#: depends on both, and neither is in the observations above.
+FOOTHOLD_OBS: tuple[tuple[str, int | str], ...] = (
+    ("foothold_offset", "feet_xy"),
+    ("foothold_height", "feet"),
+)
 #: How each observation term maps under the left-right mirror (envs/base/symmetry.py): "polar" vectors flip y
 #: (velocities, positions, gravity), "axial" ones flip x and z (angular velocity), "joints" and "feet" swap the
 #: left and right legs (joints also flip the abduction angles' sign, read from the MJCF), "scalar" stays.
@@ -57,7 +65,7 @@ OBS_MIRROR: dict[str, str] = {
     "ang_vel": "axial", "gravity": "polar", "joint_pos": "joints", "joint_vel": "joints", "actions": "joints",
     "ref_joint_pos": "joints", "trigger": "scalar",
     "lin_vel": "polar", "height": "scalar", "base_pos_error": "polar", "phase": "scalar", "friction": "scalar",
-    "foot_contact": "feet",
+    "foot_contact": "feet", "foothold_offset": "feet_xy", "foothold_height": "feet",
 }
 
 
@@ -182,9 +190,11 @@ class JumpEnv(VecEnv):
         if self.nq != 7 + self.num_actions or self.nv != 6 + self.num_actions:
             raise ValueError(f"the robot model must be a free base plus one actuated hinge per joint: nq {self.nq}, "
                              f"nv {self.nv} for {self.num_actions} actuators")
-        sizes = {"joints": self.num_actions, "feet": int(self.state.foot_contact.shape[1])}
+        feet = int(self.state.foot_contact.shape[1])
+        sizes = {"joints": self.num_actions, "feet": feet, "feet_xy": 2 * feet}
         self.policy_obs_layout = obs_layout(POLICY_OBS, sizes)
-        self.privileged_obs_layout = obs_layout(PRIVILEGED_OBS, sizes)
+        privileged = PRIVILEGED_OBS + (FOOTHOLD_OBS if self.cfg.observations.critic_footholds else ())
+        self.privileged_obs_layout = obs_layout(privileged, sizes)
         self.num_obs = list(self.policy_obs_layout.values())[-1].stop
         self.num_privileged_obs = list(self.privileged_obs_layout.values())[-1].stop
 
@@ -286,6 +296,7 @@ class JumpEnv(VecEnv):
         self.trigger_step = torch.zeros(n, dtype=torch.long, device=dev)
         self.ref_step = torch.zeros(n, dtype=torch.long, device=dev)
         self.env_origins = f(n, 3)
+        self.foothold_height = f(n, self.state.foot_contact.shape[1])  # ground under the planned footholds - spawn
         self.friction = f(n)
         self.gravity_b = f(n, 3)
         self.gravity_w = torch.tensor([0.0, 0.0, -1.0], device=dev).expand(n, 3)
@@ -364,6 +375,10 @@ class JumpEnv(VecEnv):
             "friction": self.friction.unsqueeze(-1),
             "foot_contact": st.foot_contact.float(),
         }
+        if self.cfg.observations.critic_footholds:
+            target = self.ref_touchdown_feet_xy.unsqueeze(0) + self.env_origins[:, None, :2]
+            terms["foothold_offset"] = (st.foot_pos[..., :2] - target).flatten(1)
+            terms["foothold_height"] = self.foothold_height
         torch.cat([terms[name] for name in self.privileged_obs_layout], dim=-1, out=self._obs["privileged"])
 
     def get_observations(self) -> TensorDict:
@@ -498,6 +513,8 @@ class JumpEnv(VecEnv):
         if self.cfg.terrain.redraw_spawn and not self.terrain.is_flat:  # a new landing every episode
             spawn = self.terrain.spawn_points(k, self._rng, self._levels_np(env_ids))
             self.env_origins[env_ids] = torch.as_tensor(spawn, dtype=torch.float, device=self.device)
+        if self.cfg.observations.critic_footholds:
+            self._update_foothold_height(env_ids)
         qpos = torch.zeros(k, self.nq, device=self.device)
         qpos[:, :3] = self.env_origins[env_ids]
         qpos[:, 2] += self.cfg.init_state.base_height
@@ -525,6 +542,13 @@ class JumpEnv(VecEnv):
         self.actions[env_ids] = 0.0
         self.last_actions[env_ids] = 0.0
         self.last_last_actions[env_ids] = 0.0
+
+    def _update_foothold_height(self, env_ids: torch.Tensor) -> None:
+        """The ground under each planned foothold of ``env_ids`` relative to its spawn (the terrain's own query)."""
+        origins = self.env_origins[env_ids].cpu().numpy()
+        feet = origins[:, None, :2] + self.ref_touchdown_feet_xy.cpu().numpy()[None]
+        height = self.terrain.height_at(feet) - origins[:, None, 2]
+        self.foothold_height[env_ids] = torch.as_tensor(height, dtype=torch.float, device=self.device)
 
     @property
     def _curriculum(self) -> bool:

@@ -73,6 +73,9 @@ class JumpMirror:
                 idx, s = idx[self.joint_perm], self.joint_sign
             elif kind == "feet":
                 idx, s = idx[self.feet_perm], torch.ones(len(idx), device=dev)
+            elif kind == "feet_xy":  # an (x, y) per foot: the partner foot's, y flipped
+                idx = idx.reshape(-1, 2)[self.feet_perm].flatten()
+                s = torch.tensor([1.0, -1.0], device=dev).repeat(len(self.feet_perm))
             elif kind in ("polar", "axial"):
                 s = torch.tensor([1.0, -1.0, 1.0] if kind == "polar" else [-1.0, 1.0, -1.0], device=dev)
             elif kind == "scalar":
