@@ -184,7 +184,7 @@ def test_tracking_termination_ends_a_robot_that_does_not_jump():
 
 
 def test_rough_task_spawns_on_flat_pads_of_the_obstacle_terrain():
-    env = _env(A1JumpRoughCfg, n=8, init_state__reference_init_prob=0.0)
+    env = _env(A1JumpRoughCfg, n=8, init_state__reference_init_prob=0.0, init_state__landing_init_prob=0.0)
     assert not env.terrain.is_flat
     origins = env.env_origins.numpy()
     np.testing.assert_allclose(origins[:, 2], env.terrain.height_at(origins[:, :2]), atol=1e-6)
