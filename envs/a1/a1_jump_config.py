@@ -89,8 +89,9 @@ class A1JumpRoughBaseCfg(A1JumpCfg):
 
     class termination(A1JumpCfg.termination):
         # off: at 0.5 s (the A/B's B) the feet drifted from their footholds after it. 200 (flat, 20 trials: 3.8 cm at
-        # it. 200, 5.8-6.9 cm at it. 250 on three continuations), the same continuation without it held 3.8 cm. The
-        # critic sees no foot position, so the value it bootstraps at the early end cannot carry the foothold reward
+        # it. 200, 5.8-6.9 cm at it. 250 on three continuations); without it the same continuation held 3.8 cm at it.
+        # 250 and drifted later (4.5 / 6.8 / 8.6 cm at it. 300 / 350 / 400), so the early end is one cause, not the only
+        # one (docs/training.md, session 7). The critic sees no foot position unless observations.critic_footholds
         end_after_landing = 0.0
 
     class rewards(A1JumpCfg.rewards):
