@@ -1,0 +1,21 @@
+task: a1_jump_rough
+created: '2026-12-18T10:08:51'
+argv:
+- train.py
+- --task=a1_jump_rough
+- --resume
+- --load_run
+- /work/main/logs/a1_jump_rough/Dec18_08-52-10_s7_B_landing
+- --checkpoint
+- '200'
+- --max_iterations=1500
+- --num_envs=512
+- --seed=1
+- --threads
+- '1'
+- --set
+- train.runner.save_interval=25
+- --set
+- termination.end_after_landing=0.0
+- --run_name
+- s7_P_noend
