@@ -29,6 +29,7 @@ from legged_jump.rl.runner import NothingToTrain, make_task_runner
 from legged_jump.utils.io import jsonable
 from legged_jump.utils.run_folder import RunFolder
 from legged_jump.utils.task_registry import task_registry
+from tests.conftest import set_fields
 
 ROOT = Path(__file__).resolve().parent.parent
 TASK = "a1_jump_flat"
@@ -79,13 +80,7 @@ def _env_for(args: argparse.Namespace, **cfg_overrides):
     env_cfg, _ = task_registry.get_cfgs(TASK)
     env_cfg.env.num_envs = 8
     env_cfg.sim.nthread = 1
-    for dotted, value in cfg_overrides.items():
-        node = env_cfg
-        *path, last = dotted.split(".")
-        for part in path:
-            node = getattr(node, part)
-        setattr(node, last, value)
-    env, _ = task_registry.make_env(TASK, env_cfg=env_cfg)
+    env, _ = task_registry.make_env(TASK, env_cfg=set_fields(env_cfg, cfg_overrides, sep="."))
     return env
 
 

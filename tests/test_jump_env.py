@@ -13,6 +13,7 @@ import envs  # noqa: F401
 from envs.a1.a1_jump_config import A1JumpFlatCfg, A1JumpPaperFlatCfg, A1JumpRoughCfg
 from legged_jump.rl.runner import make_runner, train_cfg_to_dict
 from legged_jump.utils.task_registry import task_registry
+from tests.conftest import set_fields
 
 N = 8
 
@@ -22,13 +23,7 @@ def _env(cfg_cls=A1JumpPaperFlatCfg, n=N, **changes):
     cfg = cfg_cls()
     cfg.env.num_envs = n
     cfg.observations.add_noise = False
-    for dotted, value in changes.items():
-        obj = cfg
-        *path, last = dotted.split("__")
-        for p in path:
-            obj = getattr(obj, p)
-        setattr(obj, last, value)
-    env, _ = task_registry.make_env("a1_jump_flat", env_cfg=cfg)
+    env, _ = task_registry.make_env("a1_jump_flat", env_cfg=set_fields(cfg, changes))
     return env
 
 

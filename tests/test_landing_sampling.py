@@ -16,6 +16,7 @@ from legged_jump.rl.playback import deployment_cfg, load_run, policy_from_checkp
 from legged_jump.sim import Terrain
 from legged_jump.sim.landings import classify, landing_classes
 from legged_jump.utils.task_registry import task_registry
+from tests.conftest import set_fields
 
 
 def _env(cfg_cls, n: int = 8, task: str = "a1_jump_flat", **changes):
@@ -23,13 +24,7 @@ def _env(cfg_cls, n: int = 8, task: str = "a1_jump_flat", **changes):
     cfg.env.num_envs = n
     cfg.sim.nthread = 1
     cfg.observations.add_noise = False
-    for dotted, value in changes.items():
-        obj = cfg
-        *path, last = dotted.split("__")
-        for p in path:
-            obj = getattr(obj, p)
-        setattr(obj, last, value)
-    env, _ = task_registry.make_env(task, env_cfg=cfg)
+    env, _ = task_registry.make_env(task, env_cfg=set_fields(cfg, changes))
     return env
 
 
@@ -88,13 +83,7 @@ def _shipped_flat(n: int, **changes):
     cfg = deployment_cfg(run.env_cfg)
     cfg.env.num_envs = n
     cfg.sim.nthread = 1
-    for dotted, value in changes.items():
-        obj = cfg
-        *path, last = dotted.split("__")
-        for p in path:
-            obj = getattr(obj, p)
-        setattr(obj, last, value)
-    env, _ = task_registry.make_env("a1_jump_flat", env_cfg=cfg, reference=run.reference)
+    env, _ = task_registry.make_env("a1_jump_flat", env_cfg=set_fields(cfg, changes), reference=run.reference)
     policy, _ = policy_from_checkpoint(env, run.train_cfg, run.checkpoint)
     return env, policy
 
