@@ -376,8 +376,7 @@ class JumpEnv(VecEnv):
             "foot_contact": st.foot_contact.float(),
         }
         if self.cfg.observations.critic_footholds:
-            target = self.ref_touchdown_feet_xy.unsqueeze(0) + self.env_origins[:, None, :2]
-            terms["foothold_offset"] = (st.foot_pos[..., :2] - target).flatten(1)
+            terms["foothold_offset"] = (st.foot_pos[..., :2] - self._foothold_targets()).flatten(1)
             terms["foothold_height"] = self.foothold_height
         torch.cat([terms[name] for name in self.privileged_obs_layout], dim=-1, out=self._obs["privileged"])
 
@@ -477,8 +476,8 @@ class JumpEnv(VecEnv):
         """Worlds ``termination.end_after_landing`` or longer past the planned touch-down that stand still upright
         on all feet (the settled thresholds of ``termination``): their episode has nothing left to teach."""
         t = self.cfg.termination
-        clock = self.episode_length_buf - self.trigger_step  # policy steps since the trigger; the reference clock
-        after = clock >= self.touchdown_step + int(round(t.end_after_landing / self.step_dt))  # stops at the plan's end
+        clock = self.episode_length_buf - self.trigger_step  # steps since the trigger (ref_step stops at the plan's end)
+        after = clock >= self.touchdown_step + int(round(t.end_after_landing / self.step_dt))
         still = torch.linalg.norm(self.state.base_lin_vel, dim=-1) < t.settled_speed
         upright = ~self.tilted(t.settled_tilt)
         return after & still & upright & self.state.foot_contact.bool().all(dim=-1)
@@ -542,6 +541,10 @@ class JumpEnv(VecEnv):
         self.actions[env_ids] = 0.0
         self.last_actions[env_ids] = 0.0
         self.last_last_actions[env_ids] = 0.0
+
+    def _foothold_targets(self) -> torch.Tensor:
+        """Each world's planned touch-down footholds in the world frame, xy (N, feet, 2)."""
+        return self.ref_touchdown_feet_xy.unsqueeze(0) + self.env_origins[:, None, :2]
 
     def _update_foothold_height(self, env_ids: torch.Tensor) -> None:
         """The ground under each planned foothold of ``env_ids`` relative to its spawn (the terrain's own query)."""
@@ -666,8 +669,7 @@ class JumpEnv(VecEnv):
     def _reward_feet_landing(self) -> torch.Tensor:
         """After the planned touch-down: feet in contact on their planned footholds (xy), mean over the feet."""
         landing = (self.ref_step >= self.touchdown_step) & (self.episode_length_buf >= self.trigger_step)
-        target = self.ref_touchdown_feet_xy.unsqueeze(0) + self.env_origins[:, None, :2]
-        sq = torch.sum(torch.square(self.state.foot_pos[..., :2] - target), dim=-1)
+        sq = torch.sum(torch.square(self.state.foot_pos[..., :2] - self._foothold_targets()), dim=-1)
         sigma = self.cfg.rewards.sigmas.feet_landing
         per_foot = torch.exp(-sq / (sigma * sigma)) * self.state.foot_contact.float()
         return per_foot.mean(dim=-1) * landing.float()
