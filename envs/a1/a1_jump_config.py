@@ -165,7 +165,8 @@ class A1JumpPaperFlatCfg(JumpTaskCfg):
 FLAT_STD_CAP = {"start_iteration": 200, "end_iteration": 300, "start": 0.5, "end": 0.2}
 #: The rough tasks' ceiling, for their fine-tune from the flat policy (its std 0.54): 0.45 -> 0.25 over the first 200
 #: iterations. Without one, 250 iterations of the earlier rough fine-tunes held the std at 0.58 and drifted the front
-#: feet 7-16 cm off their footholds (issue 22); with it, session 7's runs kept them within 2-4 cm on flat ground.
+#: feet 7-16 cm off their footholds (issue 22). With it session 7's runs kept them within 4 cm to it. 200-300 and
+#: then drifted too (a ceiling of 0.15 as well): docs/training.md, session 7.
 ROUGH_STD_CAP = {"start_iteration": 0, "end_iteration": 200, "start": 0.45, "end": 0.25}
 
 
