@@ -228,6 +228,29 @@ def test_init_from_another_task_fine_tunes_from_its_weights(logs, tmp_path):
         train.train(_args(init_from=str(tmp_path / "nowhere")))
 
 
+def test_init_from_into_a_wider_critic_loads_the_actor_and_warms_the_critic_up(logs, tmp_path):
+    """A task whose critic sees more (the foothold terms) starts from another run's actor alone; during
+    train.runner.critic_warmup the actor does not move, the fresh critic does."""
+    import torch
+
+    import train
+
+    source = get_load_path(logs / "a1_jump_flat", str(_run_dir(logs)), None)
+    before = torch.load(source, weights_only=False)
+    os.environ["LEGGED_JUMP_LOGS"] = str(tmp_path)
+    try:
+        train.train(_args(task="a1_jump_rough", num_envs=4, max_iterations=1, run_name="wider",
+                          init_from=str(source), overrides=["observations.critic_footholds=true",
+                                                            "train.runner.critic_warmup=1"]))
+    finally:
+        os.environ["LEGGED_JUMP_LOGS"] = str(logs)
+    after = torch.load(next((tmp_path / "a1_jump_rough").iterdir()) / "model_0.pt", weights_only=False)
+    for name, value in before["actor_state_dict"].items():
+        assert torch.equal(after["actor_state_dict"][name], value), name  # frozen through the warm-up
+    first = next(k for k in after["critic_state_dict"] if k.endswith("weight"))
+    assert after["critic_state_dict"][first].shape[1] > before["critic_state_dict"][first].shape[1]
+
+
 def test_resume_with_a_changed_config_warns(logs, monkeypatch):
     import train
 

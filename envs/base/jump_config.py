@@ -233,6 +233,11 @@ class JumpTrainCfg(BaseConfig):
         logger = "tensorboard"
         check_for_nan = True
         obs_groups = {"actor": ["policy"], "critic": ["policy", "privileged"]}
+        # Iterations (from the run's first) in which PPO trains the critic alone, the actor frozen and the learning
+        # rate held (not in rsl-rl). For --init_from a run whose critic saw other observations (e.g. without
+        # observations.critic_footholds): its actor is loaded, the new critic starts from random weights, and its
+        # first advantages would be noise the actor follows. 0 = off.
+        critic_warmup = 0
 
         class std_cap:
             """A ceiling on PPO's exploration std (not in the paper): none before ``start_iteration``, then lowered

@@ -102,6 +102,7 @@ class JumpRunner(OnPolicyRunner):
     def __init__(self, env: Any, train_cfg: dict, log_dir: str | None = None, device: str = "cpu") -> None:
         train_cfg = dict(train_cfg)
         self.std_cap = train_cfg.pop("std_cap", None)  # ours, not rsl-rl's
+        self.critic_warmup = int(train_cfg.pop("critic_warmup", 0) or 0)  # ours too
         super().__init__(env, train_cfg, log_dir=log_dir, device=device)
         # rsl-rl records the git state of its own install (site-packages: "Could not find git repository" on every
         # run, and an empty git/ folder); this repository's state is the one that says what code trained the run
@@ -162,7 +163,10 @@ class JumpRunner(OnPolicyRunner):
         def guarded_update(*args: Any, **kwargs: Any) -> Any:
             state["in_update"] = True
             try:
-                out = update(*args, **kwargs)
+                if start + state["done"] < self.critic_warmup:
+                    out = self._update_critic_only(update, *args, **kwargs)
+                else:
+                    out = update(*args, **kwargs)
             finally:
                 state["in_update"] = False
             state["done"] += 1
@@ -194,6 +198,24 @@ class JumpRunner(OnPolicyRunner):
             log_dir = getattr(self.logger, "log_dir", None)
             if log_dir is not None and (Path(log_dir) / "git").is_dir() and not any((Path(log_dir) / "git").iterdir()):
                 (Path(log_dir) / "git").rmdir()  # no repository to record: no empty folder either
+
+    def _update_critic_only(self, update: Any, *args: Any, **kwargs: Any) -> Any:
+        """One PPO update that moves the critic alone: the actor's parameters (its std included) get no gradient, and
+        the learning rate the adaptive schedule raises on a zero KL is put back, so the first update after the
+        warm-up does not step the actor at a rate it never earned."""
+        actor = self.alg.actor
+        frozen = [p for p in actor.parameters() if p.requires_grad]
+        lr = self.alg.learning_rate
+        for p in frozen:
+            p.requires_grad_(False)
+        try:
+            return update(*args, **kwargs)
+        finally:
+            for p in frozen:
+                p.requires_grad_(True)
+            self.alg.learning_rate = lr
+            for group in self.alg.optimizer.param_groups:
+                group["lr"] = lr
 
     def _save_interrupted(self, start: int, updates_done: int, signum: int = signal.SIGINT) -> TrainingInterrupted:
         """Save the last finished iteration; rsl-rl numbers the first iteration of a run ``start``."""
@@ -282,8 +304,14 @@ def make_task_runner(env: Any, task: str, args: argparse.Namespace | None = None
                                  "larger --max_iterations to continue it)")
     if init_path is not None:
         # weights only: the optimizer's state and the iteration count belong to the other task's run
-        print(f"Initialising the actor and critic from {init_path}")
-        runner.load(str(init_path), load_cfg={"actor": True, "critic": True})
+        parts = {"actor": True, "critic": critic_fits(runner, init_path)}
+        if parts["critic"]:
+            print(f"Initialising the actor and critic from {init_path}")
+        else:
+            print(f"Initialising the actor from {init_path}; its critic saw other observations than this task's "
+                  f"critic, which starts fresh (train.runner.critic_warmup = {runner.critic_warmup} iterations train "
+                  "it alone)")
+        runner.load(str(init_path), load_cfg=parts)
     log_dir = root / run
     if owner:
         folder = RunFolder.create(root, run)
@@ -366,6 +394,15 @@ def check_plan(env: Any) -> None:
             raise ValueError(f"env.episode_length_s = {cfg.env.episode_length_s} s ends before the planned touch-down "
                              f"(earliest trigger {cfg.trigger.time_range[0]} s + touch-down {ref.t_touchdown:.3f} s of "
                              f"{where}): no robot would land in training; make it longer than {needed:.2f} s")
+
+
+def critic_fits(runner: OnPolicyRunner, path: str | Path) -> bool:
+    """Whether the checkpoint's critic has this runner's critic's parameters, name by name and shape by shape. A
+    critic given more observations (``observations.critic_footholds``) does not: ``--init_from`` then loads the actor
+    alone."""
+    saved = torch.load(str(path), weights_only=False, map_location="cpu").get("critic_state_dict", {})
+    own = runner.alg.critic.state_dict()
+    return saved.keys() == own.keys() and all(saved[k].shape == own[k].shape for k in own)
 
 
 def init_checkpoint(path: str | Path) -> Path:
