@@ -3,7 +3,8 @@ with only the exported files, against the env that trained it.
 
 What is asserted: at the env's own physics step the deploy loop's trunk path is the env's (within 1 cm over the whole
 episode: the same observations, the same PD law, the same start); at 1 kHz the feet land on the planned footholds;
-the deployment config is strict JSON and refuses a folder whose files belong to different exports.
+the deployment config is strict JSON and refuses a folder whose files belong to different exports; every shipped
+policy's ``exported/`` folder is such a deployment as shipped (``python -m legged_jump.deploy`` runs it directly).
 """
 
 from __future__ import annotations
@@ -12,6 +13,7 @@ import json
 
 import numpy as np
 import pytest
+import yaml
 
 import envs  # noqa: F401  (registers the tasks)
 from legged_jump import ROOT_DIR
@@ -26,11 +28,14 @@ from legged_jump.deploy import (
 )
 from legged_jump.deploy.__main__ import main as deploy_main
 from legged_jump.deploy.__main__ import touchdown_foot_errors
+from legged_jump.deploy.config import file_sha256
 from legged_jump.rl.export import export_policy
 from legged_jump.rl.playback import deployment_cfg, load_run, policy_from_checkpoint, rollout_jump
 from legged_jump.utils.task_registry import task_registry
 
-POLICY_DIR = ROOT_DIR / "resources" / "policies" / "a1_jump_flat"
+POLICIES = ROOT_DIR / "resources" / "policies"
+POLICY_DIR = POLICIES / "a1_jump_flat"
+SHIPPED_TASKS = ("a1_jump_flat", "a1_jump_narrow", "a1_jump_wide", "a1_jump_rough", "a1_jump_rough_norelax")
 pytestmark = pytest.mark.skipif(not (POLICY_DIR / "run.yaml").is_file(), reason="no shipped baseline")
 FRICTION = 0.85
 
@@ -157,3 +162,40 @@ def test_controller_refuses_a_dt_that_does_not_divide_the_period(exported):
     cfg, folder = load_deploy_config(exported["dir"])
     with pytest.raises(ValueError, match="does not divide"):
         JumpController(cfg, lambda o: np.zeros((1, 12)), exported["reference"], dt=0.003)
+
+
+# ---------------------------------------------------------------- the shipped export folders, as shipped
+@pytest.mark.parametrize("task", SHIPPED_TASKS)
+def test_shipped_export_folder_is_a_whole_deployment(task):
+    """resources/policies/<task>/exported is what play.py exports, so the deploy CLI runs it without play.py first:
+    deploy.json names the task, its digests match the three files (checked by the loader), the plan is the run's
+    own, the gains are the run's config's, and both policy files load at the config's observation size."""
+    folder = POLICIES / task / "exported"
+    cfg, where = load_deploy_config(folder)  # verify=True: a file that is not the exported one is refused by name
+    assert where == folder and cfg.task == task
+    assert set(cfg.sha256) == {"policy.pt", "policy.onnx", "reference.npz"}
+    assert file_sha256(folder / "reference.npz") == file_sha256(folder.parent / "reference.npz")
+    control = yaml.safe_load((folder.parent / "env_cfg.yaml").read_text())["control"]
+    assert cfg.kp == [control["kp"]] * 12 and cfg.kd == [control["kd"]] * 12
+    assert cfg.action_scale == control["action_scale"] and cfg.action_offset == control["action_offset"]
+    obs = np.zeros((1, cfg.num_obs), np.float32)
+    for name in ("policy.onnx", "policy.pt"):
+        ctrl, _ = load_controller(folder, dt=0.005, policy_file=name)
+        assert ctrl.policy(obs).shape == (1, cfg.num_actions)
+
+
+def test_shipped_baseline_export_jumps_at_the_env_dt():
+    """The shipped baseline's folder, straight from resources/, in the deploy loop at the env's 5 ms step: it jumps
+    the planned 0.8 m, no trunk contact, every foot down within 8 cm of its foothold (the CLI's numbers on it:
+    0.775 m, 3.0 cm mean)."""
+    from legged_jump.planning import JumpReference
+
+    folder = POLICY_DIR / "exported"
+    cfg, _ = load_deploy_config(folder)
+    trigger_step = int(round(cfg.trigger_window[0] / cfg.policy_dt))  # the CLI's default: the earliest trained one
+    ctrl, cfg = load_controller(folder, dt=0.005, trigger_step=trigger_step)
+    trace = run_jump(ctrl, MujocoRobot(cfg, 0.005, friction=FRICTION), 2.5)
+    err = touchdown_foot_errors(trace, JumpReference.load(folder / "reference.npz"))
+    assert not trace["trunk_contact"].any()
+    assert np.isfinite(err).all() and err.max() < 0.08, err
+    assert abs(trace["base_pos"][-1, 0] - 0.8) < 0.1
