@@ -6,7 +6,9 @@
 * :mod:`~legged_jump.eval.scoring`: S / WS / M (missed the plank) / F with every threshold in :class:`Thresholds`;
 * :mod:`~legged_jump.eval.energy`: per-leg joint energy at the physics rate;
 * :mod:`~legged_jump.eval.runner`: batched rollouts on the jump task, the elastic band, policy loading;
-* :mod:`~legged_jump.eval.suite`: suites and cells, the batch loop over trials;
+* :mod:`~legged_jump.eval.suites`: the registered suites (``landing``, ``slippery``, ``band``, ``flat``), one file
+  each, and :func:`register_suite` for a new one;
+* :mod:`~legged_jump.eval.suite`: cells from the suites, the batch loop over trials;
 * :mod:`~legged_jump.eval.records`: the per-trial and per-cell result records, scoring them again;
 * :mod:`~legged_jump.eval.report`: results.json, the Markdown report, clips, comparison, staged output folders;
 * :mod:`~legged_jump.eval.traces`: kept trial traces on disk (traces.npz);
@@ -54,7 +56,8 @@ from legged_jump.eval.scoring import (
     TrialTrace,
     score_trial,
 )
-from legged_jump.eval.suite import SUITES, EvalCfg, EvalRun, PolicySource, build_cells, evaluate
+from legged_jump.eval.suite import EvalCfg, EvalRun, PolicySource, build_cells, evaluate
+from legged_jump.eval.suites import CellRequest, Suite, register_suite, suite_names, unregister_suite
 
 __all__ = [
     "FAIL",
@@ -65,10 +68,10 @@ __all__ = [
     "PAPER_SCENARIOS",
     "SCENARIOS",
     "SUCCESS",
-    "SUITES",
     "WEAK_SUCCESS",
     "BandCfg",
     "Cell",
+    "CellRequest",
     "EvalCfg",
     "EvalRun",
     "OutputDirError",
@@ -78,6 +81,7 @@ __all__ = [
     "PolicySource",
     "RandomisationCfg",
     "Scenario",
+    "Suite",
     "Thresholds",
     "Trial",
     "TrialResult",
@@ -98,9 +102,12 @@ __all__ = [
     "parse_scenarios",
     "planned_touchdown_feet",
     "sample_trials",
+    "register_suite",
     "rescore",
     "score_trial",
     "staged_out_dir",
+    "suite_names",
+    "unregister_suite",
     "write_outputs",
     "zero_policy",
 ]

@@ -40,6 +40,7 @@ __all__ = ["BUILTIN_POLICIES", "build_parser", "main"]
 
 def build_parser() -> argparse.ArgumentParser:
     """legged_gym-style flags (``--task``, ``--load_run``, ``--checkpoint``) plus the protocol's own."""
+    from legged_jump.eval.suites import registered_suites, suite_names
     from legged_jump.utils.helpers import DefaultsHelpFormatter
 
     p = argparse.ArgumentParser(description="Evaluate a jump policy: landing scenarios, scores, energy, plots",
@@ -53,7 +54,9 @@ def build_parser() -> argparse.ArgumentParser:
                         "'reference' (open-loop replay of the plan's joint angles); "
                         "default: the run's checkpoint")
     p.add_argument("--reference", default=None, help="a JumpReference .npz instead of the run's / task's")
-    p.add_argument("--suite", default="landing", help="landing, slippery, band, flat (comma-separated) or all")
+    suites = "; ".join(f"{n}: {s.summary}" for n, s in registered_suites().items())  # whatever is registered now
+    p.add_argument("--suite", default="landing",
+                   help=f"comma-separated, or all (= {','.join(suite_names(in_all=True))}). {suites}")
     p.add_argument("--scenarios", default=",".join(PAPER_SCENARIOS),
                    help="landing scenarios: names or feet like FR+FL (one plank) / FR/RL (two planks)")
     p.add_argument("--heights", default=",".join(f"{h:.2f}" for h in PAPER_HEIGHTS), help="plank heights (m)")

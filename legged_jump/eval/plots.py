@@ -27,6 +27,7 @@ import numpy as np  # noqa: E402
 from legged_jump.eval.energy import cumulative_energy  # noqa: E402
 from legged_jump.eval.scenarios import FEET  # noqa: E402
 from legged_jump.eval.scoring import TrialTrace, roll_pitch  # noqa: E402
+from legged_jump.eval.suites import grid_suites, report_form  # noqa: E402
 from legged_jump.utils.io import safe_name  # noqa: E402
 
 __all__ = ["Phases", "draw_figures", "plot_energy", "plot_joint_tracking", "plot_roll_pitch", "plot_success_polar"]
@@ -219,17 +220,22 @@ def draw_figures(runs: dict[str, tuple[dict, dict]], fig_dir: str | Path, joint_
     fig_dir = Path(fig_dir)
     paths: dict[str, Path] = {}
     first_res = next(iter(runs.values()))[0]
-    land = [c for c in first_res["cells"] if c["suite"] == "landing" and c["groups"]]
-    if land:
+    grids = grid_suites(first_res["cells"])  # the plank grid (landing): one polar each, named apart when several
+    for name in grids:
+        land = [c for c in first_res["cells"] if c["suite"] == name and c["groups"]]
+        if not land:
+            continue
         scen = list(dict.fromkeys(c["scenario"] for c in land))
         heights = sorted({c["height"] for c in land})
-        def per_cell(res: dict, key: str) -> dict:
+
+        def per_cell(res: dict, key: str, suite: str = name) -> dict:
             return {(c["scenario"], c["height"]): c[key] for c in res["cells"]
-                    if c["suite"] == "landing" and c.get(key) is not None}
+                    if c["suite"] == suite and c.get(key) is not None}
 
         rates = {label: per_cell(res, "success_rate") for label, (res, _) in runs.items()}
         misses = {label: per_cell(res, "miss_rate") for label, (res, _) in runs.items()}
-        paths["polar"] = plot_success_polar(rates, scen, heights, fig_dir / "success_polar.png",
+        tag = f"_{name}" if len(grids) > 1 else ""
+        paths[f"polar{tag}"] = plot_success_polar(rates, scen, heights, fig_dir / f"success_polar{tag}.png",
                                                   miss_rates=misses)
     for label, (res, traces) in runs.items() if joint_tracking else ():
         tag = safe_name(label) if len(runs) > 1 else ""
@@ -244,13 +250,17 @@ def draw_figures(runs: dict[str, tuple[dict, dict]], fig_dir: str | Path, joint_
             name = f"joint_tracking_{c['suite']}{'_' + tag if tag else ''}.png"
             paths[f"joint_tracking_{c['suite']}{tag}"] = plot_joint_tracking(
                 tr, _phases(ph), fig_dir / name, leg=leg, title=f"{label}: {c['key']}, {leg} leg")
-    energy_key = _pick_cell(first_res, ("landing/right@0.10", "landing/"), require_trace=runs)
+    # Fig. 8's cell: the paper's right feet on 10 cm planks, else the first grid cell kept
+    energy_key = _pick_cell(first_res, [f"{g}/right@0.10" for g in grids] + [f"{g}/" for g in grids],
+                            require_trace=runs)
     if energy_key:
         sel = {label: (tr[energy_key][0], _phases(tr[energy_key][1])) for label, (_, tr) in runs.items()
                if energy_key in tr}
         paths["energy"] = plot_energy(sel, fig_dir / "energy.png", legs=FEET,
                                             title=f"Cumulative joint energy: {energy_key.split('#')[0]}")
-    for suite in ("slippery", "band", "flat"):
+    for suite in dict.fromkeys(c["suite"] for c in first_res["cells"]):
+        if not report_form(suite).roll_pitch_figure:
+            continue
         key = _pick_cell(first_res, (f"{suite}/",), require_trace=runs)
         if key:
             sel = {label: (tr[key][0], _phases(tr[key][1])) for label, (_, tr) in runs.items() if key in tr}

@@ -22,6 +22,7 @@ from legged_jump.eval.records import rescore
 from legged_jump.eval.runner import trial_boxes
 from legged_jump.eval.scenarios import FEET, Cell, Trial
 from legged_jump.eval.scoring import OUTCOMES
+from legged_jump.eval.suites import grid_suites
 from legged_jump.eval.traces import load_traces, save_traces
 from legged_jump.utils.io import atomic_write, jsonable, safe_name
 
@@ -224,8 +225,12 @@ def markdown_report(results: dict[str, dict]) -> str:
                   f"{m['decimation']} (policy {1 / m['policy_dt']:.0f} Hz); Kp {m['kp']}, Kd {m['kd']}"
                   + (f"; action noise std {m['action_noise']:g}" if m.get("action_noise") else ""),
                   ENTRY_LEGEND, ""]
-        lines += _landing_table(res["cells"])
-        other = [c for c in res["cells"] if c["suite"] != "landing"]
+        grids = grid_suites(res["cells"])
+        for k, name in enumerate(grids):  # the plank grid (landing), and any other suite reported as a grid
+            if len(grids) > 1:
+                lines += ([""] if k else []) + [f"**{name}**", ""]
+            lines += _grid_table([c for c in res["cells"] if c["suite"] == name])
+        other = [c for c in res["cells"] if c["suite"] not in grids]
         if other:
             lines += ["", "| suite | cell | score / miss (S/WS/M/F) | reasons | max roll | max pitch |",
                       "|---|---|---|---|---|---|"]
@@ -254,8 +259,8 @@ def markdown_report(results: dict[str, dict]) -> str:
     return "\n".join(lines)
 
 
-def _landing_table(cells: list[dict]) -> list[str]:
-    land = [c for c in cells if c["suite"] == "landing"]
+def _grid_table(land: list[dict]) -> list[str]:
+    """One grid suite's cells as scenario x height, with a mean per scenario and one per height."""
     if not land:
         return []
     heights = sorted({c["height"] for c in land if c["groups"]})
@@ -343,12 +348,14 @@ def comparison_table(results: dict[str, dict]) -> str:
             a, b = (by[lab].get(k, {}).get("success_rate") for lab in labels)
             row += " | " + ("" if a is None or b is None else f"{b - a:+.2f}")
         lines.append(row + " |")
-    heights = sorted({c["height"] for r in results.values() for c in r["cells"]
-                      if c["suite"] == "landing" and c["groups"]})
-    for h in heights:  # the paper's Fig. 4 per height: mean over the landing scenarios
-        cols = [_mean_pair([c for c in results[lab]["cells"] if c["suite"] == "landing" and c["groups"]
-                            and c["height"] == h]) for lab in labels]
-        lines.append(f"| landing mean @ {h * 100:.0f} cm | " + " | ".join(cols) + (" | |" if len(labels) == 2 else " |"))
+    for name in grid_suites(c for r in results.values() for c in r["cells"]):
+        heights = sorted({c["height"] for r in results.values() for c in r["cells"]
+                          if c["suite"] == name and c["groups"]})
+        for h in heights:  # the paper's Fig. 4 per height: mean over the grid's scenarios
+            cols = [_mean_pair([c for c in results[lab]["cells"] if c["suite"] == name and c["groups"]
+                                and c["height"] == h]) for lab in labels]
+            lines.append(f"| {name} mean @ {h * 100:.0f} cm | " + " | ".join(cols)
+                         + (" | |" if len(labels) == 2 else " |"))
     lines += ["", "Means per cell: jump distance / landing error (m), max |roll| (rad), landing-recovery energy of all "
               "legs (J)", "", "| cell | " + " | ".join(labels) + " |", "|---" * (len(labels) + 1) + "|"]
     for k in keys:

@@ -1,12 +1,9 @@
 """The evaluation suite: cells -> trials -> batched rollouts -> scored trial and cell records.
 
-Suites (the paper's Sec. III-B experiments, in simulation):
-
-* ``landing``: planks under chosen feet, scenarios x heights (Fig. 4);
-* ``slippery``: a soaped board (friction 0.2-0.3) under the landing area, a 10 cm wooden plank on it under the
-  front-left foot, the push on ordinary ground (Fig. 9);
-* ``band``: the elastic band pulling the hind-left foot toward an anchor on the robot's right (Fig. 10);
-* ``flat``: flat ground, for landing accuracy against the plan (narrow / wide jumps: run it on those tasks).
+The suites (the paper's Sec. III-B experiments, in simulation) are registered objects, one file each under
+:mod:`legged_jump.eval.suites`: ``landing`` (planks under chosen feet, scenarios x heights, Fig. 4), ``slippery``
+(a soaped landing board, Fig. 9), ``band`` (the elastic band, Fig. 10), ``flat`` (landing accuracy). This module
+asks them for their cells and their scoring and never branches on a suite's name, so a new suite needs no edit here.
 
 The parts around it: :mod:`~legged_jump.eval.records` (what a trial's and a cell's result holds),
 :mod:`~legged_jump.eval.report` (results.json, Markdown, comparison), :mod:`~legged_jump.eval.traces` (traces.npz),
@@ -45,16 +42,13 @@ from legged_jump.eval.scenarios import (
     PlankCfg,
     RandomisationCfg,
     Trial,
-    parse_heights,
-    parse_scenario,
-    parse_scenarios,
     sample_trials,
 )
-from legged_jump.eval.scoring import Thresholds, TrialTrace, score_trial
+from legged_jump.eval.scoring import Thresholds, TrialTrace
+from legged_jump.eval.suites import CellRequest, find_suite, get_suite, parse_suites, plank_score
 from legged_jump.eval.traces import compact_trace
 
 __all__ = [
-    "SUITES",
     "EvalCfg",
     "EvalRun",
     "PolicySource",
@@ -65,8 +59,6 @@ __all__ = [
     "sample_all_trials",
 ]
 
-
-SUITES = ("landing", "slippery", "band", "flat")
 
 
 @dataclass
@@ -118,43 +110,19 @@ class EvalCfg:
             raise ValueError(f"start platform height (--start_platform) must be a finite number >= 0 m, got {h}")
 
 
-def parse_suites(spec: str | Sequence[str]) -> list[str]:
-    """``landing``, ``slippery``, ``band``, ``flat``, comma-separated, or ``all``."""
-    items = [s.strip() for s in (spec.split(",") if isinstance(spec, str) else spec) if s.strip()]
-    out: list[str] = []
-    for s in items:
-        for name in (SUITES if s == "all" else (s,)):
-            if name not in SUITES:
-                raise ValueError(f"unknown suite '{name}': use one of {', '.join(SUITES)} or 'all'")
-            if name not in out:
-                out.append(name)
-    if not out:
-        raise ValueError(f"no suite given; use one of {', '.join(SUITES)} or 'all'")
-    return out
-
-
-def build_cells(suites: Sequence[str], scenarios: str | Sequence[str] = PAPER_SCENARIOS,
+def build_cells(suites: str | Sequence[str], scenarios: str | Sequence[str] = PAPER_SCENARIOS,
                 heights: str | Sequence[float] = PAPER_HEIGHTS, cfg: EvalCfg | None = None) -> list[Cell]:
-    """The cells of the named suites, in a fixed order (the order trials are drawn in)."""
-    cfg = cfg or EvalCfg()
+    """The cells of the named suites (:func:`legged_jump.eval.suites.parse_suites`: registered names,
+    comma-separated, or ``all``), suite by suite in the order named, each suite's in its own order (the order
+    trials are drawn in)."""
+    request = CellRequest(scenarios, heights, cfg or EvalCfg())
     cells: list[Cell] = []
-    for suite in parse_suites(suites):
-        if suite == "landing":
-            for sc in parse_scenarios(scenarios):
-                if not sc.groups:
-                    cells.append(Cell("landing", sc))
-                    continue
-                start = cfg.planks.start_platform_height if sc.uses_hind_feet else 0.0
-                cells.extend(Cell("landing", sc, h, start_height=start) for h in parse_heights(heights))
-        elif suite == "slippery":
-            sc = parse_scenario(cfg.slippery_scenario)
-            start = cfg.planks.start_platform_height if sc.uses_hind_feet else 0.0
-            cells.append(Cell("slippery", sc, parse_heights([cfg.slippery_height])[0],
-                              friction_range=tuple(cfg.slippery_friction), start_height=start, board=True))
-        elif suite == "band":
-            cells.append(Cell("band", parse_scenario("flat"), band=True))
-        else:
-            cells.append(Cell("flat", parse_scenario("flat")))
+    for name in parse_suites(suites):
+        made = get_suite(name).cells(request)
+        wrong = sorted({c.suite for c in made} - {name})
+        if wrong:  # the scorer and the report find a cell's suite by the name it carries
+            raise ValueError(f"suite '{name}' built cells of suite {wrong}: build them with Suite.cell")
+        cells.extend(made)
     return cells
 
 
@@ -259,7 +227,8 @@ def _run_batch(env, policy: Policy, cells: Sequence[Cell], trials: Sequence[Tria
     for j, (i, trial) in enumerate(zip(idx, batch, strict=True)):
         cell = cells[trial.cell_index]
         tr = trace.trial(j)
-        res = score_trial(tr, cell.scenario.groups, trial.planks, cfg.thresholds, torque_limit)
+        suite = find_suite(cell.suite)  # a cell of no registered suite (a test's scripted drop) is plank-scored
+        res = (suite.score if suite is not None else plank_score)(tr, cell, trial, cfg.thresholds, torque_limit)
         phases = trial_phases(tr, res, reference, cfg.thresholds)
         per_trial[i] = trial_record(trial, tr, res, phases, reference, cfg.energy_mode)
         if trial.trial_index < cfg.keep_traces:
