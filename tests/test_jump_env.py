@@ -89,6 +89,26 @@ def test_relaxation_switches_exactly_at_touchdown():
         assert sigma.tolist() == pytest.approx([0.2, expected_landing, expected_landing, 0.2])
 
 
+def test_relaxation_from_contact_starts_at_the_first_landing_contact():
+    """relaxation_from="contact": relaxed from the first foot contact after mid-flight, latched, whatever the plan's
+    clock says; a contact before mid-flight (the stance) does not count, and a reset clears it."""
+    env = _env(A1JumpRoughCfg, n=4, rewards__relaxation_from="contact", terrain__kind="flat")
+    td, mid = env.touchdown_step, env.mid_flight_step
+    clock = torch.tensor([mid - 2, mid + 1, td + 3, td + 3])
+    env.episode_length_buf[:] = env.trigger_step + clock
+    env._update_ref_step()
+    env.state.foot_contact[:] = torch.tensor([[1, 1, 1, 1], [1, 0, 0, 0], [0, 0, 0, 0], [0, 0, 1, 0]],
+                                             dtype=env.state.foot_contact.dtype)
+    env._update_landed()
+    assert env.landed_buf.tolist() == [False, True, False, True]  # stance contact, landing, still airborne, landing
+    assert env._joint_sigma().tolist() == pytest.approx([0.2, 2.0, 0.2, 2.0])
+    env.state.foot_contact[:] = 0
+    env._update_landed()
+    assert env.landed_buf.tolist() == [False, True, False, True]  # latched after the feet leave the ground again
+    with pytest.raises(ValueError, match="relaxation_from must be"):
+        _env(A1JumpRoughCfg, n=1, rewards__relaxation_from="touchdown", terrain__kind="flat")
+
+
 def test_trigger_and_reference_clock():
     env = _env(n=16)
     lo, hi = (round(t / env.step_dt) for t in env.cfg.trigger.time_range)

@@ -163,6 +163,10 @@ class JumpTaskCfg(BaseConfig):
 
     class rewards:
         relaxation = True  # the paper's reward relaxation: joint sigma 0.2 -> 2 after the planned touch-down
+        # When the relaxation starts. "plan": at the planned touch-down step. "contact" (not in the paper): at the
+        # first foot contact after the middle of the planned flight, so that a foot still in the air past the planned
+        # touch-down keeps tracking its planned swing, and one meeting a raised plank early is relaxed when it lands.
+        relaxation_from = "plan"
         # How sigma enters the tracking terms. "paper": exp(-||e / sigma||^2), the paper's eq. (6).
         # "legged_gym": exp(-||e||^2 / sigma), legged_gym's tracking_sigma convention, which is the same kernel
         # with sigma_eff = sqrt(sigma) (wider: 0.14 m for base position instead of 0.02 m).

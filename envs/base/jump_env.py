@@ -213,6 +213,10 @@ class JumpEnv(VecEnv):
         self.ref_len = self.ref_base_pos.shape[0]
         self.touchdown_step = int(round(reference.t_touchdown / self.step_dt))
         self.takeoff_step = int(round(reference.t_takeoff / self.step_dt))
+        self.mid_flight_step = (self.takeoff_step + self.touchdown_step) // 2
+        if self.cfg.rewards.relaxation_from not in ("plan", "contact"):
+            raise ValueError(f"rewards.relaxation_from must be 'plan' or 'contact', got "
+                             f"{self.cfg.rewards.relaxation_from!r}")
         self._init_control_tables(reference)
         self.ref_touchdown_feet_xy = as_t(reference.at(reference.t_touchdown)["foot_pos"][:, :2])
         window = self.cfg.termination.tracking_window_after_touchdown
@@ -292,6 +296,7 @@ class JumpEnv(VecEnv):
         self.nan_buf = torch.zeros(n, dtype=torch.bool, device=dev)
         self.fall_buf = torch.zeros(n, dtype=torch.bool, device=dev)  # ended by tilt without a trunk contact
         self.settled_buf = torch.zeros(n, dtype=torch.bool, device=dev)  # ended early after a settled landing
+        self.landed_buf = torch.zeros(n, dtype=torch.bool, device=dev)  # a foot touched after mid-flight (latched)
         self.episode_length_buf = torch.zeros(n, dtype=torch.long, device=dev)
         self.trigger_step = torch.zeros(n, dtype=torch.long, device=dev)
         self.ref_step = torch.zeros(n, dtype=torch.long, device=dev)
@@ -390,6 +395,7 @@ class JumpEnv(VecEnv):
         self.sim.step(self._joint_targets())
         self.episode_length_buf += 1
         self._update_ref_step()
+        self._update_landed()
         self._check_termination()
         self._compute_reward()
         env_ids = self.reset_buf.nonzero(as_tuple=False).flatten()
@@ -449,6 +455,12 @@ class JumpEnv(VecEnv):
     def _update_ref_step(self) -> None:
         """Reference clock: 0 until the trigger, then one reference sample per policy step (clamped at the end)."""
         self.ref_step[:] = torch.clamp(self.episode_length_buf - self.trigger_step, 0, self.ref_len - 1)
+
+    def _update_landed(self) -> None:
+        """Latch ``landed_buf`` at the first foot contact after the middle of the planned flight (the landing the
+        robot makes, which may come before or after the planned touch-down)."""
+        airborne_phase = (self.ref_step >= self.mid_flight_step) & (self.episode_length_buf > self.trigger_step)
+        self.landed_buf |= airborne_phase & self.state.foot_contact.bool().any(dim=-1)
 
     def _check_termination(self) -> None:
         st = self.state
@@ -534,6 +546,7 @@ class JumpEnv(VecEnv):
             trig = torch.full((k,), lo, dtype=torch.long, device=self.device)
         self.trigger_step[env_ids] = trig
         self.episode_length_buf[env_ids] = 0
+        self.landed_buf[env_ids] = False
         self.ref_step[env_ids] = 0
         p_rsi, p_land = self.cfg.init_state.reference_init_prob, self.cfg.init_state.landing_init_prob
         if p_rsi > 0 or p_land > 0:
@@ -618,7 +631,10 @@ class JumpEnv(VecEnv):
     def _joint_sigma(self) -> torch.Tensor:
         """sigma of the joint tracking term: relaxed from the planned touch-down step on, if enabled."""
         sig = self.cfg.rewards.sigmas
-        landing = (self.ref_step >= self.touchdown_step) & (self.episode_length_buf >= self.trigger_step)
+        if self.cfg.rewards.relaxation_from == "contact":
+            landing = self.landed_buf & (self.episode_length_buf >= self.trigger_step)
+        else:
+            landing = (self.ref_step >= self.touchdown_step) & (self.episode_length_buf >= self.trigger_step)
         if not self.cfg.rewards.relaxation:
             landing = torch.zeros_like(landing)
         return torch.where(landing, sig.joint_pos_landing, sig.joint_pos)
