@@ -94,6 +94,14 @@ class A1JumpRoughBaseCfg(A1JumpCfg):
         # one (docs/training.md, session 7). The critic sees no foot position unless observations.critic_footholds
         end_after_landing = 0.0
 
+    class observations(A1JumpCfg.observations):
+        # the critic sees the feet against their footholds and the ground under them (session 8, docs/training.md):
+        # from the same proposed checkpoint the 10 cm five-scenario mean was 0.65 / 0.70 / 0.36 at +50 / +100 / +150
+        # iterations with it against 0.56 / 0.14 / 0.11 without, the flat foot error 3.8 / 3.5 / 4.7 against 4.5 /
+        # 6.8 / 8.6 cm; both shipped rough policies trained with it. A checkpoint without it starts with --init_from
+        # (the actor alone, train.runner.critic_warmup) or resumes with --set observations.critic_footholds=false
+        critic_footholds = True
+
     class rewards(A1JumpCfg.rewards):
         class scales(A1JumpCfg.rewards.scales):
             fall = -10.0  # = base_collision
