@@ -302,10 +302,12 @@ def test_sim_device_flag_resolution(monkeypatch) -> None:
 
     import envs  # noqa: F401
     from legged_jump.planning import JumpReference
-    from legged_jump.sim.warp_backend import env_device
+    from legged_jump.sim import default_device, env_device
     from legged_jump.utils.helpers import get_args
     from legged_jump.utils.task_registry import task_registry
 
+    assert default_device("mujoco") == "cpu"  # evaluate.py's device when --device is not given
+    assert default_device("warp") == ("cuda:0" if _cuda_for_warp() else "cpu")
     assert env_device("mujoco", "cpu", None) == "cpu" and env_device("mujoco", "cpu", "cpu") == "cpu"
     assert env_device("warp", "cpu", None) == "cpu" and env_device("warp", "cpu", "cpu") == "cpu"
     with pytest.raises(ValueError, match="simulates on the CPU"):

@@ -23,7 +23,15 @@ from rsl_rl.env import VecEnv
 from tensordict import TensorDict
 
 from envs.base.jump_config import JumpTaskCfg
-from legged_jump.sim import MujocoBackend, SimBackend, Terrain, build_model, friction_bank, robot_file
+from legged_jump.sim import (
+    SimBackend,
+    Terrain,
+    build_task_model,
+    check_backend,
+    friction_bank,
+    make_backend,
+    robot_file,
+)
 from legged_jump.utils.config import class_to_dict, validate_config
 from legged_jump.utils.math import quat_error, quat_rotate_inverse, quat_to_euler_xyz
 
@@ -163,23 +171,11 @@ class JumpEnv(VecEnv):
 
     # ------------------------------------------------------------------ setup
     def _make_backend(self) -> SimBackend:
-        if self.cfg.sim.backend not in ("mujoco", "warp"):
-            raise ValueError(f"unknown sim.backend '{self.cfg.sim.backend}': use 'mujoco' (CPU rollout) or 'warp' "
-                             "(MuJoCo Warp, GPU or warp's CPU device)")
-        model = build_model(terrain=self.terrain, kp=self.cfg.control.kp, kd=self.cfg.control.kd, timestep=self.cfg.sim.dt,
-                            xml_path=robot_file(self.cfg.asset.file), cone=self.cfg.sim.cone or None,
-                            impratio=self.cfg.sim.impratio or None)
-        models = friction_bank(model, [float(f) for f in self.frictions])
-        if self.cfg.sim.backend == "warp":  # physics and state on the env's device (legged_jump.sim.warp_backend)
-            from legged_jump.sim.warp_backend import WarpBackend
-
-            return WarpBackend(models, num_worlds=self.num_envs, decimation=self.cfg.sim.decimation,
-                               device=str(self.device))
-        nthread = self.cfg.sim.nthread or None
-        return MujocoBackend(
-            models, num_worlds=self.num_envs, decimation=self.cfg.sim.decimation, nthread=nthread,
-            device=str(self.device),
-        )
+        """The task's scene on its terrain, as a friction bank, on the backend ``sim.backend`` names
+        (:func:`legged_jump.sim.make_backend`: the one place a backend is chosen)."""
+        check_backend(self.cfg.sim.backend)  # before the scene is compiled
+        models = friction_bank(build_task_model(self.cfg, self.terrain), [float(f) for f in self.frictions])
+        return make_backend(self.cfg.sim, models, num_worlds=self.num_envs, device=self.device)
 
     def _init_sizes(self) -> None:
         """The robot's sizes from its compiled model: joints (one actuator each), qpos / qvel (a free base first),

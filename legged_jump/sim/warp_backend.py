@@ -2,7 +2,7 @@
 
 Why a second backend: the rollout backend is bound by CPU cores (docs/benchmarks.md); the paper's schedule needs a
 GPU. This one takes the *same* compiled ``MjModel`` (``build_model``: MJCF, heightfield, boxes, PD actuators,
-sensors) and the same friction bank, and fills the same :class:`~legged_jump.sim.backend.SimState`, so the task,
+sensors) and the same friction bank, and fills the same :class:`~legged_jump.sim.interface.SimState`, so the task,
 its configs and its rewards do not change.
 
 How state meets torch: every ``SimState`` field is ``warp.to_torch`` of a warp array this backend owns, so the
@@ -41,10 +41,9 @@ import numpy as np
 import torch
 
 from legged_jump.conventions import LEGS
-from legged_jump.sim import backend as _cpu
-from legged_jump.sim.backend import SimBackend, SimState, _backend_models, _SensorLayout
+from legged_jump.sim.interface import BOOL_FIELDS, SensorLayout, SimBackend, SimState, backend_models
 
-__all__ = ["WarpBackend", "env_device", "warp_available", "warp_device"]
+__all__ = ["WarpBackend", "warp_available", "warp_device"]
 
 # Overflows that mean contacts or constraints were dropped (solver iteration limits are not errors).
 _BUFFER_OVERFLOWS = ("NEFC", "NJMAX_NNZ", "BROADPHASE", "NARROWPHASE", "CCD", "HFIELD")
@@ -72,29 +71,6 @@ def warp_device(device: str | torch.device) -> str:
     if dev.type == "cuda":
         return f"cuda:{dev.index if dev.index is not None else torch.cuda.current_device()}"
     raise ValueError(f"the warp backend runs on 'cpu' or 'cuda[:N]', not {str(device)!r}")
-
-
-def env_device(backend: str, sim_device: str, device: str | None) -> str:
-    """The env's torch device for ``--sim_device`` (where the physics runs) and ``--device`` (None: not given).
-
-    The warp backend keeps the state tensors where it simulates, so there the env (and, when ``--device`` is not
-    given, the policy) lives on ``sim_device``; the rollout backend simulates on the CPU only. Conflicting flags
-    raise a one-line ValueError instead of silently copying every step.
-    """
-    sim = torch.device(sim_device)
-    if backend == "warp":
-        warp_device(sim)  # cpu or cuda only
-        if sim.type == "cuda" and not torch.cuda.is_available():
-            raise ValueError(f"--sim_device {sim_device}: this torch build sees no CUDA device "
-                             f"(torch {torch.__version__}); install a CUDA torch wheel or use --sim_device cpu")
-        if device is not None and torch.device(device) != sim:
-            raise ValueError(f"--device {device} and --sim_device {sim_device} differ: the warp backend keeps the env's "
-                             "tensors on its simulation device (give one of them)")
-        return str(sim)
-    if sim.type != "cpu":
-        raise ValueError(f"--sim_device {sim_device}: sim.backend={backend!r} simulates on the CPU; "
-                         "use --set sim.backend=warp for GPU physics")
-    return device or "cpu"
 
 
 def _quiet_init(wp) -> None:
@@ -238,7 +214,7 @@ class WarpBackend(SimBackend):
         import mujoco_warp as mjw
         import warp as wp
 
-        self.models = _backend_models(models, num_worlds, decimation)
+        self.models = backend_models(models, num_worlds, decimation)
         if dtype != torch.float32:
             raise ValueError(f"the warp backend computes in float32; dtype {dtype} is not supported")
         if check_interval < 1:
@@ -259,7 +235,7 @@ class WarpBackend(SimBackend):
         self.wp_device = wp.get_device(warp_device(self.device))
         self.check_interval, self.max_abs_state = int(check_interval), float(max_abs_state)
         self._friction_bank = _friction_table(self.models)  # (B, ngeom, 3)
-        self._layout = _SensorLayout(m)
+        self._layout = SensorLayout(m)
         self._set_ctrl, self._record_substep, self._load_state, self._publish_kernel = _kernels()
 
         with wp.ScopedDevice(self.wp_device):
@@ -392,8 +368,7 @@ class WarpBackend(SimBackend):
     def _alloc(self) -> None:
         wp, m, n, dec = self._wp, self.model, self.num_worlds, self.decimation
         shapes = SimState.shapes(n, m.nq, m.nv, m.nu, dec)
-        flags = set(getattr(_cpu, "_FLAGS", ())) | {"foot_contact", "trunk_contact", "leg_contact", "diverged"}
-        self._out = {k: wp.zeros(s, dtype=wp.bool if k in flags else wp.float32) for k, s in shapes.items()}
+        self._out = {k: wp.zeros(s, dtype=wp.bool if k in BOOL_FIELDS else wp.float32) for k, s in shapes.items()}
         with torch.inference_mode(False):  # writable inside and outside rsl-rl's inference mode
             self.state = SimState(**{k: wp.to_torch(a) for k, a in self._out.items()})
         lay = self._layout

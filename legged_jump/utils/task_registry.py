@@ -84,6 +84,9 @@ class TaskRegistry:
             env_cfg.env.num_envs = int(args.num_envs)
         if args is not None and getattr(args, "overrides", None):
             update_from_dict(env_cfg, split_overrides(args.overrides)[0])
+        from legged_jump.sim.factory import check_backend, env_device
+
+        check_backend(env_cfg.sim.backend)  # a misspelt --set sim.backend fails before any planning
         threads = getattr(args, "threads", None) if args is not None else None
         if threads:  # --threads: the rollout and torch share one count (configure_threads says why)
             env_cfg.sim.nthread = int(threads)
@@ -93,8 +96,6 @@ class TaskRegistry:
         if reference is None:
             reference = entry.reference_loader(env_cfg)
         if getattr(args, "sim_device", None):  # where the physics runs; for sim.backend=warp also the env's device
-            from legged_jump.sim.warp_backend import env_device
-
             device = args.device = env_device(env_cfg.sim.backend, args.sim_device, getattr(args, "device", None))
         env = entry.env_class(env_cfg, reference, device=device, seed=seed)
         return env, env_cfg
