@@ -10,13 +10,15 @@ A few worlds and short horizons keep this quick; the first run compiles warp's k
 
 from __future__ import annotations
 
+import copy
+
 import mujoco
 import numpy as np
 import pytest
 import torch
 
 from legged_jump import ROOT_DIR
-from legged_jump.sim import MujocoBackend, Terrain, build_model, friction_bank
+from legged_jump.sim import Box, MujocoBackend, Terrain, build_model, friction_bank
 from legged_jump.sim.warp_backend import WarpBackend, warp_available, warp_device
 
 _REASON = warp_available()
@@ -69,8 +71,9 @@ def test_device_mapping_and_bad_inputs(model: mujoco.MjModel) -> None:
         WarpBackend(model, num_worlds=1, graph=True)
     with pytest.raises(ValueError, match="on_overflow"):
         WarpBackend(model, num_worlds=1, on_overflow="ignore")
-    other = build_model(kp=30.0, kd=0.8)
-    with pytest.raises(ValueError, match="differs from model 0 in 'actuator_(bias|gain)prm'"):
+    other = copy.copy(model)  # MjModel copies are deep
+    other.geom_condim[mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, "terrain")] = 1
+    with pytest.raises(ValueError, match="differs from model 0 in 'geom_condim', which MuJoCo Warp shares"):
         WarpBackend([model, other], num_worlds=1)
 
 
@@ -206,6 +209,27 @@ def test_friction_bank_per_world(model: mujoco.MjModel) -> None:
     assert warp_sim.state.base_pos[0, 0] > 0.15 > 0.1 > warp_sim.state.base_pos[1, 0].abs()
     assert _max_err(warp_sim, cpu_sim, "base_pos") < 2e-3
     assert torch.equal(warp_sim.model_index, torch.tensor([0, 1]))
+
+
+def test_scene_variants_place_their_boxes_per_world() -> None:
+    """One scene per world, as the evaluation builds them: a box under the robot in world 0, parked far away in
+    world 1 (variants differ in box position and size, which MuJoCo Warp fixes once for static geoms). Dropped from
+    0.5 m, robot 0 lands on its box and robot 1 on the floor, in both backends alike."""
+    under = build_model(boxes=[Box(pos=(0.0, 0.0, 0.05), size=(0.4, 0.3, 0.05))], kp=20.0, kd=0.8)
+    parked = build_model(boxes=[Box(pos=(50.0, 50.0, -1.0), size=(0.01, 0.01, 0.01))], kp=20.0, kd=0.8)
+    warp_sim, cpu_sim = _pair([parked, under], 2)  # model 0 (the one warp is built from) has no box in reach
+    qpos, qvel, ctrl = _home(under, 2)
+    qpos[:, 2] = 0.5
+    for s in (warp_sim, cpu_sim):
+        s.set_model_index(torch.arange(2), torch.tensor([1, 0]))
+        s.reset(torch.arange(2), qpos, qvel)
+    for _ in range(40):
+        warp_sim.step(ctrl)
+        cpu_sim.step(ctrl)
+    z = warp_sim.state.base_pos[:, 2]
+    assert float(z[0] - z[1]) == pytest.approx(0.1, abs=0.01)  # standing on the 10 cm box, and on the floor
+    assert warp_sim.state.foot_contact.all()
+    assert _max_err(warp_sim, cpu_sim, "base_pos") < 1e-3
 
 
 def test_external_wrench_lifts_one_world_and_survives_resets(model: mujoco.MjModel) -> None:

@@ -26,12 +26,15 @@ Differences worth knowing (measured against the rollout backend in tests/test_wa
 * Contact and constraint buffers are fixed-size (``nconmax``, ``njmax`` per world). An overflow drops contacts,
   so it is checked every ``check_interval`` steps (one tiny device read): a warning by default (a long run goes
   on; the worlds concerned are mostly fallen robots about to be reset), an error with ``on_overflow="raise"``.
-* Per-world friction: ``geom_friction`` is a per-world model field (``put_model(batch_sizes=...)``);
-  ``set_model_index`` writes the chosen bank entry's friction into it. Bank entries must differ only there.
+* Per-world model variants: the model fields the variants differ in (``geom_friction`` for a friction bank; box
+  positions, sizes and bounds as well for the evaluation's one-scene-per-trial batches) are per-world model fields
+  (``put_model(batch_sizes=...)``), and ``set_model_index`` writes the chosen variant's values into them. Variants
+  may differ only in fields MuJoCo Warp batches this way (``_variant_tables`` refuses any other difference).
 """
 
 from __future__ import annotations
 
+import dataclasses
 import os
 import warnings
 from collections.abc import Sequence
@@ -189,8 +192,9 @@ class WarpBackend(SimBackend):
     """``SimBackend`` on ``mujoco_warp``: ``num_worlds`` worlds in one warp ``Data``, state as device tensors.
 
     Args:
-        models: one compiled model, or a friction bank of it (``friction_bank``): variants that differ only in
-            ``geom_friction``. World i starts on variant 0; ``set_model_index`` moves it.
+        models: one compiled model, or variants of it: a friction bank (``friction_bank``), or one scene per world
+            (the evaluation's trials: other box positions, sizes, frictions). Variants may differ only in fields
+            MuJoCo Warp can hold per world. World i starts on variant 0; ``set_model_index`` moves it.
         num_worlds, decimation: as :class:`~legged_jump.sim.backend.MujocoBackend`.
         device: torch device of the state tensors, which is also where the physics runs: ``cuda[:N]`` or ``cpu``
             (warp's CPU device: slow, single-threaded kernels, for tests and laptops without a GPU).
@@ -234,12 +238,12 @@ class WarpBackend(SimBackend):
         self.dtype = dtype
         self.wp_device = wp.get_device(warp_device(self.device))
         self.check_interval, self.max_abs_state = int(check_interval), float(max_abs_state)
-        self._friction_bank = _friction_table(self.models)  # (B, ngeom, 3)
+        self._variants = _variant_tables(self.models, mjw)  # field -> (B, ...) values of each variant
         self._layout = SensorLayout(m)
         self._set_ctrl, self._record_substep, self._load_state, self._publish_kernel = _kernels()
 
         with wp.ScopedDevice(self.wp_device):
-            self._m = mjw.put_model(m, batch_sizes={"geom_friction": self.num_worlds})
+            self._m = mjw.put_model(m, batch_sizes=dict.fromkeys(self._variants, self.num_worlds))
             if nconmax is None:
                 from mujoco_warp._src.io import _default_nconmax
 
@@ -251,9 +255,24 @@ class WarpBackend(SimBackend):
             self._alloc()
         with torch.inference_mode(False):  # writable inside and outside rsl-rl's inference mode
             self.model_index = torch.zeros(self.num_worlds, dtype=torch.long, device=self.device)
-            self._friction_t = wp.to_torch(self._m.geom_friction)  # (N, ngeom, 3), per world
-            self._bank_t = torch.as_tensor(self._friction_bank, dtype=torch.float32, device=self.device)
-            self._friction_t[:] = self._bank_t[0]
+            # each varying field's per-world warp array (N, ...) and the variants' values (B, ...) in its layout
+            self._per_world_t = {name: wp.to_torch(getattr(self._m, name)) for name in self._variants}
+            self._bank_t = {}
+            for name, table in self._variants.items():
+                view = self._per_world_t[name]
+                bank = torch.as_tensor(table).reshape(len(self.models), *view.shape[1:])
+                self._bank_t[name] = bank.to(device=self.device, dtype=view.dtype)
+                view[:] = self._bank_t[name][0]
+            # MuJoCo Warp places the geoms fixed to the world (floor, boxes) once, in make_data, from model 0; where
+            # the variants move them, each world's placement is written with its variant (set_model_index)
+            self._static = _static_geom_poses(self.models, self._variants)
+            if self._static is not None:
+                geoms, xpos, xmat = self._static
+                self._static = (torch.as_tensor(geoms, device=self.device),
+                                torch.as_tensor(xpos, dtype=torch.float32, device=self.device),
+                                torch.as_tensor(xmat, dtype=torch.float32, device=self.device))
+                self._geom_xpos_t = wp.to_torch(self._d.geom_xpos)  # (N, ngeom, 3)
+                self._geom_xmat_t = wp.to_torch(self._d.geom_xmat)  # (N, ngeom, 3, 3)
 
         # kernels run on torch's current stream, so torch's writes (targets, reset rows) and reads are ordered
         self._stream, self._wp_stream_key = None, None
@@ -320,7 +339,13 @@ class WarpBackend(SimBackend):
         bad_idx = (idx_t.min() < 0) | (idx_t.max() >= len(self.models))
         self._validate(ids, extra={f"model index must lie in [0, {len(self.models)})": bad_idx})
         self.model_index[ids] = idx_t
-        self._friction_t[ids] = self._bank_t[idx_t]
+        for name, view in self._per_world_t.items():
+            view[ids] = self._bank_t[name][idx_t]
+        if self._static is not None:
+            geoms, xpos, xmat = self._static
+            rows = ids[:, None]
+            self._geom_xpos_t[rows, geoms] = xpos[idx_t]
+            self._geom_xmat_t[rows, geoms] = xmat[idx_t]
 
     def set_external_wrench(self, body_name: str, wrench: torch.Tensor) -> None:
         body = mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_BODY, body_name)
@@ -544,20 +569,57 @@ def _default_njmax(m: mujoco.MjModel, nconmax: int) -> int:
     return int(nconmax * rows + 2 * m.nv)
 
 
-def _friction_table(models: list[mujoco.MjModel]) -> np.ndarray:
-    """(B, ngeom, 3) friction of each bank entry, after checking the entries differ in nothing else.
+def _static_geom_poses(models: list[mujoco.MjModel],
+                       variants: dict[str, np.ndarray]) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
+    """(geom ids, world positions (B, G, 3), orientations (B, G, 3, 3)) of the geoms fixed to the world, per
+    variant, where the variants place them differently; None where they all sit as in model 0.
 
-    Why the check: the warp model is built from ``models[0]`` with only ``geom_friction`` per world, so a variant
-    that differed in anything else (box positions, gains) would silently run with model 0's values.
+    Why: MuJoCo Warp computes the pose of a static geom (welded to the world body, not under a mocap body) once,
+    when its data is made, from the model it was given, and never again; a box moved in a variant would otherwise
+    collide where model 0 has it (the evaluation's planks and start platforms, one scene per trial).
     """
+    if not any(name in variants for name in ("geom_pos", "geom_quat", "body_pos", "body_quat")):
+        return None
+    m0 = models[0]
+    body = m0.geom_bodyid
+    static = (m0.body_weldid[body] == 0) & (m0.body_mocapid[m0.body_rootid[body]] == -1)
+    geoms = np.flatnonzero(static)
+    xpos, xmat = [], []
+    for m in models:
+        d = mujoco.MjData(m)
+        mujoco.mj_kinematics(m, d)
+        xpos.append(d.geom_xpos[geoms].copy())
+        xmat.append(d.geom_xmat[geoms].reshape(-1, 3, 3).copy())
+    return geoms, np.stack(xpos), np.stack(xmat)
+
+
+#: C MuJoCo's own fields that MuJoCo Warp does not read: the midphase bounding-volume tree of each body's geoms
+#: (warp runs its own broadphase on ``geom_aabb`` / ``geom_rbound``), which moves with the boxes of a scene.
+_UNUSED_BY_WARP = ("bvh_aabb", "bvh_nodeid", "bvh_child", "bvh_depth")
+
+
+def _variant_tables(models: list[mujoco.MjModel], mjw) -> dict[str, np.ndarray]:
+    """For each model field the variants differ in, its values stacked over the variants (B, ...); always
+    ``geom_friction`` (the friction bank's field, per world even for one model, as the task expects).
+
+    Why the check: the warp model is built from ``models[0]`` with only these fields per world, so a variant that
+    differed in a field MuJoCo Warp shares across worlds (a geom's type or priority, a joint's type) would silently
+    run with model 0's value; such a difference is refused, naming the field.
+    """
+    spec = {f.name: tuple(getattr(f.type, "shape", None) or ()) for f in dataclasses.fields(mjw.Model)}
     m0 = models[0]
     fields = [name for name in dir(m0) if not name.startswith("_") and isinstance(getattr(m0, name, None), np.ndarray)]
+    varying = ["geom_friction"]
     for i, m in enumerate(models[1:], start=1):
         for name in fields:
-            if name == "geom_friction":
+            if name in varying or name in _UNUSED_BY_WARP:
                 continue
             a, b = getattr(m0, name), getattr(m, name)
-            if a.shape != b.shape or not np.array_equal(a, b, equal_nan=a.dtype.kind == "f"):
-                raise ValueError(f"model {i} differs from model 0 in {name!r}: the warp backend's bank may vary "
-                                 "geom_friction only (build it with legged_jump.sim.friction_bank)")
-    return np.stack([m.geom_friction for m in models]).astype(np.float32)
+            if a.shape == b.shape and np.array_equal(a, b, equal_nan=a.dtype.kind == "f"):
+                continue
+            if spec.get(name, ())[:1] != ("*",):
+                raise ValueError(f"model {i} differs from model 0 in {name!r}, which MuJoCo Warp shares across worlds: "
+                                 "the warp backend's variants may differ only in per-world fields (friction, box "
+                                 "positions and sizes; build them with legged_jump.sim.friction_bank or build_model)")
+            varying.append(name)
+    return {name: np.stack([getattr(m, name) for m in models]) for name in varying}
