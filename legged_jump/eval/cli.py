@@ -31,6 +31,7 @@ from legged_jump.eval.runner import BandCfg, eval_env_cfg, open_exported_policy
 from legged_jump.eval.scenarios import MAX_PLANK_HEIGHT, PAPER_HEIGHTS, PAPER_SCENARIOS, PlankCfg, parse_heights
 from legged_jump.eval.suite import EvalCfg, EvalRun, PolicySource, build_cells, evaluate, sample_all_trials
 from legged_jump.eval.traces import load_traces
+from legged_jump.sim import check_backend, default_device, env_device
 from legged_jump.sim.model import robot_file
 from legged_jump.utils.helpers import check_torch_device, configure_threads
 from legged_jump.utils.task_registry import TaskRegistry, task_registry
@@ -81,8 +82,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="output folder, must not exist yet or be empty (default: <run>/eval/<suite> for a run "
                         "under logs/, else logs/eval/<task>_<name>/<suite>)")
     p.add_argument("--overwrite", action="store_true", help="replace the results in an existing --out folder")
-    p.add_argument("--device", default="cpu",
-                   help="torch device; the evaluation runs on the CPU (MuJoCo C backend), so only 'cpu'")
+    p.add_argument("--device", default=None,
+                   help="where the trials are simulated, on the run's sim.backend: cpu, or cuda[:N] for sim.backend=warp "
+                        "(default: the CPU for mujoco; for warp the first GPU, else warp's CPU device)")
     p.add_argument("--rescore", default=None, metavar="DIR",
                    help="score an earlier result folder again under today's rules (no simulation) into --out")
     p.add_argument("--no_figures", action="store_true", help="skip the figures")
@@ -118,7 +120,7 @@ def _eval_cfg_from_args(args: argparse.Namespace) -> EvalCfg:
     if args.band_anchor is not None:
         band["anchor"] = _parse_anchor(args.band_anchor)
     return EvalCfg(num_trials=args.trials, seed=args.seed, max_envs=args.max_envs, nthread=args.nthread,
-                   sim_dt=args.sim_dt, action_noise=args.action_noise, planks=planks, band=BandCfg(**band))
+                   device=args.device, sim_dt=args.sim_dt, action_noise=args.action_noise, planks=planks, band=BandCfg(**band))
 
 
 def _check_number(flag: str, value: float, what: str, maximum: float | None = None) -> float:
@@ -252,7 +254,8 @@ def main(argv: Sequence[str] | None = None, registry: TaskRegistry = task_regist
         raise ValueError("--labels goes with --compare (the name of one evaluation's policy is --label)")
     if args.compare or args.rescore:
         return _main_offline(args)
-    check_torch_device(args.device, cpu_only="evaluate.py runs the policy and the MuJoCo C backend on the CPU")
+    if args.device is not None:
+        check_torch_device(args.device)
     if args.video:
         from legged_jump.sim.render import egl_available
 
@@ -264,6 +267,8 @@ def main(argv: Sequence[str] | None = None, registry: TaskRegistry = task_regist
     heights = _heights_from_args(args)
     cells = build_cells(args.suite, args.scenarios, heights, cfg)  # bad names fail here, before any loading
     source, env_cfg, reference, meta = _resolve_policy(args, registry)
+    backend = check_backend(env_cfg.sim.backend)  # the run's physics, on a device it runs on: refused before any output
+    env_device(backend, args.device or default_device(backend), None, flag="--device")
     if cfg.sim_dt is not None:  # the policy period must be a whole number of physics steps
         eval_env_cfg(env_cfg, 1, 1, cfg.sim_dt)
     env_class = registry.get(args.task).env_class

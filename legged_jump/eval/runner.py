@@ -1,9 +1,10 @@
 """Run evaluation trials in batches on the jump task: one world per trial, every trial its own scene.
 
 Why one MuJoCo model per trial: a trial's planks sit at their own jittered positions and its ground has its own
-friction, and ``mujoco.rollout`` takes one model per world at no cost beyond the model copy. So a whole cell
-(and usually several cells) runs as one batch of the ordinary :class:`JumpEnv`, with the backend built here and
-the env told not to touch model variants (``domain_rand.randomize_friction = False``).
+friction, and both backends take one model variant per world (``mujoco.rollout`` one model per world, MuJoCo Warp
+the differing fields per world). So a whole cell (and usually several cells) runs as one batch of the ordinary
+:class:`JumpEnv`, on the backend and device the run names (:func:`legged_jump.sim.make_backend`: ``sim.backend``
+of its config), with the env told not to touch model variants (``domain_rand.randomize_friction = False``).
 
 The env is run exactly as in training (same observations, same PD, same reference clock) except that nothing
 ends an episode early: base collisions are recorded for the scorer instead of resetting the robot, and the
@@ -25,7 +26,7 @@ import torch
 from legged_jump.eval.scenarios import FEET, Trial
 from legged_jump.eval.scoring import Thresholds, TrialTrace
 from legged_jump.rl.playback import deployment_cfg, policy_from_checkpoint
-from legged_jump.sim import Box, MujocoBackend, Terrain, build_model, robot_file
+from legged_jump.sim import Box, Terrain, build_task_model, make_backend
 
 __all__ = [
     "BandCfg",
@@ -128,18 +129,18 @@ def trial_boxes(trial: Trial) -> list[Box]:
 
 
 def _trial_model(cfg: Any, trial: Trial, num_boxes: int | None = None) -> mujoco.MjModel:
-    """The trial's scene: flat ground of the trial's friction, its planks (``box_<i>``) and start platform.
+    """The trial's scene: the task's robot and contact model (:func:`legged_jump.sim.build_task_model`, as in
+    training) on flat ground of the trial's friction, with its planks (``box_<i>``) and start platform.
 
     ``num_boxes`` pads the scene with parked boxes: ``mujoco.rollout`` steps every world of a batch with shared
-    per-thread MjData, so all models of a batch must have the same sizes (geom count included).
+    per-thread MjData and MuJoCo Warp holds them in one model, so all models of a batch must have the same sizes
+    (geom count included).
     """
     boxes = trial_boxes(trial)
     n = len(boxes) if num_boxes is None else int(num_boxes)
     if n < len(boxes):
         raise ValueError(f"num_boxes {n} is less than the trial's {len(boxes)} boxes")
-    model = build_model(terrain=Terrain.flat(), boxes=boxes + [_PARKED_BOX] * (n - len(boxes)), kp=cfg.control.kp,
-                        kd=cfg.control.kd, timestep=cfg.sim.dt, friction=trial.friction,
-                        xml_path=robot_file(cfg.asset.file))
+    model = build_task_model(cfg, Terrain.flat(), boxes + [_PARKED_BOX] * (n - len(boxes)), friction=trial.friction)
     if trial.plank_friction is not None:
         for i in range(len(boxes)):
             model.geom(f"box_{i}").friction[0] = trial.plank_friction
@@ -149,23 +150,27 @@ def _trial_model(cfg: Any, trial: Trial, num_boxes: int | None = None) -> mujoco
 
 
 def make_eval_env(env_class: type, env_cfg: Any, reference, trials: Sequence[Trial], nthread: int | None = None,
-                  seed: int = 0, num_boxes: int | None = None):
+                  seed: int = 0, num_boxes: int | None = None, device: str = "cpu"):
     """A JumpEnv with one world per trial, each on its own model, placed and triggered as the trial says.
 
     All robots share the start frame's xy (every world is its own scene), standing at ``trial.origin_z``.
     ``num_boxes`` (default: the most any trial has) pads every scene to the same size; passing the maximum over
     all batches makes every batch's models identical in size, so results do not depend on the batching.
+    The backend is the one ``env_cfg.sim.backend`` names, on ``device`` (the env's tensors live there too; the
+    rollout backend simulates on the CPU only: :func:`legged_jump.sim.env_device` refuses anything else).
     """
     if num_boxes is None:
         num_boxes = max(len(trial_boxes(t)) for t in trials)
     models = [_trial_model(env_cfg, t, num_boxes) for t in trials]
-    backend = MujocoBackend(models, num_worlds=len(trials), decimation=int(env_cfg.sim.decimation), nthread=nthread)
-    ids = torch.arange(len(trials))
+    # nthread None: one rollout thread per core (evaluate.py's --nthread default), not the count the run trained with
+    backend = make_backend(env_cfg.sim, models, num_worlds=len(trials), device=device,
+                           nthread=0 if nthread is None else nthread)
+    ids = torch.arange(len(trials), device=device)
     backend.set_model_index(ids, ids)
-    env = env_class(env_cfg, reference, device="cpu", seed=seed, backend=backend, terrain=Terrain.flat())
+    env = env_class(env_cfg, reference, device=device, seed=seed, backend=backend, terrain=Terrain.flat())
     env.env_origins[:] = 0.0
-    env.env_origins[:, 2] = torch.tensor([t.origin_z for t in trials], dtype=torch.float)
-    env.friction[:] = torch.tensor([t.friction for t in trials], dtype=torch.float)
+    env.env_origins[:, 2] = torch.tensor([t.origin_z for t in trials], dtype=torch.float, device=env.device)
+    env.friction[:] = torch.tensor([t.friction for t in trials], dtype=torch.float, device=env.device)
     return env
 
 
@@ -173,7 +178,7 @@ def reset_trials(env, trials: Sequence[Trial]) -> Any:
     """Reset every robot and set each trial's trigger step (the env's own draw is overwritten)."""
     obs, _ = env.reset()
     steps = [max(1, int(round(t.trigger_time / env.step_dt))) for t in trials]
-    env.trigger_step[:] = torch.tensor(steps, dtype=torch.long)
+    env.trigger_step[:] = torch.tensor(steps, dtype=torch.long, device=env.device)
     return obs
 
 
@@ -210,63 +215,68 @@ def rollout_batch(env, policy: Policy, trials: Sequence[Trial], num_steps: int, 
                   band_mask: np.ndarray | None = None, action_noise: float = 0.0, noise_seed: int = 0) -> BatchTrace:
     """Reset, run ``num_steps`` policy steps on every world and record what scoring, energy and plots need.
 
+    The record is kept on the env's device while the batch runs and copied to the host once at the end, as the
+    numpy arrays the scorer reads: on a GPU (MuJoCo Warp) a read back every step would stall the device each time.
     The band force is computed from the foot position at the start of each policy step and held over its
     substeps (``set_external_wrench`` persists until changed).
 
     Args:
         band: the elastic band; applied to the worlds where ``band_mask`` (N,) is True (all when None).
         action_noise: std of Gaussian noise added to every action (action units, as PPO's exploration std), drawn
-            from a generator seeded with ``noise_seed``: the jump a policy makes while it is being trained.
+            on the CPU from a generator seeded with ``noise_seed`` (the same draws on every device): the jump a
+            policy makes while it is being trained.
     """
-    n, dec = env.num_envs, env.sim.decimation
+    n, dec, dev = env.num_envs, env.sim.decimation, env.device
     obs = reset_trials(env, trials)
     if hasattr(policy, "bind"):
         policy.bind(env)
     st = env.state
-    rec: dict[str, np.ndarray] = {k: np.zeros((num_steps, *getattr(st, k).shape), dtype=_dtype(getattr(st, k)))
-                                  for k in _STEP_FIELDS}
+
+    def buffer(*shape: int, flag: bool = False) -> torch.Tensor:
+        return torch.zeros(shape, dtype=torch.bool if flag else torch.float32, device=dev)
+
+    rec: dict[str, torch.Tensor] = {k: buffer(num_steps, *getattr(st, k).shape,
+                                              flag=getattr(st, k).dtype == torch.bool) for k in _STEP_FIELDS}
     nj = env.num_actions
-    rec["joint_target"] = np.zeros((num_steps, n, nj), np.float32)
-    rec["ref_joint_pos"] = np.zeros((num_steps, n, nj), np.float32)
-    rec["finite"] = np.zeros((num_steps, n), bool)
-    rec["substep_torque"] = np.zeros((num_steps * dec, n, nj), np.float32)
-    rec["substep_joint_vel"] = np.zeros((num_steps * dec, n, nj), np.float32)
-    anchor = None
+    rec["joint_target"] = buffer(num_steps, n, nj)
+    rec["ref_joint_pos"] = buffer(num_steps, n, nj)
+    rec["finite"] = buffer(num_steps, n, flag=True)
+    rec["substep_torque"] = buffer(num_steps * dec, n, nj)
+    rec["substep_joint_vel"] = buffer(num_steps * dec, n, nj)
+    anchor = mask = None
     if band is not None:
-        rec["band_force"] = np.zeros((num_steps, n), np.float32)
+        rec["band_force"] = buffer(num_steps, n)
         anchor = env.env_origins.clone()
-        anchor[:, :2] += torch.tensor(band.anchor[:2], dtype=torch.float)
-        anchor[:, 2] = torch.tensor(band.anchor[2], dtype=torch.float)  # above the ground, not the platform
-        mask = torch.ones(n, 1) if band_mask is None else torch.as_tensor(band_mask, dtype=torch.float).reshape(n, 1)
+        anchor[:, :2] += torch.tensor(band.anchor[:2], dtype=torch.float, device=dev)
+        anchor[:, 2] = float(band.anchor[2])  # above the ground, not the platform
+        mask = (torch.ones(n, 1, device=dev) if band_mask is None
+                else torch.as_tensor(band_mask, dtype=torch.float).reshape(n, 1).to(dev))
+        no_torque = torch.zeros(n, 3, device=dev)
     noise_gen = torch.Generator().manual_seed(int(noise_seed)) if action_noise > 0 else None
     for k in range(num_steps):
         if band is not None:
             force = elastic_band_force(st.foot_pos[:, FEET.index(band.body.split("_")[0])].float(), anchor, band) * mask
-            wrench = torch.cat([force, torch.zeros(n, 3)], dim=-1)
-            env.sim.set_external_wrench(band.body, wrench)
-            rec["band_force"][k] = torch.linalg.norm(force, dim=-1).numpy()
+            env.sim.set_external_wrench(band.body, torch.cat([force, no_torque], dim=-1))
+            rec["band_force"][k] = torch.linalg.norm(force, dim=-1)
         with torch.inference_mode():
             actions = policy(obs)
         if noise_gen is not None:
-            actions = actions + action_noise * torch.randn(actions.shape, generator=noise_gen)
+            actions = actions + action_noise * torch.randn(actions.shape, generator=noise_gen).to(actions.device)
         obs, _, _, _ = env.step(actions)
         for name in _STEP_FIELDS:
-            rec[name][k] = getattr(st, name).numpy()
-        rec["joint_target"][k] = env.joint_setpoint().numpy()  # the residual around the plan, as the PD ran it
-        rec["ref_joint_pos"][k] = env.ref_joint_pos[env.ref_step].numpy()
+            rec[name][k] = getattr(st, name)
+        rec["joint_target"][k] = env.joint_setpoint()  # the residual around the plan, as the PD ran it
+        rec["ref_joint_pos"][k] = env.ref_joint_pos[env.ref_step]
         # With every termination off, the env resets a world only when its physics diverged (NaN): the state
         # seen after such a step is the reset one, so the step is marked non-finite for the scorer.
         was_reset = env.episode_length_buf != k + 1
-        rec["finite"][k] = (torch.isfinite(st.qpos).all(-1) & torch.isfinite(st.qvel).all(-1) & ~was_reset).numpy()
-        rec["substep_torque"][k * dec:(k + 1) * dec] = st.substep_joint_torque.transpose(0, 1).numpy()
-        rec["substep_joint_vel"][k * dec:(k + 1) * dec] = st.substep_joint_vel.transpose(0, 1).numpy()
-    rec["t"] = (np.arange(1, num_steps + 1) * env.step_dt)
-    trig = env.trigger_step.numpy() * env.step_dt
-    return BatchTrace(float(env.step_dt), float(env.sim.dt), trig, env.env_origins.numpy().copy(), rec)
-
-
-def _dtype(t: torch.Tensor) -> type:
-    return bool if t.dtype == torch.bool else np.float32
+        rec["finite"][k] = torch.isfinite(st.qpos).all(-1) & torch.isfinite(st.qvel).all(-1) & ~was_reset
+        rec["substep_torque"][k * dec:(k + 1) * dec] = st.substep_joint_torque.transpose(0, 1)
+        rec["substep_joint_vel"][k * dec:(k + 1) * dec] = st.substep_joint_vel.transpose(0, 1)
+    arrays = {k: v.cpu().numpy() for k, v in rec.items()}  # the batch's one trip to the host
+    arrays["t"] = np.arange(1, num_steps + 1) * env.step_dt
+    trig = env.trigger_step.cpu().numpy() * env.step_dt
+    return BatchTrace(float(env.step_dt), float(env.sim.dt), trig, env.env_origins.cpu().numpy().copy(), arrays)
 
 
 def actuator_torque_limit(model: mujoco.MjModel) -> float:
@@ -292,7 +302,7 @@ class ZeroActions:
     def __call__(self, obs: Any) -> torch.Tensor:
         if self.num_actions is None:
             raise RuntimeError("ZeroActions is not bound to an env")
-        return torch.zeros(obs["policy"].shape[0], self.num_actions)
+        return torch.zeros(obs["policy"].shape[0], self.num_actions, device=obs["policy"].device)
 
 
 zero_policy = ZeroActions()
@@ -341,8 +351,8 @@ def load_policy(spec: str, env, train_cfg: Any, checkpoint: Path | None = None) 
     elif spec == "init":
         from legged_jump.rl.runner import make_runner, train_cfg_to_dict
 
-        runner = make_runner(env, train_cfg_to_dict(train_cfg), log_dir=None, device="cpu")
-        actor = runner.get_inference_policy(device="cpu")
+        runner = make_runner(env, train_cfg_to_dict(train_cfg), log_dir=None, device=str(env.device))
+        actor = runner.get_inference_policy(device=str(env.device))
         policy, info = actor, {"kind": "init", "seed": int(train_cfg.seed)}
     elif spec == "checkpoint":
         policy, info = _checkpoint_policy(env, train_cfg, checkpoint), {"kind": "checkpoint", "path": str(checkpoint)}
@@ -397,7 +407,9 @@ def _exported_policy(path: str, num_obs: int) -> Policy:
         raise PolicyMismatchError(f"policy {path} takes observations of size {want}, but the task gives {num_obs}")
 
     def policy(obs: Any) -> torch.Tensor:
-        return fn(obs["policy"])
+        # the exported file runs on the CPU (TorchScript / onnxruntime, as a robot runs it); its actions go back to
+        # the env's device (a host round trip per step only for an exported policy on a GPU evaluation)
+        return fn(obs["policy"]).to(obs["policy"].device)
 
     policy.source = path  # type: ignore[attr-defined]
     return policy

@@ -47,6 +47,7 @@ from legged_jump.eval.scenarios import (
 from legged_jump.eval.scoring import Thresholds, TrialTrace
 from legged_jump.eval.suites import CellRequest, find_suite, get_suite, parse_suites, plank_score
 from legged_jump.eval.traces import compact_trace
+from legged_jump.sim import default_device, env_device
 
 __all__ = [
     "EvalCfg",
@@ -69,6 +70,9 @@ class EvalCfg:
     seed: int = 0
     max_envs: int = 256  # worlds per batch; a cell is never split across batches
     nthread: int | None = None
+    # where the trials are simulated: None is where a run of its sim.backend runs (legged_jump.sim.default_device:
+    # the CPU for the rollout backend, the first GPU, else warp's CPU device, for MuJoCo Warp)
+    device: str | None = None
     sim_dt: float | None = None  # None: the task's; 0.001 for the sim-to-sim check (PD at 1 kHz)
     thresholds: Thresholds = field(default_factory=Thresholds)
     planks: PlankCfg = field(default_factory=PlankCfg)
@@ -189,6 +193,8 @@ def evaluate(policy: Policy | PolicySource, env_class: type, env_cfg: Any, refer
     """
     cfg = cfg or EvalCfg()
     trials = list(trials) if trials is not None else sample_all_trials(cells, reference, cfg)
+    backend = env_cfg.sim.backend
+    device = env_device(backend, cfg.device or default_device(backend), None)  # refused before any scene is built
     step_dt = env_cfg.sim.dt * env_cfg.sim.decimation
     num_steps = episode_steps(reference, step_dt, max(t.trigger_time for t in trials), cfg.thresholds)
     num_boxes = max(len(trial_boxes(t)) for t in trials)  # one scene size for every batch
@@ -200,7 +206,7 @@ def evaluate(policy: Policy | PolicySource, env_class: type, env_cfg: Any, refer
     for b, idx in enumerate(batches):
         ecfg = eval_env_cfg(env_cfg, len(idx), num_steps, cfg.sim_dt)
         env = make_eval_env(env_class, ecfg, reference, [trials[i] for i in idx], nthread=cfg.nthread,
-                            num_boxes=num_boxes)
+                            num_boxes=num_boxes, device=device)
         if isinstance(policy, PolicySource):
             policy, info["policy"] = policy.resolve(env)
         info["torque_limit"] = actuator_torque_limit(env.sim.model)
@@ -211,6 +217,7 @@ def evaluate(policy: Policy | PolicySource, env_class: type, env_cfg: Any, refer
     cell_dicts = [cell_record(c, [r for r, t in zip(per_trial, trials, strict=True) if t.cell_index == i])
                   for i, c in enumerate(cells)]
     run_meta = _run_meta(env_cfg, reference, cfg, step_dt, num_steps, info)
+    run_meta.update(backend=backend, device=device)
     run_meta["scoring"] = SCORING
     run_meta["wall_time_s"] = round(time.time() - t_start, 2)
     run_meta.update(meta or {})

@@ -108,12 +108,15 @@ def output_dir(run_dir: Path) -> Path:
 
 
 def policy_from_checkpoint(env: Any, train_cfg: Any, checkpoint: Path) -> tuple[Policy, Any]:
-    """Rebuild the runner without logging, load the checkpoint, return (deterministic policy, runner)."""
+    """Rebuild the runner without logging, load the checkpoint, return (deterministic policy, runner).
+
+    The policy runs on the env's device (a GPU for ``sim.backend=warp`` on CUDA), where the observations are."""
     from legged_jump.rl.runner import make_runner, train_cfg_to_dict
 
-    runner = make_runner(env, train_cfg_to_dict(train_cfg), log_dir=None, device="cpu")
-    runner.load(str(checkpoint), map_location="cpu")
-    actor = runner.get_inference_policy(device="cpu")
+    device = str(getattr(env, "device", "cpu"))
+    runner = make_runner(env, train_cfg_to_dict(train_cfg), log_dir=None, device=device)
+    runner.load(str(checkpoint), map_location=device)
+    actor = runner.get_inference_policy(device=device)
 
     def policy(obs: Any) -> torch.Tensor:
         with torch.inference_mode():
