@@ -110,10 +110,10 @@ def test_shipped_fine_tunes_still_land_on_flat_ground(task):
 
 #: Shipped policies that do not land on their footholds at the bottom of the training friction range (mu 0.5;
 #: docs/results.md "Low friction"), 8 robots each: the flat one slips in the push and jumps 0.59 m (feet 18 cm off),
-#: the proposed one lands and then sinks until its trunk touches the ground (0/8 trunk clear), narrow and wide
-#: land 22 / 45 cm off (narrow: slips, 0.59 m). At mu 0.6 the flat, proposed and ablation ones land within
-#: 3.5-3.7 cm, narrow 12 cm. Strict: a fix shows.
-LOW_FRICTION_FAILS = {"a1_jump_flat", "a1_jump_rough", "a1_jump_narrow", "a1_jump_wide"}
+#: narrow and wide land 22 / 45 cm off (narrow: slips, 0.59 m). The proposed one shipped before session 8 landed
+#: and then sank until its trunk touched the ground (0/8 trunk clear); the session-8 proposed and ablation land.
+#: Strict: a fix shows.
+LOW_FRICTION_FAILS = {"a1_jump_flat", "a1_jump_narrow", "a1_jump_wide"}
 
 
 @pytest.mark.parametrize("task", [

@@ -16,11 +16,16 @@ algorithm:
   entropy_coef: 0.01
   gamma: 0.99
   lam: 0.95
-  learning_rate: 0.001
+  learning_rate: 1.0e-05
   max_grad_norm: 1.0
   num_learning_epochs: 5
   num_mini_batches: 4
   schedule: adaptive
+  symmetry_cfg:
+    data_augmentation_func: envs.base.symmetry:mirror_samples
+    mirror_loss_coeff: 0.0
+    use_data_augmentation: false
+    use_mirror_loss: false
   use_clipped_value_loss: true
   value_loss_coef: 1.0
 critic:
@@ -34,9 +39,10 @@ critic:
 device: cpu
 runner:
   check_for_nan: true
+  critic_warmup: 25
   experiment_name: a1_jump_rough
   logger: tensorboard
-  max_iterations: 200
+  max_iterations: 1250
   num_steps_per_env: 24
   obs_groups:
     actor:
@@ -44,6 +50,11 @@ runner:
     critic:
     - policy
     - privileged
-  run_name: ''
-  save_interval: 50
+  run_name: s8_P_cfh
+  save_interval: 25
+  std_cap:
+    end: 0.25
+    end_iteration: 200
+    start: 0.25
+    start_iteration: 0
 seed: 1

@@ -37,9 +37,14 @@ init_state:
   - 0.896
   - -1.791
   joint_noise: 0.02
+  landing_init_prob: 0.3
+  landing_init_window:
+  - 0.04
+  - 0.3
   reference_init_prob: 0.5
 observations:
   add_noise: true
+  critic_footholds: true
   noise:
     ang_vel: 0.2
     gravity: 0.05
@@ -65,9 +70,11 @@ rewards:
   scales:
     action_rate: -0.01
     action_smoothness: -0.02
+    ang_vel_xy: 0.0
     base_collision: -10.0
     base_pos: 5.0
     base_rot: 2.0
+    fall: -10.0
     feet_landing: 10.0
     joint_pos: 2.0
     joint_power: -2.0e-05
@@ -88,24 +95,37 @@ sim:
   nthread: 1
 termination:
   base_collision: true
+  end_after_landing: 0.0
   max_base_pos_error: 0.25
   max_tilt: 1.0
+  settled_speed: 0.25
+  settled_tilt: 0.2
   tracking_window_after_touchdown: 0.2
 terrain:
+  curriculum: false
+  grid: 0.4
+  heights: levels
   kind: discrete_obstacles
   max_height: 0.1
+  max_init_level: 4
   max_size: 2.0
   min_size: 0.4
+  num_levels: 10
   num_obstacles: 1500
+  pad_jitter: 0.3
   pad_size:
   - 0.6
   - 0.45
   pad_spacing: 2.0
   platform_size: 5.0
+  redraw_spawn: true
   resolution: 0.05
   size:
   - 40.0
   - 40.0
+  spawn_jitter:
+  - 0.1
+  - 0.1
 trigger:
   time_range:
   - 0.3
