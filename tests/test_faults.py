@@ -111,6 +111,58 @@ def test_sigterm_saves_the_last_iteration_like_ctrl_c(tmp_path):
     assert not list(first.parent.glob(".*.tmp"))
 
 
+# ---------------------------------------------------------------- the planner: Ctrl-C / SIGTERM at any moment
+#: A 20 m target on the 8-knot grid: the NLP builds in ~0.3 s and IPOPT runs its 300 iterations (~5 s CPU) unless
+#: stopped, so a signal within the first seconds lands in the build, nlpsol's construction or IPOPT, never after.
+_PLAN = ["-m", "legged_jump.planning", "--distance", "20", "--knots", "8", "--no-cache", "--cold"]
+
+
+def _interrupt_plan(tmp: Path, signum: int, after: str, delay: float) -> subprocess.CompletedProcess:
+    """Start the planner CLI, wait for the line starting with ``after`` ("planning": the signal guard is up, the build
+    starts; "  solving": IPOPT starts), ``delay`` s more, send ``signum``; returns the finished run."""
+    tmp.mkdir()
+    proc = subprocess.Popen([sys.executable, *_PLAN, "--out", str(tmp / "plan.npz")], cwd=ROOT,
+                            env=dict(os.environ, LEGGED_JUMP_CACHE=str(tmp / "cache"), OMP_NUM_THREADS="1"),
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))  # as in a terminal
+    try:
+        seen = []
+        while not (seen and seen[-1].startswith(after)):
+            line = proc.stdout.readline()
+            assert line, f"the planner ended before {after!r}: {proc.stderr.read()[-2000:]}"
+            seen.append(line)
+        time.sleep(delay)
+        proc.send_signal(signum)
+        out, err = proc.communicate(timeout=60)
+    finally:
+        proc.kill()
+    return subprocess.CompletedProcess(proc.args, proc.returncode, "".join(seen) + out, err)
+
+
+def test_planner_signal_at_any_moment_ends_in_the_one_line_message(tmp_path):
+    """Issue 26: SIGINT (and SIGTERM) at random moments of a real solve -- the NLP's build, nlpsol's construction,
+    IPOPT -- always ends in the same line and 130 / 143, never a traceback (casadi's SystemError came about 1 in 45
+    before the flag-only handler), and writes nothing. Five runs side by side, delays drawn afresh each time (the
+    seed is in the failure message)."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    seed = int(time.time_ns() % 2**32)
+    rng = np.random.default_rng(seed)
+    runs = [(signal.SIGINT, "planning", 0.0), (signal.SIGINT, "planning", float(rng.uniform(0.0, 0.4))),
+            (signal.SIGINT, "planning", float(rng.uniform(0.0, 1.5))),
+            (signal.SIGINT, "  solving", float(rng.uniform(0.0, 1.0))),
+            (signal.SIGTERM, "planning", float(rng.uniform(0.0, 1.5)))]
+    with ThreadPoolExecutor(len(runs)) as pool:
+        done = list(pool.map(lambda i: _interrupt_plan(tmp_path / f"run{i}", *runs[i]), range(len(runs))))
+    for (signum, after, delay), res in zip(runs, done, strict=True):
+        name = "Ctrl-C" if signum == signal.SIGINT else "SIGTERM"
+        where = f"seed {seed}: {signal.Signals(signum).name} {delay:.3f} s after {after.strip()!r}"
+        assert res.returncode == 128 + signum, (where, res.returncode, res.stdout[-1000:], res.stderr[-2000:])
+        assert res.stderr.strip() == f"interrupted ({name}) while planning; nothing written", (where, res.stderr)
+        assert "wrote" not in res.stdout, (where, res.stdout)
+    assert not [p for p in tmp_path.rglob("*") if p.is_file()]  # no plan, no cache file, no temporary file
+
+
 # ---------------------------------------------------------------- run folders
 def test_run_folders_are_created_exclusively(tmp_path):
     a = RunFolder.create(tmp_path, "Dec15_10-00-00_same")

@@ -1,7 +1,8 @@
 """Bad planner input gets a clear error, never a traceback, a below-ground plan or a half-written file.
 
 Issue 10's planner items: non-finite targets, unreachable targets refused before IPOPT runs (with the physical limit
-in the message), no plan with a body below the terrain, Ctrl-C honoured at once (API and CLI), an unwritable --out
+in the message), no plan with a body below the terrain, Ctrl-C and SIGTERM honoured within an IPOPT iteration or a
+build step with one clean message (API and CLI; random moments: tests/test_faults.py), an unwritable --out
 refused before the solve, plots written whole. Real MuJoCo, CasADi and IPOPT throughout; the solves use a coarse grid
 (8 knots, about a second) because the default NLP takes tens of seconds to build on this 2-core machine.
 """
@@ -33,8 +34,9 @@ from legged_jump.planning import (
 )
 from legged_jump.planning import __main__ as cli
 from legged_jump.planning import planner as planner_module
-from legged_jump.planning.checks import ReachLimits, check_reachable, ground_violation, sigint_guard
+from legged_jump.planning.checks import ReachLimits, check_reachable, ground_violation
 from legged_jump.planning.config import plan_hash
+from legged_jump.planning.interrupt import PlanningInterrupted, stop_on_signals
 
 ROOT = Path(__file__).resolve().parent.parent
 SHIPPED = sorted((ROOT / "resources/robots/a1/references").glob("*.npz"))
@@ -226,38 +228,55 @@ def test_below_ground_cache_hit_is_refused(tmp_path, robot, shipped_plan):
     assert exc.value.status == "Below_Ground"
 
 
-# ------------------------------------------------------------------------------------------ Ctrl-C
-def test_ctrl_c_stops_ipopt_within_an_iteration(coarse, default_sigint):
-    """A 20 m target on the coarse grid runs 300 IPOPT iterations (~10 s here); SIGINT 0.5 s in stops it."""
+# ------------------------------------------------------------------------------------------ Ctrl-C, SIGTERM
+@pytest.mark.parametrize("signum", [signal.SIGINT, signal.SIGTERM], ids=["SIGINT", "SIGTERM"])
+def test_a_stop_signal_stops_ipopt_within_an_iteration(coarse, default_sigint, signum):
+    """A 20 m target on the coarse grid runs 300 IPOPT iterations (~10 s here); a signal 0.5 s in stops it: IPOPT
+    ends after its current iteration (the flag-only handler, the iteration callback), the solve raises
+    PlanningInterrupted (a KeyboardInterrupt) naming the signal, and the handlers are Python's again after it."""
+    if signal.getsignal(signal.SIGTERM) is not signal.SIG_DFL:
+        pytest.skip("SIGTERM has a handler of the test runner's: the planner leaves it alone")
     sent = {}
 
     def interrupt():
         sent["t"] = time.perf_counter()
-        os.kill(os.getpid(), signal.SIGINT)
+        os.kill(os.getpid(), signum)
 
     timer = threading.Timer(0.5, interrupt)
     timer.start()
-    with pytest.raises(KeyboardInterrupt, match="interrupted"):
+    with pytest.raises(PlanningInterrupted, match=r"interrupted \((Ctrl-C|SIGTERM)\)") as exc:
         coarse.solve(JumpTarget(distance=20.0))
     stopped = time.perf_counter()
     timer.join()
     assert "t" in sent, "the solve ended before the signal"
+    assert isinstance(exc.value, KeyboardInterrupt) and exc.value.signum == signum
+    assert exc.value.exit_code == 128 + signum
     assert stopped - sent["t"] < 2.0
-    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler  # handler restored
-    for _ in range(1000):  # no stray KeyboardInterrupt from the signal left pending during the solve
-        pass
+    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler  # handlers restored
+    assert signal.getsignal(signal.SIGTERM) is signal.SIG_DFL
     assert coarse.solve(JumpTarget(distance=0.5)).meta["solver"]["success"]  # the shared NLP still works
 
 
-def test_sigint_guard_leaves_other_handlers_alone():
+def test_a_signal_no_checkpoint_saw_still_stops_the_solve(default_sigint):
+    """A signal after IPOPT's last iteration (here: already there when the block is left) is not lost: leaving the
+    block raises, so a solve never returns a plan after Ctrl-C."""
+    with pytest.raises(PlanningInterrupted, match="planning x interrupted"):
+        with stop_on_signals("planning x") as stop:
+            os.kill(os.getpid(), signal.SIGINT)
+            time.sleep(0.01)  # the handler runs at the next bytecode: only the flag is set, nothing raised
+            assert stop.signum == signal.SIGINT
+    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
+
+
+def test_stop_on_signals_leaves_other_handlers_alone():
     def mine(signum, frame):
         pass
 
     previous = signal.signal(signal.SIGINT, mine)
     try:
-        with sigint_guard() as guard:
+        with stop_on_signals() as stop:
             assert signal.getsignal(signal.SIGINT) is mine
-        assert not guard.interrupted
+        assert not stop
     finally:
         signal.signal(signal.SIGINT, previous)
 
@@ -272,7 +291,9 @@ def _cli(*args: str, timeout: float = 120.0) -> subprocess.CompletedProcess:
     )
 
 
-def test_cli_ctrl_c_exits_130_at_once_and_writes_nothing(tmp_path):
+def test_cli_ctrl_c_exits_130_and_writes_nothing(tmp_path):
+    """The full 100-knot NLP (its build: tens of seconds of symbolic work here) with --plot: Ctrl-C 1 s after the
+    "planning" line lands in the build, which stops at its next checkpoint (per knot, around each derivative)."""
     out = tmp_path / "plan.npz"
     proc = subprocess.Popen(
         [sys.executable, "-m", "legged_jump.planning", "--distance", "10", "--out", str(out), "--no-cache", "--plot"],
@@ -288,39 +309,31 @@ def test_cli_ctrl_c_exits_130_at_once_and_writes_nothing(tmp_path):
         time.sleep(1.0)
         proc.send_signal(signal.SIGINT)
         sent = time.perf_counter()
-        _, err = proc.communicate(timeout=30)
+        _, err = proc.communicate(timeout=60)
     finally:
         proc.kill()
     assert proc.returncode == 130
-    assert time.perf_counter() - sent < 3.0
-    assert "interrupted (Ctrl-C)" in err and "nothing written" in err and "Traceback" not in err
+    assert time.perf_counter() - sent < 5.0
+    assert err.strip() == "interrupted (Ctrl-C) while planning; nothing written", err
     assert list(tmp_path.iterdir()) == []
 
 
-_IPOPT_UNDER_THE_CLI_GUARD = """
-from legged_jump.planning import JumpPlanner, JumpTarget, PlannerCfg
-from legged_jump.planning.__main__ import exit_at_once_on_sigint
-planner = JumpPlanner(PlannerCfg(n_stance=8, n_flight=8))
-planner.nlp
-print("ipopt", flush=True)
-with exit_at_once_on_sigint():
-    planner.solve(JumpTarget(distance=20.0))  # 300 iterations, ~10 s
-print("not interrupted", flush=True)
-"""
-
-
-def test_cli_guard_exits_at_once_during_ipopt():
-    """The CLI's guard while IPOPT itself runs (the test above may catch the process in the NLP build)."""
+def test_cli_stops_ipopt_at_its_next_iteration(tmp_path):
+    """Ctrl-C while IPOPT itself runs (the 8-knot grid, 20 m: 300 iterations unless stopped): IPOPT ends after its
+    current iteration, the CLI prints the one line and exits 130 within a second or so."""
     proc = subprocess.Popen(
-        [sys.executable, "-c", _IPOPT_UNDER_THE_CLI_GUARD],
+        [sys.executable, "-m", "legged_jump.planning", "--distance", "20", "--knots", "8", "--no-cache", "--cold",
+         "--out", str(tmp_path / "plan.npz")],
         cwd=ROOT,
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
         text=True,
+        env=os.environ | {"LEGGED_JUMP_CACHE": str(tmp_path / "cache")},
         preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
     )
     try:
-        assert proc.stdout.readline().strip() == "ipopt"
+        while not proc.stdout.readline().startswith("  solving"):
+            assert proc.poll() is None
         time.sleep(0.5)
         proc.send_signal(signal.SIGINT)
         sent = time.perf_counter()
@@ -328,8 +341,9 @@ def test_cli_guard_exits_at_once_during_ipopt():
     finally:
         proc.kill()
     assert proc.returncode == 130, (out, err)
-    assert time.perf_counter() - sent < 1.0
-    assert "interrupted (Ctrl-C) while planning; nothing written" in err and "not interrupted" not in out
+    assert time.perf_counter() - sent < 2.0
+    assert err.strip() == "interrupted (Ctrl-C) while planning; nothing written" and "wrote" not in out
+    assert list(tmp_path.iterdir()) == []
 
 
 # ------------------------------------------------------------------------------------------ CLI input and output

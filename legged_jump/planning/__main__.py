@@ -1,13 +1,14 @@
 """Command line: plan one jump, or regenerate the shipped default plans.
 
     python -m legged_jump.planning --distance 0.8 [--lateral Y] [--height Z] [--yaw PSI] [--landing narrow|wide]
-                                   [--out FILE] [--plot] [--no-cache] [--cold]
+                                   [--out FILE] [--plot] [--no-cache] [--cold] [--knots N]
     python -m legged_jump.planning --regenerate-defaults
 
 Exit status: 0 on success; 2 on bad input (a number that is not finite, an --out that cannot be written, a
-configuration the planner refuses) or when the jump is infeasible; 130 on Ctrl-C, which stops IPOPT at once.
-Nothing is written unless the plan succeeds, and no file is ever half-written (each is written to a temporary file in
-the same folder and renamed into place).
+configuration the planner refuses) or when the jump is infeasible; 130 on Ctrl-C and 143 on SIGTERM, which stop the
+NLP's build or IPOPT (after its current iteration) with one line, "interrupted (Ctrl-C) while planning; nothing
+written". Nothing is written unless the plan succeeds, and no file is ever half-written (each is written to a
+temporary file in the same folder and renamed into place).
 """
 
 from __future__ import annotations
@@ -19,17 +20,15 @@ import shutil
 import signal
 import sys
 import tempfile
-import threading
-from collections.abc import Iterator
-from contextlib import contextmanager, suppress
 from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
 
-from .cache import DEFAULT_PLANS, default_cache_dir, find_plan, nearest_plan, regenerate_defaults
+from .cache import DEFAULT_PLANS, default_cache_dir, find_plan, iter_regenerate_defaults, nearest_plan
 from .checks import check_ground
 from .config import LANDINGS, InfeasibleJumpError, JumpTarget, PlannerCfg, ReferenceFileError, plan_hash
+from .interrupt import STOP_SIGNALS, checkpoint, stop_on_signals
 from .planner import JumpPlanner
 from .reference import JumpReference
 from .robot import default_robot
@@ -46,6 +45,17 @@ def _finite_float(text: str) -> float:
         raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
     if not math.isfinite(value):
         raise argparse.ArgumentTypeError(f"must be a finite number, got {text!r}")
+    return value
+
+
+def _knot_count(text: str) -> int:
+    """argparse type: the NLP's knot count per phase (PlannerCfg needs at least 3 stance knots)."""
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not an integer: {text!r}") from None
+    if value < 3:
+        raise argparse.ArgumentTypeError(f"at least 3 knots, got {value}")
     return value
 
 
@@ -71,6 +81,12 @@ def _parser() -> argparse.ArgumentParser:
         type=_finite_float,
         default=None,
         help="lowest peak of every foot's bottom in flight [m above the landing ground] (default: 0 = plain swing)",
+    )
+    ap.add_argument(
+        "--knots",
+        type=_knot_count,
+        default=None,
+        help="stance and flight knots of the NLP (default: PlannerCfg's 100; fewer: a coarse plan in about a second)",
     )
     ap.add_argument("--out", type=Path, help="output .npz (default: the plan cache)")
     ap.add_argument("--plot", action="store_true", help="also write PNG figures next to --out")
@@ -144,7 +160,7 @@ class _Run:
         self.written: list[Path] = []
 
     def regenerate(self) -> int:
-        for path in regenerate_defaults():
+        for path in iter_regenerate_defaults():
             self.written.append(path)
             print(f"{path.name}: {_summary(JumpReference.load(path))}")
         return 0
@@ -164,6 +180,8 @@ class _Run:
             cfg = replace(cfg, t_flight_bounds=(args.min_flight, cfg.t_flight_bounds[1]))
         if args.foot_clearance is not None:
             cfg = replace(cfg, flight_foot_clearance=args.foot_clearance)
+        if args.knots is not None:
+            cfg = replace(cfg, n_stance=args.knots, n_flight=args.knots)
         robot = default_robot()
         digest = plan_hash(target, cfg, robot.fingerprint())
         out = args.out if args.out is not None else default_cache_dir() / f"jump_{target.name()}_{digest}.npz"
@@ -180,17 +198,19 @@ class _Run:
         try:
             ref = None if args.no_cache else self._cached(digest, robot, target)
             solved_now = ref is None
-            if ref is None:
-                with exit_at_once_on_sigint():
-                    planner = JumpPlanner(cfg, robot)
-                    planner.precheck(target)  # refusals first: the warm-start lookup builds the NLP
-                    near = None if args.cold else nearest_plan(target, planner)
-                    start = f"from {near[1].name}" if near is not None else "from the analytic guess"
-                    print(f"planning {target.name()} {start} (Ctrl-C stops it) ...", flush=True)
-                    ref = planner.solve(target, warm=near[0] if near is not None else None)
+            if ref is None:  # main's signal guard covers the build and the solve: a stop raises PlanningInterrupted
+                print(f"planning {target.name()} (Ctrl-C stops it) ...", flush=True)
+                planner = JumpPlanner(cfg, robot)
+                planner.precheck(target)  # refusals first, then the NLP's build (the warm-start lookup needs it)
+                planner.nlp  # noqa: B018 - built here, so that the line below marks IPOPT's start
+                near = None if args.cold else nearest_plan(target, planner)
+                start = f"from {near[1].name}" if near is not None else "from the analytic guess"
+                print(f"  solving {start}", flush=True)
+                ref = planner.solve(target, warm=near[0] if near is not None else None)
         except InfeasibleJumpError as exc:
             print(f"infeasible: {exc}", file=sys.stderr)
             return 2
+        checkpoint("planning")  # a stop during the cache lookup or after the solve: nothing written
         try:
             self._write(ref, out)
         except Exception as exc:  # noqa: BLE001 - a one-line error, never a traceback; _write left whole files only
@@ -234,63 +254,29 @@ class _Run:
             shutil.rmtree(tmp, ignore_errors=True)
 
 
-@contextmanager
-def exit_at_once_on_sigint() -> Iterator[None]:
-    """While the block runs, Ctrl-C ends the process at once: message, exit status 130, nothing written.
-
-    For the solve, which writes nothing. The planner's own guard (``checks.sigint_guard``) stops IPOPT at its next
-    function evaluation, but one MUMPS factorisation can take seconds on a loaded machine (measured: 22 s from Ctrl-C to
-    exit for ``--distance 10`` with two other jobs on the 2 cores). Here the signal is seen the moment it arrives:
-    Python's C-level handler writes it to a wakeup pipe, and a watcher thread (CasADi releases the GIL while IPOPT
-    runs) prints the message and calls ``os._exit``. Outside the main thread, or where SIGINT is ignored or handled
-    by someone else, nothing changes.
-    """
-    if threading.current_thread() is not threading.main_thread() or (
-        signal.getsignal(signal.SIGINT) is not signal.default_int_handler
-    ):
-        yield
-        return
-    read_fd, write_fd = os.pipe()
-    os.set_blocking(write_fd, False)
-    previous_fd = signal.set_wakeup_fd(write_fd, warn_on_full_buffer=False)
-    done = threading.Event()
-
-    def watch() -> None:
-        while not done.is_set():
-            received = os.read(read_fd, 64)
-            if signal.SIGINT in received and not done.is_set():
-                os.write(sys.stderr.fileno(), b"interrupted (Ctrl-C) while planning; nothing written\n")
-                os._exit(130)
-
-    watcher = threading.Thread(target=watch, name="sigint-watcher", daemon=True)
-    watcher.start()
-    try:
-        yield
-    finally:
-        done.set()
-        signal.set_wakeup_fd(previous_fd)
-        with suppress(BlockingIOError):
-            os.write(write_fd, b"\0")  # wake the watcher so that it ends
-        watcher.join()
-        os.close(read_fd)
-        os.close(write_fd)
-
-
 def _fail(message: str) -> int:
     print(f"error: {message}", file=sys.stderr)
     return 2
 
 
-def main(argv: list[str] | None = None) -> int:
-    args = _parser().parse_args(argv)
-    run = _Run(args)
+def main(argv: list[str] | None = None, hold_signals: bool = False) -> int:
+    """The CLI; returns the exit status. SIGINT and SIGTERM are flag-only over the whole run (``interrupt.py``):
+    whenever one comes, the run ends with one line naming it and what is already written, status 128 + signal.
+
+    ``hold_signals``: leave the flag-only handlers installed on return (``python -m``: the process exits next)."""
+    written: list[Path] = []
     try:
-        return run.regenerate() if args.regenerate_defaults else run.plan()
-    except KeyboardInterrupt:
-        done = f"already written: {', '.join(map(str, run.written))}" if run.written else "nothing written"
-        print(f"interrupted (Ctrl-C); {done}", file=sys.stderr)
-        return 130
+        with stop_on_signals("planning", restore=not hold_signals):
+            args = _parser().parse_args(argv)
+            run = _Run(args)
+            written = run.written
+            return run.regenerate() if args.regenerate_defaults else run.plan()
+    except KeyboardInterrupt as exc:  # PlanningInterrupted; Python's own where SIGINT had a handler of the caller's
+        signum = getattr(exc, "signum", signal.SIGINT)
+        done = f"already written: {', '.join(map(str, written))}" if written else "nothing written"
+        print(f"interrupted ({STOP_SIGNALS.get(signum, 'Ctrl-C')}) while planning; {done}", file=sys.stderr)
+        return 128 + signum
 
 
 if __name__ == "__main__":
-    raise SystemExit(main())
+    raise SystemExit(main(hold_signals=True))

@@ -10,6 +10,7 @@ from __future__ import annotations
 import json
 import os
 import warnings
+from collections.abc import Iterator
 from dataclasses import replace
 from pathlib import Path
 
@@ -19,6 +20,7 @@ from legged_jump import REFERENCES_DIR, ROOT_DIR
 
 from .checks import check_ground, check_target_values
 from .config import JumpTarget, PlannerCfg, ReferenceFileError, plan_hash
+from .interrupt import stop_on_signals
 from .planner import JumpPlanner, nlp_layout, target_distance
 from .reference import JumpReference
 from .robot import RobotModel, default_robot
@@ -149,20 +151,25 @@ def plan_jump(
         else:
             check_ground(ref, robot, target)  # plans cached before the ground check existed
             return ref
-    planner = JumpPlanner(cfg, robot)
-    planner.precheck(target)  # refusals before the NLP is built (the warm-start lookup needs it)
-    near = nearest_plan(target, planner, cache) if warm_start else None
-    ref = planner.solve(target, warm=near[0] if near is not None else None)
-    ref.save(cache / f"jump_{target.name()}_{digest}.npz")
+    with stop_on_signals(f"planning {target}"):  # Ctrl-C / SIGTERM: the NLP's build included (interrupt.py)
+        planner = JumpPlanner(cfg, robot)
+        planner.precheck(target)  # refusals before the NLP is built (the warm-start lookup needs it)
+        near = nearest_plan(target, planner, cache) if warm_start else None
+        ref = planner.solve(target, warm=near[0] if near is not None else None)
+    ref.save(cache / f"jump_{target.name()}_{digest}.npz")  # atomic: an interrupt here leaves no partial file
     return ref
 
 
 def regenerate_defaults(out_dir: str | Path | None = None, cfg: PlannerCfg | None = None) -> list[Path]:
     """Solve and write the shipped default plans (``DEFAULT_PLANS``) with ``cfg`` (default: the default
     configuration) plus each plan's ``DEFAULT_PLAN_OVERRIDES``."""
+    return list(iter_regenerate_defaults(out_dir, cfg))
+
+
+def iter_regenerate_defaults(out_dir: str | Path | None = None, cfg: PlannerCfg | None = None) -> Iterator[Path]:
+    """``regenerate_defaults`` one plan at a time: yields each file once it is written, so that a caller interrupted
+    half-way (the CLI on Ctrl-C) can say which plans are already in place."""
     out = Path(out_dir) if out_dir is not None else REFERENCES_DIR
-    written = []
     for name, target in DEFAULT_PLANS.items():
         planner = JumpPlanner(default_plan_cfg(name, cfg))
-        written.append(planner.solve(target).save(out / name))
-    return written
+        yield planner.solve(target).save(out / name)

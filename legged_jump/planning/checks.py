@@ -1,4 +1,4 @@
-"""Guards around a planner solve: what is refused before IPOPT runs, what a plan must satisfy after, Ctrl-C during.
+"""Guards around a planner solve: what is refused before IPOPT runs, and what a plan must satisfy after.
 
 * ``ReachLimits`` / ``check_reachable``: an upper bound on how far and how high the robot can move its CoM in one jump,
   derived from the robot's geometry and joint speed limit (MJCF) and the configured flight-time bounds. A target
@@ -13,16 +13,13 @@
   ground (measured 2026-12-15, 100 knots; since then ``PlannerCfg.min_com_height`` = 0.15 m keeps that one out).
   Such plans are refused. The plan is checked with MuJoCo's own forward kinematics and geom sizes, independently of
   the planner's kinematics.
-* ``sigint_guard``: makes Ctrl-C stop IPOPT within one iteration (see its docstring for how).
+
+Ctrl-C and SIGTERM during a solve: ``interrupt.py``.
 """
 
 from __future__ import annotations
 
 import math
-import signal
-import threading
-from collections.abc import Iterator
-from contextlib import contextmanager
 from dataclasses import dataclass
 
 import mujoco
@@ -313,47 +310,3 @@ def check_ground(ref, robot: RobotModel, target: JumpTarget) -> None:
             "not every body's, so a deep crouch or a long drop can put the trunk, knees or feet below the terrain)",
             status="Below_Ground",
         )
-
-
-# ---------------------------------------------------------------------------------------------------- Ctrl-C
-class _Guard:
-    interrupted: bool = False
-
-
-@contextmanager
-def sigint_guard() -> Iterator[_Guard]:
-    """Let Ctrl-C stop IPOPT within about one iteration; ``guard.interrupted`` tells whether it came.
-
-    Why this is needed: CasADi polls for Ctrl-C before every function evaluation (``InterruptHandler::check``, which
-    runs Python's signal handlers), but Python's default handler raises KeyboardInterrupt once, inside a function
-    evaluation, and IPOPT takes a failed evaluation for a bad trial point and backtracks -- the interrupt is lost
-    and the solve runs on to its CPU-time limit (measured: 56-77 s, then reported as infeasible). Here the handler
-    records the interrupt, keeps SIGINT pending (``raise_signal``) and raises; every evaluation then fails until the
-    check in IPOPT's per-iteration callback raises too, which IPOPT does treat as fatal
-    (``NonIpopt_Exception_Thrown``). The handler is switched off before the previous handler is restored
-    (``signal.signal`` runs pending handlers first), so the left-over pending signal is absorbed here.
-
-    Only installed in the main thread and only over Python's default handler: a caller with its own SIGINT handling
-    (or SIG_IGN) keeps it.
-    """
-    guard = _Guard()
-    if threading.current_thread() is not threading.main_thread() or (
-        signal.getsignal(signal.SIGINT) is not signal.default_int_handler
-    ):
-        yield guard
-        return
-    active = True
-
-    def handler(signum, frame):  # noqa: ARG001 - signal handler signature
-        if not active:
-            return
-        guard.interrupted = True
-        signal.raise_signal(signal.SIGINT)  # stays pending: the next CasADi check raises again
-        raise KeyboardInterrupt
-
-    previous = signal.signal(signal.SIGINT, handler)
-    try:
-        yield guard
-    finally:
-        active = False
-        signal.signal(signal.SIGINT, previous)

@@ -32,6 +32,7 @@ import casadi as ca
 import numpy as np
 
 from .config import PlannerCfg
+from .interrupt import IpoptStop, checkpoint
 from .robot import RobotModel
 
 NX = 43  # per-knot variables: r(3) v(3) q(12) u(12) dt(1) qd(12)
@@ -136,6 +137,10 @@ WARM_START_OPTIONS = {
 }
 
 
+#: What a stop signal during the NLP's construction interrupts (``interrupt.checkpoint``'s message).
+_BUILDING = "building the jump NLP"
+
+
 def set_blas_threads(threads: int | None) -> bool:
     """Set the thread count of the OpenBLAS that CasADi's MUMPS factorises with; False where it cannot be set.
 
@@ -163,6 +168,32 @@ def compiled_cache_dir() -> Path:
     return Path(env) if env else ROOT_DIR / ".cache" / "nlp"
 
 
+def _compile(cmd: list[str], timeout: float) -> None:
+    """Run the C compiler; raise CalledProcessError / TimeoutExpired as ``subprocess.run(check=True)`` would.
+
+    Polled instead of waited for, so that a stop signal sent to this process only (``kill -INT``, a scheduler's
+    SIGTERM; a terminal's Ctrl-C reaches the compiler too) ends the compile at once: the compiler is killed and
+    ``checkpoint`` raises, instead of the build going on for the seconds one compile takes (a cold library cache
+    compiles six, ~2 s CPU each)."""
+    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    deadline = time.monotonic() + timeout
+    try:
+        while True:
+            try:
+                _, err = proc.communicate(timeout=0.05)
+                break
+            except subprocess.TimeoutExpired:
+                checkpoint(_BUILDING)
+                if time.monotonic() > deadline:
+                    raise subprocess.TimeoutExpired(cmd, timeout) from None
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    if proc.returncode:
+        raise subprocess.CalledProcessError(proc.returncode, cmd, stderr=err)
+
+
 def _knot_function(name: str, make, compile_c: bool, key: str = "") -> tuple[ca.Function, bool]:
     """A function of one knot, compiled to a shared library by the system C compiler if ``compile_c``; the
     virtual-machine function where compiling fails (no compiler). Returns it and whether it is compiled.
@@ -177,6 +208,7 @@ def _knot_function(name: str, make, compile_c: bool, key: str = "") -> tuple[ca.
     instructions) compiles in ~2 s CPU and ran as fast as with ``-O1`` (~12 s to compile), ~12x faster than CasADi's
     virtual machine.
     """
+    checkpoint(_BUILDING)
     if not compile_c:
         return ca.Function(name, *make()), False
     fn = None
@@ -187,6 +219,7 @@ def _knot_function(name: str, make, compile_c: bool, key: str = "") -> tuple[ca.
         lib = folder / f"{name}_{tag}.so" if tag else None
         if lib is None or not lib.exists():
             fn = ca.Function(name, *make())
+            checkpoint(_BUILDING)
             with tempfile.TemporaryDirectory(prefix=f".{name}.", dir=folder) as tmp:
                 source = Path(tmp) / f"{name}.c"
                 gen = ca.CodeGenerator(source.name, {"with_header": False})
@@ -198,15 +231,11 @@ def _knot_function(name: str, make, compile_c: bool, key: str = "") -> tuple[ca.
                 if not lib.exists():
                     built = Path(tmp) / lib.name
                     cc = os.environ.get("CC", "gcc")
-                    subprocess.run(
-                        [cc, "-O0", "-fPIC", "-shared", str(source), "-o", str(built)],
-                        check=True,
-                        capture_output=True,
-                        timeout=600,
-                    )
+                    _compile([cc, "-O0", "-fPIC", "-shared", str(source), "-o", str(built)], timeout=600.0)
                     os.replace(built, lib)  # whole or absent, even with several processes compiling at once
         return ca.external(name, str(lib)), True
     except (OSError, subprocess.SubprocessError, RuntimeError):
+        checkpoint(_BUILDING)  # a terminal's Ctrl-C also stops the compiler: the stop, not a fallback build
         return (fn if fn is not None else ca.Function(name, *make())), False
 
 
@@ -334,6 +363,7 @@ class JumpNLP:
 
         cone_mu = cfg.mu * np.cos(np.pi / 8)  # apothem of the inscribed octagon
         for k in range(n):
+            checkpoint(_BUILDING)
             uk = ca.reshape(u[:, k], 3, 4)
             if k < n - 1:
                 # one stance dt, copied into every knot and chained: keeps the KKT matrix banded (a single T_s
@@ -416,6 +446,7 @@ class JumpNLP:
 
         self.n_rest = int(sum(x.size for x in lbg))  # rows before the ground rows
         g_ph = ca.vertcat(*g)  # the rows with L_k as placeholders
+        checkpoint(_BUILDING)
         if cfg.leg_momentum:
             leg_true = ca.horzcat(*[ang_mom(q[:, k], qd[:, k]) for k in range(n - 1)])
             g_all = ca.substitute(g_ph, ca.vec(leg_sym), ca.vec(leg_true))
@@ -424,7 +455,9 @@ class JumpNLP:
         self._ground = None
         self.row_groups = np.concatenate(groups)
         if cfg.ground_rows:
+            checkpoint(_BUILDING)
             self._ground = self._ground_functions()
+            checkpoint(_BUILDING)
             g_ground = self._ground_expr(r, q, r_to, v_to, t_f, q_land, terrain)
             g_all = ca.vertcat(g_all, g_ground)
             lo, hi = self._ground_bounds()
@@ -456,10 +489,15 @@ class JumpNLP:
         self._problem = {"x": w, "p": p, "f": cost, "g": g_all}
         self.momentum_compiled = False
         if cfg.leg_momentum and cfg.speed.structured_momentum_derivatives:
+            checkpoint(_BUILDING)
             opts |= self._momentum_derivatives(w, p, cost, g_ph, leg_sym, ang_mom)
+        self.n_g = int(self._lbg.size)
+        # Ctrl-C / SIGTERM: IPOPT asks this after every iteration and stops once a stop signal came (interrupt.py)
+        self._ipopt_stop = IpoptStop(self.n_w, self.n_g, N_PARAMS)
+        opts["iteration_callback"] = self._ipopt_stop
         self._opts = opts
         self._solver = None  # made on first use (``solver``): a warm-started process may never need it
-        self.n_g = int(self._lbg.size)
+        checkpoint(_BUILDING)
 
     # ------------------------------------------------------------------ bodies above the terrain
     def _ground_functions(self) -> dict:
@@ -636,6 +674,7 @@ class JumpNLP:
         coeff = ca.sparsify(ca.evalf(ca.jacobian(g_ph, ca.vec(leg_sym))))  # C: constant, (n_rest, 3m)
         lam_f, lam_g = ca.SX.sym("lam_f"), ca.SX.sym("lam_g", n_rest)
         jac_rest = ca.Function("jac_rest", [w, p], [ca.jacobian(zero_l, w)])
+        checkpoint(_BUILDING)
         hess_rest = ca.Function(
             "hess_rest", [w, p, lam_f, lam_g], [ca.triu(ca.hessian(lam_f * cost + ca.dot(lam_g, zero_l), w)[0])]
         )
@@ -683,6 +722,7 @@ class JumpNLP:
         mus = ca.reshape(ca.mtimes(cmx.T, lg_rest), 3, m)
         hb = ca.sparsity_cast(knot_hess.map(m)(qs, qds, mus), hb_sp)
         hess = hess_rest(xs, ps, lfs, lg_rest) + hb
+        checkpoint(_BUILDING)
         if self._ground is not None:
             jac_ground, hess_ground = self._ground_derivatives(xs, ps, lgs[n_rest:])
             jac = ca.vertcat(jac, jac_ground)
@@ -698,8 +738,12 @@ class JumpNLP:
         return {"jac_g": jac_g, "hess_lag": hess_lag, "grad_f": grad_f}
 
     def make_solver(self, extra: dict | None = None):
-        """An IPOPT instance of this problem, with ``extra`` nlpsol/IPOPT options on top of the configured ones."""
-        return ca.nlpsol("jump", "ipopt", self._oracle(), self._opts | (extra or {}))
+        """An IPOPT instance of this problem, with ``extra`` nlpsol/IPOPT options on top of the configured ones
+        (one ``checkpoint`` before and after nlpsol's construction, ~1.5-2.5 s of C++ that cannot be stopped)."""
+        checkpoint(_BUILDING)
+        solver = ca.nlpsol("jump", "ipopt", self._oracle(), self._opts | (extra or {}))
+        checkpoint(_BUILDING)
+        return solver
 
     def _oracle(self):
         """What nlpsol is built from. With the structured derivatives (which bring their own Jacobian, Hessian and

@@ -13,8 +13,9 @@ from functools import cached_property
 
 import numpy as np
 
-from .checks import ReachLimits, check_ground, check_reachable, check_target_values, sigint_guard
+from .checks import ReachLimits, check_ground, check_reachable, check_target_values
 from .config import LANDING_POLYGONS, PLANNER_VERSION, InfeasibleJumpError, JumpTarget, PlannerCfg, plan_hash
+from .interrupt import checkpoint, stop_on_signals
 from .nlp import GRAVITY, JumpNLP, NLPParams, NLPSolution, min_jerk
 from .reference import JumpReference
 from .robot import LEGS, BatchKinematics, RobotModel, default_robot
@@ -226,17 +227,25 @@ class JumpPlanner:
         optima nearby, by more (``meta.solver.initial_guess`` says where it started).
 
         Raises ValueError for a non-finite target, InfeasibleJumpError for a target beyond ``self.limits`` (before
-        IPOPT runs), a failed solve, or a plan that puts a body below the ground; KeyboardInterrupt on Ctrl-C, which
-        stops IPOPT within about one iteration (``checks.sigint_guard``).
+        IPOPT runs), a failed solve, or a plan that puts a body below the ground; ``interrupt.PlanningInterrupted``
+        (a KeyboardInterrupt) on Ctrl-C or SIGTERM anywhere in it, the NLP's build included: flag-only handlers
+        cover the whole call and IPOPT stops at the end of its current iteration (``interrupt.stop_on_signals``).
         """
-        t_start = time.perf_counter()
         target = check_target_values(target)
+        with stop_on_signals(f"planning {target}"):
+            return self._solve(target, w0, warm)
+
+    def _solve(self, target: JumpTarget, w0: np.ndarray | None, warm: JumpReference | str | None) -> JumpReference:
+        """``solve`` under its signal guard; ``checkpoint`` between the stages honours a stop signal."""
+        t_start = time.perf_counter()
+        what = f"planning {target}"
         if isinstance(warm, str):
             if warm != "auto":
                 raise ValueError(f"warm must be a JumpReference, 'auto' or None, got {warm!r}")
             warm = self.nearest_solved(target)
         geo = self.precheck(target)
-        guess, t_f_ref = self.initial_guess(geo)
+        guess, t_f_ref = self.initial_guess(geo)  # builds the NLP on first use (checkpoints inside)
+        checkpoint(what)
         params = NLPParams(
             com_start=geo.com_start,
             q_start=geo.q_start,
@@ -292,6 +301,7 @@ class JumpPlanner:
             )
         ref = self._assemble(target, geo, sol, params)
         ref.meta["solver"]["initial_guess"] = guess_kind
+        checkpoint(what)
         check_ground(ref, self.robot, target)
         ref.meta["solver"]["total_time"] = time.perf_counter() - t_start
         self._solved = [*self._solved[-(MAX_REMEMBERED - 1) :], ref]
@@ -305,16 +315,11 @@ class JumpPlanner:
         lam_x0: np.ndarray | None = None,
         lam_g0: np.ndarray | None = None,
     ) -> NLPSolution:
-        """One IPOPT run under the Ctrl-C guard (KeyboardInterrupt within about one iteration)."""
-        with sigint_guard() as guard:
-            try:
-                sol = self.nlp.solve(params, w0, lam_x0, lam_g0)
-            except Exception as exc:  # an interrupt can surface from CasADi as another error
-                if guard.interrupted:
-                    raise KeyboardInterrupt(f"planning {target} interrupted") from exc
-                raise
-        if guard.interrupted:
-            raise KeyboardInterrupt(f"planning {target} interrupted after {sol.iterations} IPOPT iterations")
+        """One IPOPT run; a stop signal ends it after IPOPT's current iteration (``interrupt.IpoptStop``) and raises
+        ``PlanningInterrupted`` here, never a plan or an InfeasibleJumpError."""
+        checkpoint(f"planning {target}")
+        sol = self.nlp.solve(params, w0, lam_x0, lam_g0)
+        checkpoint(f"planning {target} after {sol.iterations} IPOPT iterations")
         return sol
 
     # ------------------------------------------------------------------ record
