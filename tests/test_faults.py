@@ -10,9 +10,11 @@ import argparse
 import json
 import os
 import resource
+import shutil
 import signal
 import subprocess
 import sys
+import tempfile
 import time
 from pathlib import Path
 
@@ -254,6 +256,165 @@ def test_disk_full_at_the_end_of_evaluate_is_one_line_and_leaves_out_untouched(t
     # the work is not lost: the cell scores were printed before the first result file was written
     assert "# Landing evaluation: zero" in out.stdout, out.stdout[-2000:]
     assert "| flat | flat/flat | " in out.stdout and "Results written" not in out.stdout
+
+
+# ---------------------------------------------------------------- permission denied: chattr +i, which stops root too
+#: Seconds a script may take here: each is a few seconds of CPU, but the suite also runs beside trainings at low
+#: priority, where the imports alone took minutes.
+_SLOW = 900
+
+
+def _chattr(flag: str, path: Path) -> subprocess.CompletedProcess:
+    return subprocess.run(["chattr", flag, str(path)], capture_output=True, text=True)
+
+
+def _immutable_base(tmp_path: Path) -> Path | None:
+    """A folder where ``chattr +i`` works and really stops a write by this user (root ignores file modes, so the
+    immutable flag is the way to an unwritable folder): tmp_path, else a folder under the repository (tmpfs and
+    overlay file systems do not support the flag). None where neither does."""
+    for base in (tmp_path, ROOT / ".cache" / "test_immutable"):
+        base.mkdir(parents=True, exist_ok=True)
+        probe = Path(tempfile.mkdtemp(prefix="probe.", dir=base))
+        try:
+            if _chattr("+i", probe).returncode != 0:
+                continue
+            try:
+                (probe / "x").write_text("x")
+            except PermissionError:
+                return base
+        finally:
+            _chattr("-i", probe)
+            shutil.rmtree(probe, ignore_errors=True)
+    return None
+
+
+@pytest.fixture
+def immutable(tmp_path):
+    """``(work, mark)``: a folder to build the test's paths in, and ``mark(path)``, which makes a folder or file
+    immutable (no file created, renamed or removed in a marked folder; a marked file not rewritten). Every mark is
+    taken off again at teardown, whatever the test did, so nothing is left undeletable."""
+    if shutil.which("chattr") is None:
+        pytest.skip("chattr is not installed (e2fsprogs): no way to make a folder unwritable for root")
+    base = _immutable_base(tmp_path)
+    if base is None:
+        pytest.skip("chattr +i is not supported (or does not stop root) under tmp_path nor under the repository "
+                    "(tmpfs / overlayfs?): the permission-denied writes cannot be made")
+    work = Path(tempfile.mkdtemp(prefix="immutable.", dir=base))
+    marked: list[Path] = []
+
+    def mark(path: Path) -> None:
+        res = _chattr("+i", path)
+        assert res.returncode == 0, res.stderr
+        marked.append(path)
+
+    try:
+        yield work, mark
+    finally:
+        for path in reversed(marked):
+            _chattr("-i", path)
+        if base != tmp_path:
+            shutil.rmtree(work, ignore_errors=True)
+
+
+def _no_temporaries(folder: Path) -> None:
+    left = [p for p in folder.rglob(".*") if ".tmp" in p.name or p.name.endswith(".lock")]
+    assert not left, left
+
+
+def test_unwritable_logs_root_is_one_line_naming_it(immutable):
+    work, mark = immutable
+    logs = work / "logs"
+    logs.mkdir()
+    mark(logs)
+    out = _script("train.py", f"--task={TASK}", "--num_envs=8", "--max_iterations=1", "--threads=1", logs=logs, timeout=_SLOW)
+    _one_line_error(out, str(logs), "not permitted")
+    assert not any(logs.iterdir())
+
+
+def test_run_folder_made_unwritable_mid_training_is_one_line_and_keeps_the_checkpoints(immutable):
+    """The run folder turns unwritable once the run has written its configs and plan (as a full quota or a remount
+    would): the next write -- a checkpoint, or the tensorboard file -- stops the run with one line naming the file in
+    the run folder; the checkpoints saved before it stay whole, no temporary file is left."""
+    work, mark = immutable
+    logs = work / "logs"
+    proc = subprocess.Popen([sys.executable, "train.py", f"--task={TASK}", "--num_envs=8", "--max_iterations=200",
+                             "--run_name=ro", "--threads=1", "--set", "train.runner.save_interval=1"], cwd=ROOT,
+                            env=_env(logs), stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        deadline, run = time.time() + _SLOW, None
+        while time.time() < deadline and run is None and proc.poll() is None:
+            found = list((logs / TASK).glob("*_ro/reference.npz"))  # the last file the run folder gets at the start
+            run = found[0].parent if found else None
+            time.sleep(0.05)
+        assert run is not None, "the run folder was never written"
+        mark(run)
+        out, err = proc.communicate(timeout=_SLOW)
+    finally:
+        proc.kill()
+    res = subprocess.CompletedProcess(proc.args, proc.returncode, out, err)
+    _one_line_error(res, str(run), "not permitted")
+    _no_temporaries(run)
+    for ckpt in run.glob("model_*.pt"):
+        assert torch.load(ckpt, weights_only=False)["iter"] == int(ckpt.stem.split("_")[1])
+
+
+def test_unwritable_evaluate_out_is_one_line_before_any_trial(immutable):
+    """--out in a folder that cannot be written: refused naming it before a trial runs; an existing --out that
+    cannot be replaced (--overwrite onto an immutable results folder) likewise, not after the whole suite."""
+    work, mark = immutable
+    parent = work / "results"
+    parent.mkdir()
+    mark(parent)
+    out = _script("evaluate.py", f"--task={TASK}", "--load_run", str(SHIPPED), "--policy", "zero", "--suite", "flat",
+                  "--trials", "1", "--no_figures", "--nthread", "1", "--out", str(parent / "eval"), logs=work / "logs", timeout=_SLOW)
+    _one_line_error(out, str(parent / "eval"))
+    assert "| flat |" not in out.stdout  # refused before the trials, not after them
+    assert not any(parent.iterdir())
+    old = work / "old_results"
+    old.mkdir()
+    (old / "results.json").write_text("{}")
+    mark(old)
+    out = _script("evaluate.py", f"--task={TASK}", "--load_run", str(SHIPPED), "--policy", "zero", "--suite", "flat",
+                  "--trials", "1", "--no_figures", "--nthread", "1", "--out", str(old), "--overwrite",
+                  logs=work / "logs", timeout=_SLOW)
+    _one_line_error(out, str(old))
+    assert "| flat |" not in out.stdout
+    assert (old / "results.json").read_text() == "{}"
+    _no_temporaries(work)
+
+
+@pytest.mark.parametrize("which", ["folder", "file"])
+def test_unwritable_play_json_is_one_line_before_the_rollout(immutable, which):
+    """play --json into a folder that cannot be written, or onto an immutable file: one line naming it, before the
+    rollout (and before the export), the old file untouched."""
+    work, mark = immutable
+    folder = work / "summaries"
+    folder.mkdir()
+    target = folder / "play.json"
+    if which == "file":
+        target.write_text("{}")
+        mark(target)
+    else:
+        mark(folder)
+    out = _script("play.py", f"--task={TASK}", "--load_run", str(SHIPPED), "--no_video", "--num_envs=1",
+                  "--json", str(target), logs=work / "logs", timeout=_SLOW)
+    _one_line_error(out, str(target))
+    assert "survival_rate" not in out.stdout  # no rollout ran
+    assert sorted(p.name for p in folder.iterdir()) == (["play.json"] if which == "file" else [])
+    if which == "file":
+        assert target.read_text() == "{}"
+
+
+def test_unwritable_play_export_folder_is_one_line(immutable):
+    """play.py writes the export under the logs root for a shipped policy: an unwritable logs root is one line
+    naming the folder, nothing half-written."""
+    work, mark = immutable
+    logs = work / "logs"
+    logs.mkdir()
+    mark(logs)
+    out = _script("play.py", f"--task={TASK}", "--load_run", str(SHIPPED), "--no_video", "--num_envs=1", logs=logs, timeout=_SLOW)
+    _one_line_error(out, str(logs))
+    assert not any(logs.iterdir())
 
 
 # ---------------------------------------------------------------- evaluate --out: one writer at a time

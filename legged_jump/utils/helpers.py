@@ -277,6 +277,9 @@ def os_error_message(exc: OSError) -> str:
     hint = {errno.ENOSPC: " (the disk is full: free space, or point $LEGGED_JUMP_LOGS / --out elsewhere)",
             errno.EDQUOT: " (disk quota exceeded)",
             errno.EACCES: " (no permission: pick a folder you can write, e.g. with $LEGGED_JUMP_LOGS or --out)",
+            # what root gets from a folder or file marked immutable (chattr +i), where file modes do not stop it
+            errno.EPERM: " (not permitted: a read-only or immutable folder or file, see lsattr; pick a folder you can "
+                         "write, e.g. with $LEGGED_JUMP_LOGS or --out)",
             errno.EROFS: " (a read-only file system)",
             errno.ENOTDIR: " (a part of the path is a file, not a folder)"}.get(exc.errno or 0, "")
     return f"{reason}: {where}{hint}"
