@@ -50,8 +50,9 @@ from legged_jump.eval import (
     zero_policy,
 )
 from legged_jump.eval.cli import main
-from legged_jump.eval.runner import _trial_model, eval_env_cfg
+from legged_jump.eval.runner import eval_env_cfg
 from legged_jump.eval.scenarios import planned_first_contact, planned_start_feet
+from legged_jump.eval.scene import trial_model
 from legged_jump.eval.suite import sample_all_trials
 from legged_jump.planning import JumpReference
 from legged_jump.rl.runner import make_task_runner
@@ -92,7 +93,7 @@ def test_planks_lie_under_the_named_feet_only(plan):
         h = 0.13
         planks = make_planks(sc, h, spots)
         assert len(planks) == len(sc.groups)
-        model = _trial_model(env_cfg, Trial(0, 0, 0.9, 0.4, np.zeros((len(planks), 2)), planks))
+        model = trial_model(env_cfg, Trial(0, 0, 0.9, 0.4, np.zeros((len(planks), 2)), planks))
         data = mujoco.MjData(model)
         mujoco.mj_forward(model, data)
         for f, foot in enumerate(FEET):
@@ -506,8 +507,8 @@ def test_eval_env_records_falls_instead_of_resetting(task):
 def test_slippery_board_lies_under_the_landing_and_not_under_the_push(task):
     """The paper's Fig. 9 set-up: the robot pushes off ordinary ground and lands on the soaped board; the plank on
     the board is wood."""
-    from legged_jump.eval.runner import _trial_model
     from legged_jump.eval.scenarios import planned_start_feet, planned_touchdown_feet, sample_trials
+    from legged_jump.eval.scene import trial_model
 
     env_cfg, _, ref = task
     cfg = _small_cfg()
@@ -518,7 +519,7 @@ def test_slippery_board_lies_under_the_landing_and_not_under_the_push(task):
     assert board.covers(planned_touchdown_feet(ref)[:, :2]).all()
     assert not board.covers(planned_start_feet(ref)[:, :2]).any()
     assert board.top == pytest.approx(0.002)
-    m = _trial_model(env_cfg, trial)
+    m = trial_model(env_cfg, trial)
     boxes = [m.geom(i) for i in range(m.ngeom) if m.geom(i).name.startswith("box_")]
     assert boxes[-1].friction[0] == pytest.approx(trial.board_friction)  # the board, soaped
     assert all(b.friction[0] >= 0.7 for b in boxes[:-1])  # the plank: wood

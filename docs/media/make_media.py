@@ -90,7 +90,7 @@ def jump_clip(task: str, folder: Path, out: Path) -> dict[str, Path]:
 
 def plank_clip(task: str, folder: Path, out: Path, cell: tuple[str, float] = PLANK_CELL) -> dict[str, Path]:
     """The policy in one evaluate.py landing cell (scenario, height): one trial, its kept trace rendered as a GIF."""
-    from legged_jump.eval.runner import trial_boxes
+    from legged_jump.eval.scene import trial_boxes
     from legged_jump.eval.suite import EvalCfg, PolicySource, build_cells, evaluate, sample_all_trials
     from legged_jump.rl.playback import load_run
     from legged_jump.sim.model import build_model

@@ -5,7 +5,9 @@
 * :mod:`~legged_jump.eval.scenarios`: planks under the planned landing spots of chosen feet, trial perturbations;
 * :mod:`~legged_jump.eval.scoring`: S / WS / M (missed the plank) / F with every threshold in :class:`Thresholds`;
 * :mod:`~legged_jump.eval.energy`: per-leg joint energy at the physics rate;
-* :mod:`~legged_jump.eval.runner`: batched rollouts on the jump task, the elastic band, policy loading;
+* :mod:`~legged_jump.eval.scene`: a trial's scene (planks, platform, board, friction on the task's robot);
+* :mod:`~legged_jump.eval.runner`: batched rollouts of those scenes on the run's backend, the elastic band;
+* :mod:`~legged_jump.eval.policies`: the policy a batch runs (checkpoint, exported file, built-in), checked;
 * :mod:`~legged_jump.eval.suites`: the registered suites (``landing``, ``slippery``, ``band``, ``flat``), one file
   each, and :func:`register_suite` for a new one;
 * :mod:`~legged_jump.eval.suite`: cells from the suites, the batch loop over trials;
@@ -18,16 +20,10 @@
 
 from legged_jump.eval.cli import main
 from legged_jump.eval.energy import cumulative_energy, energy_between, joint_power, leg_energy
+from legged_jump.eval.policies import PolicyFileError, PolicyMismatchError, load_policy, zero_policy
 from legged_jump.eval.records import rescore
 from legged_jump.eval.report import OutputDirError, compare_results, staged_out_dir, write_outputs
-from legged_jump.eval.runner import (
-    BandCfg,
-    PolicyFileError,
-    PolicyMismatchError,
-    elastic_band_force,
-    load_policy,
-    zero_policy,
-)
+from legged_jump.eval.runner import BandCfg, elastic_band_force
 from legged_jump.eval.scenarios import (
     FEET,
     PAPER_HEIGHTS,

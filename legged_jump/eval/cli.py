@@ -18,6 +18,7 @@ from dataclasses import asdict
 from pathlib import Path
 from typing import Any
 
+from legged_jump.eval.policies import open_exported_policy
 from legged_jump.eval.records import SCORING, rescore
 from legged_jump.eval.report import (
     compare_results,
@@ -27,7 +28,7 @@ from legged_jump.eval.report import (
     write_cell_clips,
     write_outputs,
 )
-from legged_jump.eval.runner import BandCfg, eval_env_cfg, open_exported_policy
+from legged_jump.eval.runner import BandCfg, eval_env_cfg
 from legged_jump.eval.scenarios import MAX_PLANK_HEIGHT, PAPER_HEIGHTS, PAPER_SCENARIOS, PlankCfg, parse_heights
 from legged_jump.eval.suite import EvalCfg, EvalRun, PolicySource, build_cells, evaluate, sample_all_trials
 from legged_jump.eval.traces import load_traces

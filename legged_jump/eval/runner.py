@@ -9,52 +9,41 @@ of its config), with the env told not to touch model variants (``domain_rand.ran
 The env is run exactly as in training (same observations, same PD, same reference clock) except that nothing
 ends an episode early: base collisions are recorded for the scorer instead of resetting the robot, and the
 episode is long enough for the whole protocol (trigger, jump, 1 s to stabilise, a hold after that).
+
+The parts apart: a trial's scene (its planks, platform, board and friction on the task's robot) is built in
+:mod:`legged_jump.eval.scene`, the policy a batch runs is loaded in :mod:`legged_jump.eval.policies`; this module
+puts the scenes into one env on the run's backend and rolls the batch out.
 """
 
 from __future__ import annotations
 
 import math
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from dataclasses import dataclass, field
-from pathlib import Path
 from typing import Any
 
 import mujoco
 import numpy as np
 import torch
 
+from legged_jump.eval.policies import Policy
 from legged_jump.eval.scenarios import FEET, Trial
+from legged_jump.eval.scene import trial_boxes, trial_model
 from legged_jump.eval.scoring import Thresholds, TrialTrace
-from legged_jump.rl.playback import deployment_cfg, policy_from_checkpoint
-from legged_jump.sim import Box, Terrain, build_task_model, make_backend
+from legged_jump.rl.playback import deployment_cfg
+from legged_jump.sim import Terrain, make_backend
 
 __all__ = [
     "BandCfg",
     "BatchTrace",
-    "PolicyFileError",
-    "PolicyMismatchError",
-    "ReferenceReplay",
     "actuator_torque_limit",
     "elastic_band_force",
     "episode_steps",
     "eval_env_cfg",
-    "load_policy",
     "make_eval_env",
-    "open_exported_policy",
+    "reset_trials",
     "rollout_batch",
-    "zero_policy",
 ]
-
-Policy = Callable[[Any], torch.Tensor]
-
-
-class PolicyMismatchError(ValueError):
-    """The policy does not fit the task (observation or action size)."""
-
-
-class PolicyFileError(ValueError):
-    """An exported policy file that does not load (not TorchScript / ONNX, truncated, or a training checkpoint)."""
-
 
 @dataclass(frozen=True)
 class BandCfg:
@@ -118,37 +107,6 @@ def eval_env_cfg(env_cfg: Any, num_envs: int, num_steps: int, sim_dt: float | No
     return cfg
 
 
-# Where unused box slots are parked: far away and below the floor, where nothing ever touches them.
-_PARKED_BOX = Box(pos=(50.0, 50.0, -1.0), size=(0.01, 0.01, 0.01))
-
-
-def trial_boxes(trial: Trial) -> list[Box]:
-    """The trial's obstacles: its planks, then its start platform and its landing board (if any)."""
-    extra = [b for b in (trial.platform, trial.board) if b is not None]
-    return list(trial.planks) + extra
-
-
-def _trial_model(cfg: Any, trial: Trial, num_boxes: int | None = None) -> mujoco.MjModel:
-    """The trial's scene: the task's robot and contact model (:func:`legged_jump.sim.build_task_model`, as in
-    training) on flat ground of the trial's friction, with its planks (``box_<i>``) and start platform.
-
-    ``num_boxes`` pads the scene with parked boxes: ``mujoco.rollout`` steps every world of a batch with shared
-    per-thread MjData and MuJoCo Warp holds them in one model, so all models of a batch must have the same sizes
-    (geom count included).
-    """
-    boxes = trial_boxes(trial)
-    n = len(boxes) if num_boxes is None else int(num_boxes)
-    if n < len(boxes):
-        raise ValueError(f"num_boxes {n} is less than the trial's {len(boxes)} boxes")
-    model = build_task_model(cfg, Terrain.flat(), boxes + [_PARKED_BOX] * (n - len(boxes)), friction=trial.friction)
-    if trial.plank_friction is not None:
-        for i in range(len(boxes)):
-            model.geom(f"box_{i}").friction[0] = trial.plank_friction
-    if trial.board is not None:  # the last box: soaped
-        model.geom(f"box_{len(boxes) - 1}").friction[0] = trial.board_friction
-    return model
-
-
 def make_eval_env(env_class: type, env_cfg: Any, reference, trials: Sequence[Trial], nthread: int | None = None,
                   seed: int = 0, num_boxes: int | None = None, device: str = "cpu"):
     """A JumpEnv with one world per trial, each on its own model, placed and triggered as the trial says.
@@ -161,7 +119,7 @@ def make_eval_env(env_class: type, env_cfg: Any, reference, trials: Sequence[Tri
     """
     if num_boxes is None:
         num_boxes = max(len(trial_boxes(t)) for t in trials)
-    models = [_trial_model(env_cfg, t, num_boxes) for t in trials]
+    models = [trial_model(env_cfg, t, num_boxes) for t in trials]
     # nthread None: one rollout thread per core (evaluate.py's --nthread default), not the count the run trained with
     backend = make_backend(env_cfg.sim, models, num_worlds=len(trials), device=device,
                            nthread=0 if nthread is None else nthread)
@@ -285,149 +243,3 @@ def actuator_torque_limit(model: mujoco.MjModel) -> float:
     if not limited.any():
         raise ValueError("the model's actuators have no force limit; set Thresholds.torque_limit explicitly")
     return float(np.min(np.abs(model.actuator_forcerange[limited])))
-
-
-# ---------------------------------------------------------------------------------------------- policies
-class ZeroActions:
-    """Zero actions: the PD target is the env's action offset. With actions around the homing posture the robot
-    stands and never jumps (a pipeline check); with residual actions (the A1 tasks) it replays the plan with its
-    feedforward. The action count comes from the env it is bound to (``rollout_batch`` binds it), not the A1's 12."""
-
-    def __init__(self) -> None:
-        self.num_actions: int | None = None
-
-    def bind(self, env) -> None:
-        self.num_actions = int(env.num_actions)
-
-    def __call__(self, obs: Any) -> torch.Tensor:
-        if self.num_actions is None:
-            raise RuntimeError("ZeroActions is not bound to an env")
-        return torch.zeros(obs["policy"].shape[0], self.num_actions, device=obs["policy"].device)
-
-
-zero_policy = ZeroActions()
-
-
-class ReferenceReplay:
-    """Open-loop replay of the plan: PD targets = the reference joint angles at the robot's reference clock.
-
-    Not a learned policy: it shows what the TO's joint trajectory does on the simulated robot without RL (the
-    kind of baseline that motivates the paper), and gives the pipeline a policy that actually leaves the ground.
-    It reads the reference from the env it is bound to (``rollout_batch`` binds it to every batch's env).
-    """
-
-    def __init__(self) -> None:
-        self.env = None
-
-    def bind(self, env) -> None:
-        self.env = env
-
-    def __call__(self, obs: Any) -> torch.Tensor:
-        env = self.env
-        if env is None:
-            raise RuntimeError("ReferenceReplay is not bound to an env")
-        return (env.ref_joint_pos[env.ref_step] - env.action_offset()) / float(env.cfg.control.action_scale)
-
-
-def load_policy(spec: str, env, train_cfg: Any, checkpoint: Path | None = None) -> tuple[Policy, dict]:
-    """Resolve a policy for ``env``: ``zero``, ``init`` (a freshly initialised rsl-rl actor), ``reference``
-    (open-loop replay of the plan's joint angles), an exported ``.onnx`` / ``.pt`` file, or ``checkpoint`` (a run's
-    ``model_<it>.pt``, when ``spec`` is ``checkpoint``).
-
-    Returns the policy (observation TensorDict -> actions) and a description for the results' metadata.
-
-    Raises:
-        PolicyMismatchError: the policy's observation or action size does not fit the task.
-        FileNotFoundError / ValueError: from the loaders, with the path.
-    """
-    if spec == "zero":
-        # a fresh one, bound here: check_policy runs it before any batch binds it (the module-level instance is
-        # bound only once a batch ran, which made the check depend on what ran before in the process)
-        policy, info = ZeroActions(), {"kind": "zero"}
-        policy.bind(env)
-    elif spec == "reference":
-        policy, info = ReferenceReplay(), {"kind": "reference_replay"}
-        policy.bind(env)
-    elif spec == "init":
-        from legged_jump.rl.runner import make_runner, train_cfg_to_dict
-
-        runner = make_runner(env, train_cfg_to_dict(train_cfg), log_dir=None, device=str(env.device))
-        actor = runner.get_inference_policy(device=str(env.device))
-        policy, info = actor, {"kind": "init", "seed": int(train_cfg.seed)}
-    elif spec == "checkpoint":
-        policy, info = _checkpoint_policy(env, train_cfg, checkpoint), {"kind": "checkpoint", "path": str(checkpoint)}
-    else:
-        policy, info = _exported_policy(spec, env.num_obs), {"kind": "exported", "path": str(spec)}
-    check_policy(policy, env)
-    return policy, info
-
-
-def _checkpoint_policy(env, train_cfg: Any, checkpoint: Path | None) -> Policy:
-    if checkpoint is None:
-        raise ValueError("no checkpoint given")
-    try:
-        policy, _ = policy_from_checkpoint(env, train_cfg, checkpoint)
-    except RuntimeError as exc:  # torch's load_state_dict size mismatch
-        if "size mismatch" in str(exc) or "Missing key" in str(exc) or "Unexpected key" in str(exc):
-            raise PolicyMismatchError(
-                f"checkpoint {checkpoint} does not fit task observations of size {env.num_obs} "
-                f"(or the configured network): {str(exc).splitlines()[0]}") from None
-        raise
-    return policy
-
-
-def open_exported_policy(path: str | Path) -> Callable[[torch.Tensor], torch.Tensor]:
-    """:func:`legged_jump.rl.export.load_exported_policy`, with a file that does not load refused by name.
-
-    The loaders fail in their own words (TorchScript: "PytorchStreamReader failed reading zip archive",
-    onnxruntime: "INVALID_PROTOBUF"), with tracebacks from C++; this says which file and what it should be.
-
-    Raises:
-        FileNotFoundError: no such file. ValueError: an unknown suffix. PolicyFileError: the file does not load.
-    """
-    from legged_jump.rl.export import load_exported_policy
-
-    path = Path(path)
-    if path.is_file() and path.suffix in (".pt", ".onnx"):
-        try:
-            return load_exported_policy(path)
-        except Exception as exc:  # noqa: BLE001  (torch.jit / onnxruntime raise RuntimeError or their own types)
-            kind = "TorchScript (.pt from play.py's exported/)" if path.suffix == ".pt" else "ONNX"
-            hint = (" A training checkpoint (model_<it>.pt) is evaluated with --load_run RUN --checkpoint IT, not "
-                    "--policy." if path.suffix == ".pt" else "")
-            first = (str(exc).strip().splitlines() or [type(exc).__name__])[0].split(". ")[0][:160]
-            raise PolicyFileError(f"--policy {path}: not a loadable {kind} policy ({first}).{hint}") from None
-    return load_exported_policy(path)
-
-
-def _exported_policy(path: str, num_obs: int) -> Policy:
-    fn = open_exported_policy(path)
-    want = getattr(fn, "obs_dim", None)
-    if isinstance(want, int) and want != num_obs:
-        raise PolicyMismatchError(f"policy {path} takes observations of size {want}, but the task gives {num_obs}")
-
-    def policy(obs: Any) -> torch.Tensor:
-        # the exported file runs on the CPU (TorchScript / onnxruntime, as a robot runs it); its actions go back to
-        # the env's device (a host round trip per step only for an exported policy on a GPU evaluation)
-        return fn(obs["policy"]).to(obs["policy"].device)
-
-    policy.source = path  # type: ignore[attr-defined]
-    return policy
-
-
-def check_policy(policy: Policy, env) -> None:
-    """Run the policy once on the env's observations; refuse it clearly if sizes do not fit."""
-    obs = env.get_observations()
-    try:
-        with torch.inference_mode():
-            out = policy(obs)
-    except (RuntimeError, ValueError) as exc:  # matmul shape errors (torch, TorchScript, onnxruntime)
-        if isinstance(exc, PolicyMismatchError):
-            raise
-        raise PolicyMismatchError(
-            f"the policy failed on the task's observations of size {env.num_obs}: {str(exc).splitlines()[0]}"
-        ) from None
-    shape = tuple(torch.as_tensor(out).shape)
-    if shape != (env.num_envs, env.num_actions):
-        raise PolicyMismatchError(f"the policy returned actions of shape {shape}, the task needs "
-                                  f"{(env.num_envs, env.num_actions)}")

@@ -23,17 +23,15 @@ from typing import Any
 
 import numpy as np
 
+from legged_jump.eval.policies import Policy, load_policy
 from legged_jump.eval.records import SCORING, cell_record, trial_phases, trial_record
 from legged_jump.eval.runner import (
     BandCfg,
-    Policy,
     actuator_torque_limit,
     episode_steps,
     eval_env_cfg,
-    load_policy,
     make_eval_env,
     rollout_batch,
-    trial_boxes,
 )
 from legged_jump.eval.scenarios import (
     PAPER_HEIGHTS,
@@ -44,6 +42,7 @@ from legged_jump.eval.scenarios import (
     Trial,
     sample_trials,
 )
+from legged_jump.eval.scene import trial_boxes
 from legged_jump.eval.scoring import Thresholds, TrialTrace
 from legged_jump.eval.suites import CellRequest, find_suite, get_suite, parse_suites, plank_score
 from legged_jump.eval.traces import compact_trace
