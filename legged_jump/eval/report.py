@@ -169,21 +169,34 @@ def staged_out_dir(out: str | Path, overwrite: bool = False) -> Iterator[Path]:
         raise OutputDirError(f"--out {out}: cannot create it ({exc.strerror or exc})") from None
     try:
         check_out_dir(out, overwrite)  # again under the lock: an evaluation that just finished may have filled it
+        if out.is_dir() and not os.access(out, os.W_OK | os.X_OK):
+            # an existing folder that cannot be renamed aside (read-only, or immutable: chattr +i stops root too)
+            # would fail only at the end, after the whole suite
+            raise OutputDirError(f"--out {out}: it cannot be replaced (the folder is not writable); give another "
+                                 "--out")
         stage = Path(tempfile.mkdtemp(prefix=f".{out.name}.tmp-", dir=out.parent))
     except BaseException:
         lock.unlink(missing_ok=True)
         raise
+    kept = False
     try:
         yield stage
         old = None
-        if out.exists():
-            old = out.with_name(f".{out.name}.old-{os.getpid()}")
-            out.rename(old)
-        stage.rename(out)
+        try:
+            if out.exists():
+                old = out.with_name(f".{out.name}.old-{os.getpid()}")
+                out.rename(old)
+            stage.rename(out)
+        except OSError as exc:  # the swap failed after the work: keep the results where they are, say where
+            if old is not None and old.exists() and not out.exists():
+                old.rename(out)
+            kept = True
+            raise OutputDirError(f"--out {out}: cannot put the results in place ({exc.strerror or exc}); they are "
+                                 f"in {stage}") from None
         if old is not None:
             shutil.rmtree(old, ignore_errors=True)
     finally:
-        if stage.exists():
+        if stage.exists() and not kept:
             shutil.rmtree(stage, ignore_errors=True)
         lock.unlink(missing_ok=True)
 
