@@ -16,6 +16,8 @@ def test_subclass_changes_only_its_fields():
     flat, rough, narrow = A1JumpFlatCfg(), A1JumpRoughCfg(), A1JumpNarrowCfg()
     assert flat.rewards.relaxation is False and rough.rewards.relaxation is True
     assert flat.terrain.kind == "flat" and rough.terrain.kind == "discrete_obstacles"
+    # the rough tasks' critic sees the feet against their footholds (session 8); the flat ones' does not
+    assert rough.observations.critic_footholds is True and flat.observations.critic_footholds is False
     assert narrow.reference.landing == "narrow" and narrow.terrain.kind == "flat"
     # untouched fields inherit the base values (Table I)
     assert rough.rewards.scales.base_pos == 5.0 and rough.rewards.sigmas.joint_pos_landing == 2.0

@@ -195,4 +195,5 @@ def test_critic_sees_the_ground_under_the_planned_footholds():
     for i, xyz in enumerate(env.env_origins.numpy()):  # after every reset: this episode's landing ground
         want = env.terrain.height_at(xyz[None, :2] + planned) - xyz[2]
         np.testing.assert_allclose(env.get_observations()["privileged"][i, sl].numpy(), want, atol=1e-6)
-    assert env.num_privileged_obs == _env(A1JumpRoughCfg, n=2, task="a1_jump_rough").num_privileged_obs + 12
+    without = _env(A1JumpRoughCfg, n=2, task="a1_jump_rough", observations__critic_footholds=False)
+    assert env.num_privileged_obs == without.num_privileged_obs + 12
