@@ -12,6 +12,7 @@ tracking kernel. ``A1JumpPaperFlatCfg`` is the baseline with none of them, for c
 from __future__ import annotations
 
 from envs.base.jump_config import JumpTaskCfg, JumpTrainCfg
+from legged_jump.planning.config import PLANK_GRID_CLEARANCE
 
 
 class A1JumpCfg(JumpTaskCfg):
@@ -33,7 +34,7 @@ class A1JumpCfg(JumpTaskCfg):
     class reference(JumpTaskCfg.reference):
         # the landing grid's highest planks are 16 cm: the plain swing's feet peak at 14.6 cm and meet them at their
         # side; drawn up to 24 cm (16 + 8 cm for tracking error) the planks reach 24 cm back from the footholds
-        flight_foot_clearance = 0.24
+        flight_foot_clearance = PLANK_GRID_CLEARANCE
 
     class rewards(JumpTaskCfg.rewards):
         tracking_form = "legged_gym"

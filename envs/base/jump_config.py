@@ -11,6 +11,7 @@ a few fields, for example::
 
 from __future__ import annotations
 
+from legged_jump.planning.config import PlannerCfg
 from legged_jump.utils.config import BaseConfig
 
 
@@ -126,13 +127,13 @@ class JumpTaskCfg(BaseConfig):
         height = 0.0  # landing height relative to take-off (m)
         yaw = 0.0  # rad
         landing = "default"  # "default" | "narrow" | "wide" landing feet polygon
-        # Shortest flight the planner may choose (s). Equal to PlannerCfg's default, so that the shipped plans
-        # are used; shorter flights land faster (2.4 m/s at 0.1 s for 0.8 m) and the A1 pitches over on landing.
-        min_flight_time = 0.35
+        # Shortest flight the planner may choose (s). PlannerCfg's default, so that the shipped plans are used;
+        # shorter flights land faster (2.4 m/s at 0.1 s for 0.8 m) and the A1 pitches over on landing.
+        min_flight_time = PlannerCfg.t_flight_bounds[0]
         # Lowest peak of every foot's bottom above the landing ground in flight (m; PlannerCfg.flight_foot_clearance).
         # 0 = the planner's plain swing (feet peak 0.146 m on the 0.8 m jump: a 16 cm obstacle under a foothold is
         # met at its side).
-        flight_foot_clearance = 0.0
+        flight_foot_clearance = PlannerCfg.flight_foot_clearance
         file = ""  # a .npz JumpReference to use instead of planning
 
     class trigger:

@@ -19,7 +19,7 @@ import numpy as np
 from legged_jump import REFERENCES_DIR, ROOT_DIR
 
 from .checks import check_ground, check_target_values
-from .config import JumpTarget, PlannerCfg, ReferenceFileError, plan_hash
+from .config import PLANK_GRID_CLEARANCE, JumpTarget, PlannerCfg, ReferenceFileError, plan_hash
 from .interrupt import stop_on_signals
 from .planner import JumpPlanner, nlp_layout, target_distance
 from .reference import JumpReference
@@ -39,8 +39,8 @@ DEFAULT_PLANS: dict[str, JumpTarget] = {
 
 #: PlannerCfg fields that differ from the defaults for a shipped plan (name -> field -> value).
 DEFAULT_PLAN_OVERRIDES: dict[str, dict] = {
-    "jump_forward_0.8_clear0.24.npz": {"flight_foot_clearance": 0.24},
-    "jump_narrow_0.8_clear0.24.npz": {"flight_foot_clearance": 0.24},
+    f"jump_forward_0.8_clear{PLANK_GRID_CLEARANCE}.npz": {"flight_foot_clearance": PLANK_GRID_CLEARANCE},
+    f"jump_narrow_0.8_clear{PLANK_GRID_CLEARANCE}.npz": {"flight_foot_clearance": PLANK_GRID_CLEARANCE},
 }
 
 

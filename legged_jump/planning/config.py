@@ -126,6 +126,12 @@ class CostWeights:
     slack: float = 1e3  # J_xi: linear in xi
 
 
+#: The flight clearance of the plans the A1 forward tasks track (m, ``PlannerCfg.flight_foot_clearance``): the landing
+#: grid's highest planks are 16 cm, and 8 cm more is room for tracking error. The shipped ``*_clear0.24`` plans and the
+#: tasks that use them (envs/a1) read it here.
+PLANK_GRID_CLEARANCE = 0.24
+
+
 @dataclass(frozen=True)
 class IpoptCfg:
     """IPOPT options that matter for speed and robustness (MUMPS is the only linear solver in CasADi's wheel)."""
