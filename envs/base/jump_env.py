@@ -391,7 +391,8 @@ class JumpEnv(VecEnv):
         self.sim.step(self._joint_targets())
         self.episode_length_buf += 1
         self._update_ref_step()
-        self._update_landed()
+        if self.cfg.rewards.relaxation_from == "contact":  # the only reader of landed_buf
+            self._update_landed()
         self._check_termination()
         self._compute_reward()
         env_ids = self.reset_buf.nonzero(as_tuple=False).flatten()
