@@ -14,7 +14,6 @@ from __future__ import annotations
 
 import math
 from dataclasses import replace
-from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
@@ -261,11 +260,9 @@ class JumpEnv(VecEnv):
         MJCF along the plan with its forces at the real contact points: armature, legs' inertia, damping); a
         reference written before that field existed gets it computed here.
         """
-        from legged_jump.planning import RobotModel, default_robot
+        from legged_jump.planning import robot_from_file
 
-        robot, xml = default_robot(), robot_file(self.cfg.asset.file)
-        if xml.resolve() != Path(robot.xml_path).resolve():  # the task's own robot, not the A1
-            robot = RobotModel.from_mjcf(xml)
+        robot = robot_from_file(robot_file(self.cfg.asset.file))
         if self.cfg.control.feedforward_model == "inverse_dynamics":
             if ref.joint_tau is not None:
                 return np.asarray(ref.joint_tau, dtype=float)

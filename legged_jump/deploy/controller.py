@@ -75,11 +75,9 @@ def plan_torques(reference, model: str, robot_mjcf: str | Path) -> np.ndarray:
     """
     if model == "inverse_dynamics" and reference.joint_tau is not None:
         return np.asarray(reference.joint_tau, dtype=float)
-    from legged_jump import A1_XML
-    from legged_jump.planning import RobotModel, default_robot
+    from legged_jump.planning import robot_from_file
 
-    xml = Path(robot_mjcf)
-    robot = default_robot() if xml.resolve() == Path(A1_XML).resolve() else RobotModel.from_mjcf(xml)
+    robot = robot_from_file(robot_mjcf)
     if model == "inverse_dynamics":
         tau, _ = robot.inverse_dynamics(reference.t, reference.base_pos, reference.joint_pos, reference.grf,
                                         (reference.t_takeoff, reference.t_touchdown))

@@ -12,7 +12,7 @@ from .config import (
 )
 from .planner import JumpPlanner
 from .reference import JumpReference
-from .robot import RobotModel, default_robot
+from .robot import RobotModel, default_robot, robot_from_file
 
 __all__ = [
     "LANDING_POLYGONS",
@@ -28,6 +28,7 @@ __all__ = [
     "ReferenceFileError",
     "RobotModel",
     "default_robot",
+    "robot_from_file",
     "plan_jump",
     "regenerate_defaults",
 ]

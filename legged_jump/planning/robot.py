@@ -679,6 +679,26 @@ def default_robot() -> RobotModel:
     return _DEFAULT_ROBOT
 
 
+_ROBOTS: dict[Path, RobotModel] = {}
+
+
+def robot_from_file(xml_path: str | Path) -> RobotModel:
+    """The planner's model of the robot in ``xml_path`` (a task's ``asset.file``), built once per file and process.
+
+    The task's plan, its feedforward and the deploy loop all take the robot from here, so a task that names another
+    MJCF (a variant of the A1, a second robot) is planned for the body it simulates; the A1's file gives
+    :func:`default_robot` itself.
+    """
+    from legged_jump import A1_XML
+
+    path = Path(xml_path).resolve()
+    if path == Path(A1_XML).resolve():
+        return default_robot()
+    if path not in _ROBOTS:
+        _ROBOTS[path] = RobotModel.from_mjcf(path)
+    return _ROBOTS[path]
+
+
 class BatchKinematics:
     """Vectorised numeric kinematics over many configurations (the initial guess needs ~100 IKs in milliseconds).
 

@@ -24,10 +24,12 @@ from legged_jump.utils.helpers import (
 
 
 def load_reference(cfg: Any):
-    """Default reference loader: the file named in ``cfg.reference.file``, else the (cached) TO solution."""
+    """Default reference loader: the file named in ``cfg.reference.file``, else the (cached) TO solution for the
+    task's own robot (``asset.file``), so a task on another MJCF is planned for the body it simulates."""
     from dataclasses import replace
 
-    from legged_jump.planning import JumpReference, JumpTarget, PlannerCfg, plan_jump
+    from legged_jump.planning import JumpReference, JumpTarget, PlannerCfg, plan_jump, robot_from_file
+    from legged_jump.sim.model import robot_file
 
     r = cfg.reference
     if r.file:
@@ -39,7 +41,7 @@ def load_reference(cfg: Any):
         t_flight_bounds=(float(r.min_flight_time), planner_cfg.t_flight_bounds[1]),
         flight_foot_clearance=float(r.flight_foot_clearance),
     )
-    return plan_jump(target, planner_cfg)
+    return plan_jump(target, planner_cfg, robot=robot_from_file(robot_file(cfg.asset.file)))  # the task's own robot
 
 
 @dataclass
