@@ -19,12 +19,29 @@ import json
 from dataclasses import dataclass, field
 from functools import cached_property
 from pathlib import Path
+from typing import TYPE_CHECKING, Any
 
-import casadi as ca
 import mujoco
 import numpy as np
 
 from legged_jump.conventions import LEGS, quat_to_mat
+
+if TYPE_CHECKING:
+    import casadi as ca
+else:
+
+    class _CasadiOnFirstUse:
+        """CasADi, imported when a kinematic expression is first built. Reading the robot from its MJCF (the env's
+        feedforward torques, the deploy loop, an evaluation) needs MuJoCo only; CasADi (about half a second to
+        import) is for the planner's symbolic kinematics and the numeric checks built from them."""
+
+        def __getattr__(self, name: str) -> Any:
+            import casadi
+
+            globals()["ca"] = casadi  # the module itself from now on
+            return getattr(casadi, name)
+
+    ca = _CasadiOnFirstUse()
 
 JOINTS_PER_LEG: tuple[str, ...] = ("hip", "thigh", "calf")
 
