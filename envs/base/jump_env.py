@@ -1,4 +1,4 @@
-"""JumpEnv: the jump-tracking task as an rsl-rl ``VecEnv`` over the batched MuJoCo backend.
+"""JumpEnv: the jump-tracking task over the batched MuJoCo backend, with the interface of rsl-rl's ``VecEnv``.
 
 One class, legged_gym style: reward terms are ``_reward_<name>`` methods, found by name and weighted by
 ``cfg.rewards.scales`` (the paper's Table I). The policy sees proprioception, the previous action, the
@@ -8,6 +8,11 @@ sigma is relaxed (0.2 -> 2) so that the policy may land compliantly on terrain t
 
 rsl-rl collects rollouts under ``torch.inference_mode()``: all buffers are allocated once here and only
 updated in place afterwards.
+
+JumpEnv does not inherit rsl-rl's ``VecEnv`` (an abstract class with no code; rsl-rl's runner only reads the
+attributes and methods it declares, and :class:`~legged_jump.rl.runner.JumpRunner` registers JumpEnv as a virtual
+subclass), and its observations are a ``TensorDict`` only where rsl-rl needs one: importing rsl-rl's ``VecEnv`` or
+tensordict imports ``torch._dynamo``, 1-2 s that an evaluation, which reads ``obs["policy"]`` only, never uses.
 """
 
 from __future__ import annotations
@@ -18,8 +23,6 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import torch
-from rsl_rl.env import VecEnv
-from tensordict import TensorDict
 
 from envs.base.jump_config import JumpTaskCfg
 from legged_jump.sim import (
@@ -35,7 +38,13 @@ from legged_jump.utils.config import class_to_dict, validate_config
 from legged_jump.utils.math import quat_error, quat_rotate_inverse, quat_to_euler_xyz
 
 if TYPE_CHECKING:
+    from tensordict import TensorDict
+
     from legged_jump.planning import JumpReference
+
+    #: What ``reset``, ``step`` and ``get_observations`` return: a TensorDict (``tensordict_obs``) or a plain dict of
+    #: the same tensors, keyed ``policy`` and ``privileged``.
+    Observations = TensorDict | dict[str, torch.Tensor]
 
 #: The policy's observation, term by term in order: (name, size); "joints" is the robot's joint count (the model's
 #: actuators). The layout is spelled here only: the env builds the vector, its noise and its size from it.
@@ -118,7 +127,7 @@ def make_terrain(cfg: JumpTaskCfg) -> Terrain:
     raise ValueError(f"unknown terrain.kind '{t.kind}': use 'flat' or 'discrete_obstacles'")
 
 
-class JumpEnv(VecEnv):
+class JumpEnv:
     """A batch of robots (the task's ``asset.file``: the A1) each tracking the same planned jump."""
 
     def __init__(
@@ -129,7 +138,12 @@ class JumpEnv(VecEnv):
         seed: int = 0,
         backend: SimBackend | None = None,
         terrain: Terrain | None = None,
+        tensordict_obs: bool = True,
     ) -> None:
+        """``tensordict_obs``: the observations as a ``TensorDict`` (what rsl-rl's runner and storage take), else a
+        plain dict of the same two tensors (``policy``, ``privileged``), all a rollout outside rsl-rl reads; the
+        evaluation builds its envs so, since importing tensordict costs 1-2 s (it imports ``torch._dynamo``).
+        :meth:`observations_as_tensordict` turns a plain one into a TensorDict later (JumpRunner calls it)."""
         validate_config(cfg, JumpTaskCfg(), open_sections=("rewards.scales",))
         if cfg.control.action_offset not in ("default", "reference"):
             raise ValueError(f"control.action_offset must be 'default' or 'reference', got '{cfg.control.action_offset}'")
@@ -151,6 +165,7 @@ class JumpEnv(VecEnv):
         if cfg.rewards.tracking_form not in ("paper", "legged_gym"):
             raise ValueError(f"rewards.tracking_form must be 'paper' or 'legged_gym', got '{cfg.rewards.tracking_form}'")
         self.cfg = cfg
+        self._tensordict_obs = bool(tensordict_obs)
         self.device = torch.device(device)
         self.num_envs = int(cfg.env.num_envs)
         self.step_dt = cfg.sim.dt * cfg.sim.decimation
@@ -308,9 +323,18 @@ class JumpEnv(VecEnv):
                                 dtype=torch.float, device=dev)
         self.env_origins[:] = spawn
         self.obs_noise = self._noise_vector()
-        self._obs = TensorDict(
-            {"policy": f(n, self.num_obs), "privileged": f(n, self.num_privileged_obs)}, batch_size=[n], device=dev
-        )
+        self._obs: Observations = {"policy": f(n, self.num_obs), "privileged": f(n, self.num_privileged_obs)}
+        if self._tensordict_obs:
+            self.observations_as_tensordict()
+
+    def observations_as_tensordict(self) -> None:
+        """From now on return the observations as a ``TensorDict`` over the same tensors (no copy): the form
+        rsl-rl's runner, storage and models take. Idempotent."""
+        from tensordict import TensorDict
+
+        if not isinstance(self._obs, TensorDict):
+            self._obs = TensorDict(dict(self._obs), batch_size=[self.num_envs], device=self.device)
+        self._tensordict_obs = True
 
     def _prepare_reward_functions(self) -> None:
         """Find ``_reward_<name>`` for every non-zero weight; weights are per second (scaled by the step dt)."""
@@ -378,11 +402,11 @@ class JumpEnv(VecEnv):
             terms["foothold_height"] = self.foothold_height
         torch.cat([terms[name] for name in self.privileged_obs_layout], dim=-1, out=self._obs["privileged"])
 
-    def get_observations(self) -> TensorDict:
+    def get_observations(self) -> Observations:
         return self._obs
 
     # ------------------------------------------------------------------ step
-    def step(self, actions: torch.Tensor) -> tuple[TensorDict, torch.Tensor, torch.Tensor, dict]:
+    def step(self, actions: torch.Tensor) -> tuple[Observations, torch.Tensor, torch.Tensor, dict]:
         clip = self.cfg.control.clip_actions
         self.actions[:] = torch.clamp(actions.to(self.device), -clip, clip)
         self.sim.step(self._joint_targets())
@@ -503,7 +527,7 @@ class JumpEnv(VecEnv):
             self.episode_sums[name] += term
 
     # ----------------------------------------------------------------- reset
-    def reset(self) -> tuple[TensorDict, dict]:
+    def reset(self) -> tuple[Observations, dict]:
         """Reset every world (rsl-rl never calls this; play and evaluation do)."""
         self._reset_idx(torch.arange(self.num_envs, device=self.device), log=False)
         self._compute_observations()

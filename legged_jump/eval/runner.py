@@ -125,7 +125,10 @@ def make_eval_env(env_class: type, env_cfg: Any, reference, trials: Sequence[Tri
                            nthread=0 if nthread is None else nthread)
     ids = torch.arange(len(trials), device=device)
     backend.set_model_index(ids, ids)
-    env = env_class(env_cfg, reference, device=device, seed=seed, backend=backend, terrain=Terrain.flat())
+    # observations as a plain dict: the rollout reads obs["policy"] only, and a TensorDict would import tensordict
+    # (1-2 s of start-up); a runner built on this env later (policy "init") turns them into one
+    env = env_class(env_cfg, reference, device=device, seed=seed, backend=backend, terrain=Terrain.flat(),
+                    tensordict_obs=False)
     env.env_origins[:] = 0.0
     env.env_origins[:, 2] = torch.tensor([t.origin_z for t in trials], dtype=torch.float, device=env.device)
     env.friction[:] = torch.tensor([t.friction for t in trials], dtype=torch.float, device=env.device)

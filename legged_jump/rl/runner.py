@@ -34,6 +34,7 @@ from typing import Any
 
 import numpy as np
 import torch
+from rsl_rl.env import VecEnv
 from rsl_rl.runners import OnPolicyRunner
 from rsl_rl.utils import resolve_callable
 
@@ -103,6 +104,12 @@ class JumpRunner(OnPolicyRunner):
         train_cfg = dict(train_cfg)
         self.std_cap = train_cfg.pop("std_cap", None)  # ours, not rsl-rl's
         self.critic_warmup = int(train_cfg.pop("critic_warmup", 0) or 0)  # ours too
+        # rsl-rl's storage and models take a TensorDict, which the env builds only when asked (an evaluation env
+        # has a plain dict); and JumpEnv, which does not inherit rsl-rl's VecEnv (importing it costs an evaluation
+        # 1-2 s), counts as one wherever rsl-rl or a user checks
+        if hasattr(env, "observations_as_tensordict"):
+            env.observations_as_tensordict()
+        VecEnv.register(type(env))
         super().__init__(env, train_cfg, log_dir=log_dir, device=device)
         # rsl-rl records the git state of its own install (site-packages: "Could not find git repository" on every
         # run, and an empty git/ folder); this repository's state is the one that says what code trained the run
