@@ -13,6 +13,7 @@ from typing import Any
 
 import torch
 
+from legged_jump.rl.actor import plain_actor_from_checkpoint
 from legged_jump.rl.playback import policy_from_checkpoint
 
 __all__ = [
@@ -116,7 +117,16 @@ def _checkpoint_policy(env, train_cfg: Any, checkpoint: Path | None) -> Policy:
     if checkpoint is None:
         raise ValueError("no checkpoint given")
     try:
-        policy, _ = policy_from_checkpoint(env, train_cfg, checkpoint)
+        # the actor as plain torch layers where the config allows (every task here): rsl-rl's runner would import
+        # tensordict and torch._dynamo (1-2 s) to compute the same actions
+        actor = plain_actor_from_checkpoint(checkpoint, train_cfg, env.get_observations(), env.num_actions,
+                                            device=env.device)
+        if actor is None:
+            policy, _ = policy_from_checkpoint(env, train_cfg, checkpoint)
+        else:
+            def policy(obs: Any) -> torch.Tensor:
+                with torch.inference_mode():
+                    return actor(obs)
     except RuntimeError as exc:  # torch's load_state_dict size mismatch
         if "size mismatch" in str(exc) or "Missing key" in str(exc) or "Unexpected key" in str(exc):
             raise PolicyMismatchError(
