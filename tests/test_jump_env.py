@@ -242,7 +242,7 @@ def test_feedforward_holds_the_homing_height_that_kp_20_alone_sags_from():
             env.step(torch.zeros(2, 12))
         heights[ff] = (env.state.base_pos[:, 2] - env.env_origins[:, 2]).mean().item()
     assert heights[False] < 0.23
-    assert abs(heights[True] - env.cfg.init_state.base_height) < 0.01
+    assert abs(heights[True] - env.home_base_height) < 0.01
 
 
 def test_the_plan_lands_upright_from_its_own_flight_state():

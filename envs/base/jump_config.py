@@ -11,7 +11,11 @@ a few fields, for example::
 
 from __future__ import annotations
 
+import copy
+from dataclasses import replace
+
 from legged_jump.planning.config import PlannerCfg
+from legged_jump.task import PlannerRequest
 from legged_jump.utils.config import BaseConfig
 
 
@@ -73,8 +77,11 @@ class JumpTaskCfg(BaseConfig):
         clip_actions = 10.0
 
     class init_state:
-        base_height = 0.27  # trunk origin above the ground at home (foot centres 0.25 below)
-        default_joint_angles = [0.0, 0.896, -1.791] * 4  # the paper's homing posture, MJCF order
+        # The start (homing) posture: None = the robot's MJCF keyframe 'home' (its trunk height qpos[2] and joint
+        # angles qpos[7:]), the one source; a value overrides it. The A1's keyframe is the paper's homing posture,
+        # 0.27 m and [0, 0.896, -1.791] per leg, which runs recorded here before the keyframe was the source.
+        base_height = None  # m: trunk origin above the ground at home (foot centres 0.25 below on the A1)
+        default_joint_angles = None  # rad, MJCF order
         joint_noise = 0.02  # uniform +- rad on the start posture
         # Reference state initialisation (DeepMimic's RSI, not in the paper): this fraction of episodes starts
         # at a random point of the planned motion before touch-down, already triggered, in the planned pose
@@ -222,11 +229,87 @@ class JumpTaskCfg(BaseConfig):
         num_friction_variants = 8
         trigger_jitter = True  # random trigger time inside trigger.time_range
 
+    # ------------------------------------------------------------------ the transforms the library asks for
+    # (legged_jump.task.JumpTaskConfig): which fields each one touches is decided here, next to the fields, so the
+    # library edits none by name and a new training aid is switched off where it is added.
+
+    def deployment(self) -> JumpTaskCfg:
+        """A copy in its deployment form: the training aids off, the task itself unchanged.
+
+        Play and the evaluation both run a policy as it would run on the robot, so both start here:
+
+        * no observation noise (``observations.add_noise``): it models sensor noise for robustness in training;
+        * every robot starts standing (``init_state.reference_init_prob = 0``, ``landing_init_prob = 0``):
+          reference-state initialisation drops robots mid-plan, which a deployed policy never sees;
+        * no early end after a settled landing (``termination.end_after_landing``): it saves training samples, but a
+          deployed robot must be watched standing to the end;
+        * no episode end for leaving the plan (``termination.max_base_pos_error``) or for tilting
+          (``termination.max_tilt``): both cut hopeless training episodes short, but a deployed robot that tilts or
+          drifts keeps going, and it must be *measured* doing so (the evaluation scores a tilted robot; a reset would
+          hide it). One transform makes play and the evaluation read the same policy the same way.
+
+        Fields an older run's config lacks are left alone (a run read from disk is this class with its values).
+        """
+        cfg = copy.deepcopy(self)
+        cfg.observations.add_noise = False
+        for name in ("reference_init_prob", "landing_init_prob"):
+            if hasattr(cfg.init_state, name):
+                setattr(cfg.init_state, name, 0.0)
+        for name in ("max_base_pos_error", "max_tilt", "end_after_landing"):
+            if hasattr(cfg.termination, name):
+                setattr(cfg.termination, name, 0.0)
+        return cfg
+
+    def evaluation(self, num_envs: int, episode_length_s: float, physics_dt: float | None = None,
+                   decimation: int | None = None) -> JumpTaskCfg:
+        """A copy for the evaluation: the deployment form, ``num_envs`` worlds, episodes of ``episode_length_s``
+        (the evaluation makes them longer than a trial, so nothing times out inside one), and nothing the trial
+        record does not define: no start-posture noise (a trial is the same whatever batch it runs in), no friction
+        draws (each trial's scene has its own), base collisions recorded for the scorer instead of resetting the
+        robot. ``physics_dt`` with ``decimation``: another physics step at the same policy period (sim-to-sim)."""
+        cfg = self.deployment()
+        if physics_dt is not None:
+            cfg.sim.dt, cfg.sim.decimation = float(physics_dt), int(decimation)
+        cfg.env.num_envs = int(num_envs)
+        cfg.env.episode_length_s = episode_length_s
+        cfg.init_state.joint_noise = 0.0
+        cfg.domain_rand.randomize_friction = False
+        cfg.termination.base_collision = False
+        return cfg
+
+    def planner_request(self) -> PlannerRequest:
+        """The plan this task tracks: ``reference.file`` when set, else the jump of ``reference`` (distance,
+        lateral, height, yaw, landing polygon) under PlannerCfg with this task's shortest flight and flight
+        clearance, for the task's own robot (``asset.file``), so a task on another MJCF is planned for the body it
+        simulates."""
+        from legged_jump.planning import JumpTarget
+        from legged_jump.sim.model import robot_file
+
+        r = self.reference
+        if r.file:
+            return PlannerRequest(file=r.file)
+        planner = PlannerCfg()
+        planner = replace(planner, t_flight_bounds=(float(r.min_flight_time), planner.t_flight_bounds[1]),
+                          flight_foot_clearance=float(r.flight_foot_clearance))
+        target = JumpTarget(distance=r.distance, lateral=r.lateral, height=r.height, yaw=r.yaw, landing=r.landing)
+        return PlannerRequest(target=target, planner=planner, robot_file=robot_file(self.asset.file))
+
+    def runtime(self, num_envs: int | None = None, nthread: int | None = None) -> None:
+        """The command line's sizes, in place: ``--num_envs`` worlds, ``--threads`` rollout threads."""
+        if num_envs:
+            self.env.num_envs = int(num_envs)
+        if nthread:
+            self.sim.nthread = int(nthread)
+
 
 class JumpTrainCfg(BaseConfig):
     """rsl-rl 5.x OnPolicyRunner configuration (the paper's Table II)."""
 
-    seed = 1
+    # The run's one seed: the env's draws (triggers, spawns, frictions, noise) and torch's (the network's initial
+    # weights, PPO's sampling) both come from it, through --seed or this default (legged_jump.utils.task_registry
+    # seeds the process with it). 0: what every run without --seed was seeded with (the env's default) while this
+    # field said 1 and nothing read it (rsl-rl 5.5 takes no seed); runs trained with --seed recorded theirs here.
+    seed = 0
     device = "cpu"
 
     class runner:
@@ -298,3 +381,17 @@ class JumpTrainCfg(BaseConfig):
             use_mirror_loss = False
             mirror_loss_coeff = 0.0
             data_augmentation_func = "envs.base.symmetry:mirror_samples"
+
+    def apply_flags(self, max_iterations: int | None = None, experiment_name: str | None = None,
+                    run_name: str | None = None, seed: int | None = None, device: str | None = None) -> None:
+        """train.py's flags in place (legged_jump.task.JumpTrainConfig); None (or an empty name) keeps a field."""
+        if max_iterations:
+            self.runner.max_iterations = int(max_iterations)
+        if experiment_name:
+            self.runner.experiment_name = experiment_name
+        if run_name:
+            self.runner.run_name = run_name
+        if seed is not None:
+            self.seed = int(seed)
+        if device:
+            self.device = device

@@ -31,9 +31,11 @@ from legged_jump.sim import (
     build_task_model,
     check_backend,
     friction_bank,
+    home_posture,
     make_backend,
     robot_file,
 )
+from legged_jump.task import JumpTask
 from legged_jump.utils.config import class_to_dict, validate_config
 from legged_jump.utils.math import quat_error, quat_rotate_inverse, quat_to_euler_xyz
 
@@ -127,8 +129,11 @@ def make_terrain(cfg: JumpTaskCfg) -> Terrain:
     raise ValueError(f"unknown terrain.kind '{t.kind}': use 'flat' or 'discrete_obstacles'")
 
 
-class JumpEnv:
-    """A batch of robots (the task's ``asset.file``: the A1) each tracking the same planned jump."""
+class JumpEnv(JumpTask):
+    """A batch of robots (the task's ``asset.file``: the A1) each tracking the same planned jump.
+
+    rsl-rl's ``VecEnv`` interface for PPO, and the library's :class:`~legged_jump.task.JumpTask` (declared here) for
+    evaluation, playback and export: what those read from it is listed there (tests/test_task_contract.py checks)."""
 
     def __init__(
         self,
@@ -291,7 +296,16 @@ class JumpEnv:
     def _init_buffers(self) -> None:
         n, dev = self.num_envs, self.device
         f = lambda *shape: torch.zeros(*shape, dtype=torch.float, device=dev)  # noqa: E731
-        self.default_joint_pos = torch.tensor(self.cfg.init_state.default_joint_angles, dtype=torch.float, device=dev)
+        # the start posture: the MJCF keyframe 'home' unless the config overrides it (init_state; None = keyframe)
+        ist = self.cfg.init_state
+        if ist.default_joint_angles is None or ist.base_height is None:
+            home_q, home_z = home_posture(self.sim.model)
+        q = home_q if ist.default_joint_angles is None else ist.default_joint_angles
+        self.home_joint_angles = [float(v) for v in q]
+        self.home_base_height = float(home_z if ist.base_height is None else ist.base_height)
+        # recorded resolved: the run folder's env_cfg.yaml says which posture ran, whatever the MJCF says later
+        ist.default_joint_angles, ist.base_height = list(self.home_joint_angles), self.home_base_height
+        self.default_joint_pos = torch.tensor(self.home_joint_angles, dtype=torch.float, device=dev)
         if self.default_joint_pos.shape != (self.num_actions,):
             raise ValueError(f"init_state.default_joint_angles must have {self.num_actions} entries (the robot's "
                              f"joints), got {tuple(self.default_joint_pos.shape)}")
@@ -546,7 +560,7 @@ class JumpEnv:
             self._update_foothold_height(env_ids)
         qpos = torch.zeros(k, self.nq, device=self.device)
         qpos[:, :3] = self.env_origins[env_ids]
-        qpos[:, 2] += self.cfg.init_state.base_height
+        qpos[:, 2] += self.home_base_height
         qpos[:, 3] = 1.0
         noise = self.cfg.init_state.joint_noise
         jitter = (torch.rand(k, self.num_actions, generator=self._torch_gen).to(self.device) * 2 - 1) * noise

@@ -13,6 +13,7 @@ from typing import Any
 import numpy as np
 
 from legged_jump.deploy.config import DEPLOY_FILE, KNOWN_TERMS, DeployConfig, ObsTerm, file_sha256
+from legged_jump.task import JumpTask
 
 __all__ = ["deploy_config_from_env", "write_deployment"]
 
@@ -25,8 +26,9 @@ _TERM_SCALE: dict[str, tuple[str | None, bool]] = {
 }
 
 
-def deploy_config_from_env(env: Any, task: str) -> DeployConfig:
-    """The deployment config of ``env`` (a ``JumpEnv``): what it feeds its policy and its PD."""
+def deploy_config_from_env(env: JumpTask, task: str) -> DeployConfig:
+    """The deployment config of ``env`` (a :class:`~legged_jump.task.JumpTask`): what it feeds its policy and its PD;
+    the start posture is the one the env resolved (the MJCF keyframe unless the config overrides it)."""
     cfg = env.cfg
     model = env.sim.model
     unknown = [name for name in env.policy_obs_layout if name not in KNOWN_TERMS]
@@ -50,7 +52,7 @@ def deploy_config_from_env(env: Any, task: str) -> DeployConfig:
     return DeployConfig(
         task=task,
         joint_names=names,
-        default_joint_pos=[float(v) for v in cfg.init_state.default_joint_angles],
+        default_joint_pos=[float(v) for v in env.home_joint_angles],
         obs_terms=terms,
         policy_dt=float(cfg.sim.dt * cfg.sim.decimation),
         train_sim_dt=float(cfg.sim.dt),
@@ -64,13 +66,13 @@ def deploy_config_from_env(env: Any, task: str) -> DeployConfig:
         feedforward_model=str(c.feedforward_model),
         reference_sampling=str(c.reference_sampling),
         trigger_window=[float(v) for v in cfg.trigger.time_range],
-        base_height=float(cfg.init_state.base_height),
+        base_height=float(env.home_base_height),
         robot_mjcf=str(cfg.asset.file),
         contact={"cone": str(cfg.sim.cone or ""), "impratio": float(cfg.sim.impratio or 0.0)},
     )
 
 
-def write_deployment(out_dir: str | Path, env: Any, task: str, policy_files: dict[str, Path]) -> Path:
+def write_deployment(out_dir: str | Path, env: JumpTask, task: str, policy_files: dict[str, Path]) -> Path:
     """Copy the env's plan to ``out_dir/reference.npz`` and write ``out_dir/deploy.json`` (last, with the digests of
     the policy files and the plan): a folder whose ``deploy.json`` exists is complete."""
     out_dir = Path(out_dir)

@@ -15,6 +15,7 @@ import torch
 
 from legged_jump.rl.actor import plain_actor_from_checkpoint
 from legged_jump.rl.playback import policy_from_checkpoint
+from legged_jump.task import JumpTask
 
 __all__ = [
     "Policy",
@@ -47,7 +48,7 @@ class ZeroActions:
     def __init__(self) -> None:
         self.num_actions: int | None = None
 
-    def bind(self, env) -> None:
+    def bind(self, env: JumpTask) -> None:
         self.num_actions = int(env.num_actions)
 
     def __call__(self, obs: Any) -> torch.Tensor:
@@ -68,9 +69,9 @@ class ReferenceReplay:
     """
 
     def __init__(self) -> None:
-        self.env = None
+        self.env: JumpTask | None = None
 
-    def bind(self, env) -> None:
+    def bind(self, env: JumpTask) -> None:
         self.env = env
 
     def __call__(self, obs: Any) -> torch.Tensor:
@@ -80,7 +81,7 @@ class ReferenceReplay:
         return (env.ref_joint_pos[env.ref_step] - env.action_offset()) / float(env.cfg.control.action_scale)
 
 
-def load_policy(spec: str, env, train_cfg: Any, checkpoint: Path | None = None) -> tuple[Policy, dict]:
+def load_policy(spec: str, env: JumpTask, train_cfg: Any, checkpoint: Path | None = None) -> tuple[Policy, dict]:
     """Resolve a policy for ``env``: ``zero``, ``init`` (a freshly initialised rsl-rl actor), ``reference``
     (open-loop replay of the plan's joint angles), an exported ``.onnx`` / ``.pt`` file, or ``checkpoint`` (a run's
     ``model_<it>.pt``, when ``spec`` is ``checkpoint``).
@@ -113,7 +114,7 @@ def load_policy(spec: str, env, train_cfg: Any, checkpoint: Path | None = None) 
     return policy, info
 
 
-def _checkpoint_policy(env, train_cfg: Any, checkpoint: Path | None) -> Policy:
+def _checkpoint_policy(env: JumpTask, train_cfg: Any, checkpoint: Path | None) -> Policy:
     if checkpoint is None:
         raise ValueError("no checkpoint given")
     try:
@@ -175,7 +176,7 @@ def _exported_policy(path: str, num_obs: int) -> Policy:
     return policy
 
 
-def check_policy(policy: Policy, env) -> None:
+def check_policy(policy: Policy, env: JumpTask) -> None:
     """Run the policy once on the env's observations; refuse it clearly if sizes do not fit."""
     obs = env.get_observations()
     try:

@@ -30,8 +30,8 @@ from legged_jump.eval.policies import Policy
 from legged_jump.eval.scenarios import FEET, Trial
 from legged_jump.eval.scene import trial_boxes, trial_model
 from legged_jump.eval.scoring import Thresholds, TrialTrace
-from legged_jump.rl.playback import deployment_cfg
 from legged_jump.sim import Terrain, make_backend
+from legged_jump.task import JumpTask, JumpTaskConfig
 
 __all__ = [
     "BandCfg",
@@ -84,31 +84,29 @@ def episode_steps(reference, step_dt: float, latest_trigger: float, th: Threshol
     return int(math.ceil(seconds / step_dt)) + 1
 
 
-def eval_env_cfg(env_cfg: Any, num_envs: int, num_steps: int, sim_dt: float | None = None) -> Any:
-    """A copy of the task config for evaluation: its deployment form (training aids off, as play runs it:
-    :func:`legged_jump.rl.playback.deployment_cfg`), plus no env-owned randomisation and no early ends.
+def eval_env_cfg(env_cfg: JumpTaskConfig, num_envs: int, num_steps: int, sim_dt: float | None = None
+                 ) -> JumpTaskConfig:
+    """The task config's evaluation form (:meth:`~legged_jump.task.JumpTaskConfig.evaluation`: its deployment form,
+    as play runs it, plus no env-owned randomisation and no early ends) for ``num_envs`` worlds and episodes a step
+    longer than ``num_steps`` (never a time-out inside a trial).
 
-    ``sim_dt`` changes the physics step and keeps the policy period (sim-to-sim: dt 1 ms, decimation 20).
+    ``sim_dt`` changes the physics step and keeps the policy period (sim-to-sim: dt 1 ms, decimation 20); refused
+    here when it does not divide the period.
     """
-    cfg = deployment_cfg(env_cfg)
-    policy_dt = cfg.sim.dt * cfg.sim.decimation
+    policy_dt = env_cfg.sim.dt * env_cfg.sim.decimation
+    dec = None
     if sim_dt is not None:
         if not (math.isfinite(sim_dt) and sim_dt > 0):
             raise ValueError(f"sim_dt must be a positive number of seconds (e.g. 0.001), got {sim_dt}")
         dec = int(round(policy_dt / sim_dt))
         if dec < 1 or abs(dec * sim_dt - policy_dt) > 1e-9:
             raise ValueError(f"sim_dt {sim_dt} does not divide the policy period {policy_dt} s")
-        cfg.sim.dt, cfg.sim.decimation = float(sim_dt), dec
-    cfg.env.num_envs = int(num_envs)
-    cfg.env.episode_length_s = (num_steps + 2) * policy_dt  # never time out inside a trial
-    cfg.init_state.joint_noise = 0.0  # a trial is defined by its Trial record alone, whatever batch it runs in
-    cfg.domain_rand.randomize_friction = False
-    cfg.termination.base_collision = False  # record it, do not reset the robot
-    return cfg
+        sim_dt = float(sim_dt)
+    return env_cfg.evaluation(int(num_envs), (num_steps + 2) * policy_dt, physics_dt=sim_dt, decimation=dec)
 
 
-def make_eval_env(env_class: type, env_cfg: Any, reference, trials: Sequence[Trial], nthread: int | None = None,
-                  seed: int = 0, num_boxes: int | None = None, device: str = "cpu"):
+def make_eval_env(env_class: type[JumpTask], env_cfg: JumpTaskConfig, reference, trials: Sequence[Trial], nthread: int | None = None,
+                  seed: int = 0, num_boxes: int | None = None, device: str = "cpu") -> JumpTask:
     """A JumpEnv with one world per trial, each on its own model, placed and triggered as the trial says.
 
     All robots share the start frame's xy (every world is its own scene), standing at ``trial.origin_z``.
@@ -135,7 +133,7 @@ def make_eval_env(env_class: type, env_cfg: Any, reference, trials: Sequence[Tri
     return env
 
 
-def reset_trials(env, trials: Sequence[Trial]) -> Any:
+def reset_trials(env: JumpTask, trials: Sequence[Trial]) -> Any:
     """Reset every robot and set each trial's trigger step (the env's own draw is overwritten)."""
     obs, _ = env.reset()
     steps = [max(1, int(round(t.trigger_time / env.step_dt))) for t in trials]
@@ -172,7 +170,7 @@ _STEP_FIELDS = ("base_pos", "base_quat", "base_lin_vel", "base_ang_vel", "joint_
                 "trunk_contact", "leg_contact")
 
 
-def rollout_batch(env, policy: Policy, trials: Sequence[Trial], num_steps: int, band: BandCfg | None = None,
+def rollout_batch(env: JumpTask, policy: Policy, trials: Sequence[Trial], num_steps: int, band: BandCfg | None = None,
                   band_mask: np.ndarray | None = None, action_noise: float = 0.0, noise_seed: int = 0) -> BatchTrace:
     """Reset, run ``num_steps`` policy steps on every world and record what scoring, energy and plots need.
 

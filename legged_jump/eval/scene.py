@@ -7,12 +7,11 @@ the rollout is what a new kind of force changes; the report draws the same boxes
 
 from __future__ import annotations
 
-from typing import Any
-
 import mujoco
 
 from legged_jump.eval.scenarios import Trial
 from legged_jump.sim import Box, Terrain, build_task_model
+from legged_jump.task import JumpTaskConfig
 
 __all__ = ["trial_boxes", "trial_model"]
 
@@ -27,7 +26,7 @@ def trial_boxes(trial: Trial) -> list[Box]:
     return list(trial.planks) + extra
 
 
-def trial_model(cfg: Any, trial: Trial, num_boxes: int | None = None) -> mujoco.MjModel:
+def trial_model(cfg: JumpTaskConfig, trial: Trial, num_boxes: int | None = None) -> mujoco.MjModel:
     """The trial's scene: the task's robot and contact model (:func:`legged_jump.sim.build_task_model`, as in
     training) on flat ground of the trial's friction, with its planks (``box_<i>``) and start platform.
 

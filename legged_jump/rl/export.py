@@ -14,10 +14,10 @@ from __future__ import annotations
 import inspect
 import os
 from pathlib import Path
-from typing import Any
 
 import torch
 
+from legged_jump.task import JumpTask
 from legged_jump.utils.io import WriteError, atomic_target
 
 
@@ -29,7 +29,7 @@ def _onnx_module(actor: torch.nn.Module) -> torch.nn.Module:
     return actor.as_onnx()
 
 
-def export_policy(actor: torch.nn.Module, obs_dim: int, out_dir: str | Path, env: Any = None,
+def export_policy(actor: torch.nn.Module, obs_dim: int, out_dir: str | Path, env: JumpTask | None = None,
                   task: str | None = None) -> dict[str, Path]:
     """Write ``policy.pt`` (TorchScript) and ``policy.onnx`` for rsl-rl's ``MLPModel`` actor, and with ``env`` the
     deployment (``reference.npz``, ``deploy.json``).

@@ -26,6 +26,7 @@ __all__ = [
     "build_model",
     "environment_geoms",
     "friction_bank",
+    "home_posture",
     "load_robot_spec",
     "robot_file",
     "set_pd_gains",
@@ -45,6 +46,24 @@ def robot_file(path: str | Path) -> Path:
         raise ValueError("asset.file is empty: name the robot's MJCF (e.g. resources/robots/a1/a1.xml)")
     path = Path(path)
     return path if path.is_absolute() else ROOT_DIR / path
+
+
+#: The keyframe of a robot's MJCF that holds its start (homing) posture.
+HOME_KEY = "home"
+
+
+def home_posture(model: mujoco.MjModel) -> tuple[list[float], float]:
+    """(joint angles ``qpos[7:]``, trunk height ``qpos[2]``) of the model's keyframe ``home``: the one source of a
+    task's start posture (the task config may override it: ``init_state.default_joint_angles`` / ``base_height``).
+
+    Raises ValueError when the robot has no such keyframe, naming the overrides that would stand in for it.
+    """
+    kid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_KEY, HOME_KEY)
+    if kid < 0:
+        raise ValueError(f"the robot model has no keyframe {HOME_KEY!r} (its start posture): add one to its MJCF, or "
+                         "set init_state.default_joint_angles and init_state.base_height in the task config")
+    qpos = model.key_qpos[kid]
+    return [float(v) for v in qpos[7:]], float(qpos[2])
 
 
 def load_robot_spec(xml_path: str | Path = A1_XML) -> mujoco.MjSpec:
