@@ -17,17 +17,10 @@ import os
 
 import envs  # noqa: F401  (registers the tasks)
 from legged_jump.rl.export import export_policy
-from legged_jump.rl.playback import (
-    VideoRecorder,
-    deployment_cfg,
-    load_run,
-    output_dir,
-    policy_from_checkpoint,
-    rollout_jump,
-)
+from legged_jump.rl.playback import VideoRecorder, output_dir, policy_from_checkpoint, rollout_jump
 from legged_jump.utils.helpers import get_args, run_cli
 from legged_jump.utils.io import atomic_write, check_writable, jsonable
-from legged_jump.utils.task_registry import task_registry
+from legged_jump.utils.run_folder import RunFolder
 
 #: train.py's flags that play.py would otherwise accept and ignore (get_args is shared by both scripts).
 TRAINING_ONLY = {"resume": "--resume", "max_iterations": "--max_iterations", "init_from": "--init_from",
@@ -51,10 +44,10 @@ def play(args) -> dict:
     if getattr(args, "json", ""):
         check_writable(args.json)  # before the rollout, not after it
     render_cfg = None if args.no_video else _render_cfg(args)  # a bad --video_size / --camera fails here
-    run = load_run(args.task, args.load_run, args.checkpoint, args.experiment_name)
-    cfg = deployment_cfg(run.env_cfg)  # training aids off, as the evaluation runs it
-    cfg.env.num_envs = args.num_envs or 16
-    env, _ = task_registry.make_env(args.task, args, env_cfg=cfg, reference=run.reference)
+    run = RunFolder.open(args.task, args.load_run, args.checkpoint, args.experiment_name)  # the task looked up here only
+    cfg = run.env_cfg.deployment()  # training aids off, as the evaluation runs it
+    cfg.runtime(num_envs=args.num_envs or 16)
+    env, _ = run.make_env(args, env_cfg=cfg)
     policy, runner = policy_from_checkpoint(env, run.train_cfg, run.checkpoint)
     out = output_dir(run.run_dir)
     paths = export_policy(runner.alg.get_policy(), env.num_obs, out / "exported", env=env, task=args.task)

@@ -35,7 +35,8 @@ from legged_jump.eval.traces import load_traces
 from legged_jump.sim import check_backend, default_device, env_device
 from legged_jump.sim.model import robot_file
 from legged_jump.utils.helpers import check_torch_device, configure_threads
-from legged_jump.utils.task_registry import TaskRegistry, task_registry
+from legged_jump.utils.run_folder import OpenedRun, open_run
+from legged_jump.utils.task_registry import TaskEntry, TaskRegistry, task_registry
 
 __all__ = ["BUILTIN_POLICIES", "build_parser", "main"]
 
@@ -159,28 +160,33 @@ def _heights_from_args(args: argparse.Namespace) -> list[float]:
         raise ValueError(f"--heights: {exc}") from None
 
 
-def _resolve_policy(args: argparse.Namespace, registry: TaskRegistry) -> tuple[PolicySource, Any, Any, dict]:
-    """(policy source, env config, reference, metadata) from the flags: a run, an exported file, or a built-in.
+def _resolve_policy(args: argparse.Namespace, registry: TaskRegistry
+                    ) -> tuple[PolicySource, Any, Any, dict, TaskEntry]:
+    """(policy source, env config, reference, metadata, task entry) from the flags: a run, an exported file, or a
+    built-in.
 
     The env config and reference are the run's own when there is a run (a checkpoint, or an export inside a run
-    folder), else the task's; ``--set`` overrides apply to the config before the task's reference is loaded.
+    folder: :func:`legged_jump.utils.run_folder.open_run`, which looks the task up), else the task's; ``--set``
+    overrides apply to the config before the task's reference is loaded.
     """
     from legged_jump.planning import JumpReference
-    from legged_jump.rl.playback import load_run
 
-    entry = registry.get(args.task)
-    env_cfg, train_cfg = registry.get_cfgs(args.task)
     meta: dict = {"task": args.task}
     reference = None
+    run = None
     if args.policy is None:
-        run = load_run(args.task, args.load_run, args.checkpoint, args.experiment_name, registry=registry)
-        env_cfg, reference, train_cfg = run.env_cfg, run.reference, run.train_cfg
-        source = PolicySource("checkpoint", train_cfg, run.checkpoint)
+        run = open_run(args.task, args.load_run, args.checkpoint, experiment=args.experiment_name, registry=registry)
+        source = PolicySource("checkpoint", run.train_cfg, run.checkpoint)
         meta.update(run_dir=str(run.run_dir), checkpoint=str(run.checkpoint))
-    else:
-        if args.policy not in BUILTIN_POLICIES:
-            env_cfg, train_cfg, reference = _exported_run_config(args.task, Path(args.policy), env_cfg, train_cfg,
-                                                                 meta, registry)
+    elif args.policy not in BUILTIN_POLICIES:
+        run = _exported_run(args.task, Path(args.policy), meta, registry)
+    if run is not None:
+        entry, env_cfg, train_cfg = run.entry, run.env_cfg, run.train_cfg
+        reference = None if args.reference else run.reference  # --reference replaces it below
+    else:  # a built-in policy, or an export standing alone: the task's own configs and plan
+        entry = registry.get(args.task)
+        env_cfg, train_cfg = entry.task_cfg(), entry.train_cfg()
+    if args.policy is not None:
         source = PolicySource(args.policy, train_cfg)
     _apply_overrides(env_cfg, entry.task_cfg(), args.overrides, meta)
     if args.reference:
@@ -188,26 +194,24 @@ def _resolve_policy(args: argparse.Namespace, registry: TaskRegistry) -> tuple[P
         meta["reference_file"] = str(args.reference)
     if reference is None:
         reference = entry.reference_loader(env_cfg)
-    return source, env_cfg, reference, meta
+    return source, env_cfg, reference, meta, entry
 
 
 BUILTIN_POLICIES = ("zero", "init", "reference")
 
 
-def _exported_run_config(task: str, path: Path, env_cfg: Any, train_cfg: Any, meta: dict, registry: TaskRegistry):
-    """For an export inside a run folder (``<run>/exported/policy.onnx``): that run's configs and reference;
-    for a file standing alone: the task's configs and no reference (the task's plan is used)."""
-    from legged_jump.rl.playback import read_run_dir
-
+def _exported_run(task: str, path: Path, meta: dict, registry: TaskRegistry) -> OpenedRun | None:
+    """For an export inside a run folder (``<run>/exported/policy.onnx``): that run, opened (its configs and
+    reference); for a file standing alone: None (the task's configs and plan are used)."""
     if not path.is_file():
         raise FileNotFoundError(f"--policy {path}: no such file (an exported .onnx / .pt, or one of "
                                 f"{', '.join(BUILTIN_POLICIES)})")
     open_exported_policy(path)  # a file that does not load fails here, before any output folder or simulation
     run_dir = next((d for d in (path.parent, path.parent.parent) if (d / "env_cfg.yaml").is_file()), None)
     if run_dir is None:
-        return env_cfg, train_cfg, None
+        return None
     meta["run_dir"] = str(run_dir)
-    return read_run_dir(task, run_dir, registry=registry)
+    return open_run(task, run_dir, registry=registry, need_checkpoint=False)
 
 
 def _apply_overrides(env_cfg: Any, schema: Any, overrides: Sequence[str], meta: dict) -> None:
@@ -218,7 +222,7 @@ def _apply_overrides(env_cfg: Any, schema: Any, overrides: Sequence[str], meta: 
     from legged_jump.utils.helpers import parse_overrides
 
     update_from_dict(env_cfg, parse_overrides(list(overrides)))
-    validate_config(env_cfg, schema, open_sections=("rewards.scales",))
+    validate_config(env_cfg, schema)  # the schema's own open sections (a new reward term is a new key)
     meta["overrides"] = list(overrides)
 
 
@@ -267,12 +271,12 @@ def main(argv: Sequence[str] | None = None, registry: TaskRegistry = task_regist
     configure_threads(cfg.nthread)  # torch takes the rollout's count: no oversubscribed cores (its docstring)
     heights = _heights_from_args(args)
     cells = build_cells(args.suite, args.scenarios, heights, cfg)  # bad names fail here, before any loading
-    source, env_cfg, reference, meta = _resolve_policy(args, registry)
+    source, env_cfg, reference, meta, entry = _resolve_policy(args, registry)
     backend = check_backend(env_cfg.sim.backend)  # the run's physics, on a device it runs on: refused before any output
     env_device(backend, args.device or default_device(backend), None, flag="--device")
     if cfg.sim_dt is not None:  # the policy period must be a whole number of physics steps
         eval_env_cfg(env_cfg, 1, 1, cfg.sim_dt)
-    env_class = registry.get(args.task).env_class
+    env_class = entry.env_class
     meta.update(git_commit=_git_commit(), command="python evaluate.py " + " ".join(argv))
     out = Path(args.out) if args.out else _default_out(args, meta)
     label = args.label or (args.policy and Path(args.policy).stem) or Path(meta.get("run_dir", args.task)).name

@@ -6,7 +6,6 @@ the run folder's own ``env_cfg.yaml`` and ``reference.npz`` (what it was trained
 
 from __future__ import annotations
 
-import copy
 import os
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -17,81 +16,40 @@ import numpy as np
 import torch
 
 from legged_jump import RESOURCES_DIR, logs_dir
-from legged_jump.utils.helpers import get_load_path
-from legged_jump.utils.run_folder import RunFolder
+from legged_jump.task import JumpTask, JumpTaskConfig
+from legged_jump.utils.run_folder import OpenedRun, open_run
 from legged_jump.utils.task_registry import TaskRegistry, task_registry
 
 Policy = Callable[[torch.Tensor], torch.Tensor]
 
 
-@dataclass
-class LoadedRun:
-    """Everything needed to replay a run."""
-
-    task: str
-    run_dir: Path
-    checkpoint: Path
-    env_cfg: Any
-    reference: Any
-    train_cfg: Any = None
+#: A run opened for replay: :class:`legged_jump.utils.run_folder.OpenedRun` (task, folder, checkpoint, configs, plan,
+#: exports), the one way a run is opened.
+LoadedRun = OpenedRun
 
 
 def load_run(task: str, load_run: str | None = None, checkpoint: int | None = None,
-             experiment: str | None = None, registry: TaskRegistry = task_registry) -> LoadedRun:
-    """Find a run (latest by default) of ``task`` and rebuild its env config, train config and reference.
+             experiment: str | None = None, registry: TaskRegistry = task_registry) -> OpenedRun:
+    """Find a run (latest by default) of ``task`` with its configs and plan: :func:`~legged_jump.utils.run_folder.
+    open_run` (kept for its callers: scripts, benchmarks, tests).
 
-    ``registry`` holds the task (by default the one the task package registers into when a script imports it).
     Raises ValueError naming the file when the run belongs to another task or its files are unreadable.
     """
-    _, train_cfg = registry.get_cfgs(task)
-    root = logs_dir() / (experiment or train_cfg.runner.experiment_name)
-    ckpt = get_load_path(root, load_run, checkpoint)
-    env_cfg, train_cfg, reference = read_run_dir(task, ckpt.parent, registry)
-    return LoadedRun(task, ckpt.parent, ckpt, env_cfg, reference, train_cfg)
+    return open_run(task, load_run, checkpoint, experiment=experiment, registry=registry)
 
 
 def read_run_dir(task: str, run_dir: Path, registry: TaskRegistry = task_registry) -> tuple[Any, Any, Any]:
-    """(env_cfg, train_cfg, reference) of a run folder: the task's configs updated from the run's YAML files,
-    and the run's ``reference.npz`` (the task's reference loader where the run has none)."""
-    folder = RunFolder(Path(run_dir))
-    folder.check_task(task)
-    env_cfg, train_cfg = registry.get_cfgs(task)
-    folder.read_configs(env_cfg, train_cfg)
-    reference = folder.reference()
-    if reference is None:
-        reference = registry.get(task).reference_loader(env_cfg)
-    return env_cfg, train_cfg, reference
+    """(env_cfg, train_cfg, reference) of a run folder, checkpoints or not (:func:`~legged_jump.utils.run_folder.
+    open_run` with ``need_checkpoint=False``)."""
+    run = open_run(task, run_dir, registry=registry, need_checkpoint=False)
+    return run.env_cfg, run.train_cfg, run.reference
 
 
-def deployment_cfg(env_cfg: Any) -> Any:
-    """A copy of a task config in its deployment form: the training aids off, the task itself unchanged.
-
-    Play and the evaluation both run a policy as it would run on the robot, so both start here:
-
-    * no observation noise (``observations.add_noise``): it models sensor noise for robustness in training;
-    * every robot starts standing (``init_state.reference_init_prob = 0``, ``landing_init_prob = 0``):
-      reference-state initialisation drops robots mid-plan, which a deployed policy never sees;
-    * no early end after a settled landing (``termination.end_after_landing``): it saves training samples, but a
-      deployed robot must be watched standing to the end;
-    * no episode end for leaving the plan (``termination.max_base_pos_error``) or for tilting
-      (``termination.max_tilt``): both cut hopeless training episodes short, but a deployed robot that tilts or
-      drifts keeps going, and it must be *measured* doing so (the evaluation scores a tilted robot; a reset would
-      hide it). Play used to leave ``max_tilt`` on and so ended a tilting robot's episode where the evaluation
-      went on: one helper makes the two read the same policy the same way.
-
-    Fields an older run's config lacks are left alone. What only the evaluation needs on top (no start-posture
-    noise or friction draws, base collisions recorded instead of ending the episode) is in
-    :func:`legged_jump.eval.runner.eval_env_cfg`.
-    """
-    cfg = copy.deepcopy(env_cfg)
-    cfg.observations.add_noise = False
-    for name in ("reference_init_prob", "landing_init_prob"):
-        if hasattr(cfg.init_state, name):
-            setattr(cfg.init_state, name, 0.0)
-    for name in ("max_base_pos_error", "max_tilt", "end_after_landing"):
-        if hasattr(cfg.termination, name):
-            setattr(cfg.termination, name, 0.0)
-    return cfg
+def deployment_cfg(env_cfg: JumpTaskConfig) -> JumpTaskConfig:
+    """A copy of a task config in its deployment form (the training aids off): the config's own
+    :meth:`~legged_jump.task.JumpTaskConfig.deployment`, which decides the fields (``envs/base/jump_config.py``).
+    Play and the evaluation both start from it, so both read a policy the same way."""
+    return env_cfg.deployment()
 
 
 def output_dir(run_dir: Path) -> Path:
@@ -107,7 +65,7 @@ def output_dir(run_dir: Path) -> Path:
     return run_dir
 
 
-def policy_from_checkpoint(env: Any, train_cfg: Any, checkpoint: Path) -> tuple[Policy, Any]:
+def policy_from_checkpoint(env: JumpTask, train_cfg: Any, checkpoint: Path) -> tuple[Policy, Any]:
     """Rebuild the runner without logging, load the checkpoint, return (deterministic policy, runner).
 
     The policy runs on the env's device (a GPU for ``sim.backend=warp`` on CUDA), where the observations are."""
@@ -162,8 +120,8 @@ UPRIGHT_TILT = 0.5
 UPRIGHT_HEIGHT = 0.18
 
 
-def rollout_jump(env: Any, policy: Callable[[Any], torch.Tensor], num_steps: int | None = None,
-                 on_step: Callable[[Any], None] | None = None) -> JumpMetrics:
+def rollout_jump(env: JumpTask, policy: Callable[[Any], torch.Tensor], num_steps: int | None = None,
+                 on_step: Callable[[JumpTask], None] | None = None) -> JumpMetrics:
     """One episode on every robot of ``env`` from a fresh reset; robots that end early are frozen in the record.
 
     A robot has landed if its episode did not end early (no base collision, tilt or NaN) and it stands upright at
@@ -219,7 +177,7 @@ class VideoRecorder:
         self._calls = 0
         self._overlay_set = False
 
-    def _set_overlay(self, env: Any) -> None:
+    def _set_overlay(self, env: JumpTask) -> None:
         from legged_jump.sim.render import JumpOverlay
 
         self._overlay_set = True
@@ -230,7 +188,7 @@ class VideoRecorder:
         self.renderer.set_overlay(JumpOverlay.from_reference(env.reference, env.env_origins[0].cpu().numpy(),
                                                              ground=ground, dt=float(env.step_dt)))
 
-    def __call__(self, env: Any) -> None:
+    def __call__(self, env: JumpTask) -> None:
         self._calls += 1
         if (self._calls - 1) % self.every:
             return

@@ -43,7 +43,7 @@ from legged_jump.rl.distributed import owns_run_folder
 from legged_jump.utils.config import class_to_dict, update_from_dict, validate_config
 from legged_jump.utils.helpers import checkpoint_problem, get_load_path
 from legged_jump.utils.io import WriteError, atomic_target
-from legged_jump.utils.run_folder import RunFolder
+from legged_jump.utils.run_folder import RunFolder, WrongTaskError, open_run
 from legged_jump.utils.task_registry import TaskRegistry, split_overrides, task_registry
 
 
@@ -277,17 +277,16 @@ def make_task_runner(env: Any, task: str, args: argparse.Namespace | None = None
     run = f"{stamp}_{train_cfg.runner.run_name}" if train_cfg.runner.run_name else stamp
     resume_path = None
     if resume:
-        resume_path = get_load_path(root, load_run, checkpoint)
-        previous = RunFolder(resume_path.parent)
-        try:
-            previous.check_task(task)
-        except ValueError as exc:
+        try:  # the one way a run is opened: its task checked, its configs read, its checkpoint found
+            previous = open_run(task, load_run, checkpoint, registry=registry, root=root)
+        except WrongTaskError as exc:
             raise ValueError(f"{exc}; to fine-tune a '{task}' policy from it, start a new run with "
-                             f"--init_from {previous.path}") from None
-        changed = [f for f in previous.changed_fields(env.cfg, train_cfg) if f not in _RESUME_FREE]
+                             f"--init_from {exc.path}") from None
+        resume_path = previous.checkpoint
+        changed = [f for f in previous.folder.changed_fields(env.cfg, train_cfg) if f not in _RESUME_FREE]
         if changed:
             shown = ", ".join(changed[:10]) + (f" and {len(changed) - 10} more" if len(changed) > 10 else "")
-            warnings.warn(f"resuming {previous.path} with a changed config ({shown}); the new run folder "
+            warnings.warn(f"resuming {previous.run_dir} with a changed config ({shown}); the new run folder "
                           "records the new values", stacklevel=2)
     init_path = None
     if args is not None and getattr(args, "init_from", None):
@@ -426,23 +425,18 @@ def init_checkpoint(path: str | Path) -> Path:
 
 
 #: Fields a resume is expected to change (the new target length, the new folder's name).
-_RESUME_FREE = frozenset({"train.runner.max_iterations", "train.runner.run_name"})
+#: ``train.seed``: runs made before the seed had one source recorded 1 while every run without --seed was seeded 0
+#: (the env's default; rsl-rl reads no seed), so a resume of one would warn about a change that is none.
+_RESUME_FREE = frozenset({"train.runner.max_iterations", "train.runner.run_name", "train.seed"})
 
 
 def _apply_train_args(train_cfg: Any, args: argparse.Namespace | None) -> None:
     """The train.py flags that set train config fields (``--set train.<...>`` included)."""
     if args is None:
         return
-    r = train_cfg.runner
-    if getattr(args, "max_iterations", None):
-        r.max_iterations = int(args.max_iterations)
-    if getattr(args, "experiment_name", None):
-        r.experiment_name = args.experiment_name
-    if getattr(args, "run_name", None):
-        r.run_name = args.run_name
-    if getattr(args, "seed", None) is not None:
-        train_cfg.seed = int(args.seed)
-    if getattr(args, "device", None):
-        train_cfg.device = args.device
+    train_cfg.apply_flags(max_iterations=getattr(args, "max_iterations", None),
+                          experiment_name=getattr(args, "experiment_name", None),
+                          run_name=getattr(args, "run_name", None), seed=getattr(args, "seed", None),
+                          device=getattr(args, "device", None))
     if getattr(args, "overrides", None):
         update_from_dict(train_cfg, split_overrides(args.overrides)[1])

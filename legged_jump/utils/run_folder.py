@@ -17,20 +17,34 @@ from __future__ import annotations
 import shutil
 import sys
 import warnings
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from datetime import datetime
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import yaml
 
 from legged_jump.utils.config import class_to_dict, config_schema, update_from_dict, validate_config
 from legged_jump.utils.io import WriteError, atomic_target, atomic_write
 
+if TYPE_CHECKING:
+    from legged_jump.utils.task_registry import TaskEntry, TaskRegistry
+
 RUN_FILE = "run.yaml"
 ENV_CFG_FILE = "env_cfg.yaml"
 TRAIN_CFG_FILE = "train_cfg.yaml"
 REFERENCE_FILE = "reference.npz"
+EXPORT_DIR = "exported"
+#: The exported policy files play.py writes into ``<run>/exported/`` (:mod:`legged_jump.rl.export`), by role.
+EXPORTED_POLICIES = {"torchscript": "policy.pt", "onnx": "policy.onnx"}
+
+
+class WrongTaskError(ValueError):
+    """A run folder recorded another task than the one asked for (``path``: the folder)."""
+
+    def __init__(self, message: str, path: Path) -> None:
+        super().__init__(message)
+        self.path = path
 
 
 @dataclass(frozen=True)
@@ -100,8 +114,8 @@ class RunFolder:
             warnings.warn(f"{self.path} has no {RUN_FILE} (an older run): cannot check that it is a '{task}' run",
                           stacklevel=2)
         elif recorded != task:
-            raise ValueError(f"run {self.path} was trained as task '{recorded}', not '{task}': "
-                             f"pass --task {recorded} (or pick a run of '{task}')")
+            raise WrongTaskError(f"run {self.path} was trained as task '{recorded}', not '{task}': "
+                                 f"pass --task {recorded} (or pick a run of '{task}')", self.path)
 
     def read_configs(self, env_cfg: Any, train_cfg: Any) -> None:
         """Overwrite ``env_cfg`` / ``train_cfg`` (the task's current configs) with what the run recorded.
@@ -147,6 +161,96 @@ class RunFolder:
 
         path = self.path / REFERENCE_FILE
         return JumpReference.load(path) if path.is_file() else None
+
+    def exported(self) -> dict[str, Path]:
+        """The exported policy files of the run (``exported/policy.pt``, ``policy.onnx``) that exist, by role."""
+        return {role: self.path / EXPORT_DIR / name for role, name in EXPORTED_POLICIES.items()
+                if (self.path / EXPORT_DIR / name).is_file()}
+
+    @staticmethod
+    def open(task: str, load_run: str | Path | None = None, checkpoint: int | None = None,
+             experiment: str | None = None, registry: TaskRegistry | None = None, root: str | Path | None = None,
+             need_checkpoint: bool = True) -> OpenedRun:
+        """Open a run of ``task`` in one call: :func:`open_run`."""
+        return open_run(task, load_run, checkpoint, experiment=experiment, registry=registry, root=root,
+                        need_checkpoint=need_checkpoint)
+
+
+@dataclass
+class OpenedRun:
+    """A run as every reader needs it: its task (looked up once), its folder, checkpoint, configs, plan and exports.
+
+    Built by :func:`open_run` for play (``legged_jump.rl.playback``), evaluate (``legged_jump.eval.cli``) and train's
+    ``--resume`` (``legged_jump.rl.runner``). ``env_cfg`` / ``train_cfg`` are the task's config classes filled from
+    the run's YAML files (a field newer than the run takes its family's base value: :meth:`RunFolder.read_configs`);
+    ``reference`` is the run's ``reference.npz``, else the plan the task config asks for (resolved on first use:
+    a resume that never needs it plans nothing).
+    """
+
+    task: str
+    entry: TaskEntry
+    folder: RunFolder
+    checkpoint: Path | None
+    env_cfg: Any
+    train_cfg: Any
+    _reference: Any = field(default=None, repr=False)
+
+    @property
+    def run_dir(self) -> Path:
+        return self.folder.path
+
+    @property
+    def reference(self) -> Any:
+        if self._reference is None:
+            self._reference = self.folder.reference()
+            if self._reference is None:
+                self._reference = self.entry.reference_loader(self.env_cfg)
+        return self._reference
+
+    @property
+    def exported(self) -> dict[str, Path]:
+        """The run's exported policy files (:meth:`RunFolder.exported`)."""
+        return self.folder.exported()
+
+    def make_env(self, args: Any = None, env_cfg: Any = None) -> tuple[Any, Any]:
+        """The task's env on this run's plan, from ``env_cfg`` (default: the run's own config; play and evaluation
+        pass its deployment form) and the command line in ``args`` (:meth:`TaskEntry.make_env`)."""
+        return self.entry.make_env(args, env_cfg=self.env_cfg if env_cfg is None else env_cfg,
+                                   reference=self.reference)
+
+
+def open_run(task: str, load_run: str | Path | None = None, checkpoint: int | None = None, *,
+             experiment: str | None = None, registry: TaskRegistry | None = None, root: str | Path | None = None,
+             need_checkpoint: bool = True) -> OpenedRun:
+    """The run of ``task`` that ``--load_run`` / ``--checkpoint`` name (default: the latest run under ``root``, by
+    default ``logs/<experiment or the task's experiment_name>/``, and its latest readable checkpoint).
+
+    ``load_run`` is a run folder's name under ``root`` or a path to one; ``need_checkpoint=False`` opens a folder
+    without checkpoints (an export standing in a run folder: its configs and plan). The folder must be of ``task``
+    (``run.yaml``), its configs must read and validate; every error names the file.
+
+    Raises:
+        KeyError: an unknown task. FileNotFoundError: no such run or checkpoint. ValueError: a run of another task,
+        an unreadable file.
+    """
+    from legged_jump import logs_dir
+    from legged_jump.utils.helpers import get_load_path
+
+    if registry is None:
+        from legged_jump.utils.task_registry import task_registry as registry
+    entry = registry.get(task)  # the one lookup of the task name
+    env_cfg, train_cfg = entry.task_cfg(), entry.train_cfg()
+    if need_checkpoint:
+        base = Path(root) if root is not None else logs_dir() / (experiment or train_cfg.runner.experiment_name)
+        ckpt: Path | None = get_load_path(base, None if load_run is None else str(load_run), checkpoint)
+        folder = RunFolder(ckpt.parent)
+    else:
+        if load_run is None:
+            raise ValueError("open_run without a checkpoint needs the run folder (load_run)")
+        ckpt, folder = None, RunFolder(Path(load_run))
+    folder.check_task(task)
+    folder.read_configs(env_cfg, train_cfg)
+    return OpenedRun(task, entry, folder, ckpt, env_cfg, train_cfg)
 
 
 def _load_yaml(path: Path) -> Any:

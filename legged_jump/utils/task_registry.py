@@ -14,6 +14,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
+from legged_jump.task import JumpTaskConfig
 from legged_jump.utils.config import update_from_dict
 from legged_jump.utils.helpers import (
     check_torch_device,
@@ -23,33 +24,57 @@ from legged_jump.utils.helpers import (
 )
 
 
-def load_reference(cfg: Any):
-    """Default reference loader: the file named in ``cfg.reference.file``, else the (cached) TO solution for the
-    task's own robot (``asset.file``), so a task on another MJCF is planned for the body it simulates."""
-    from dataclasses import replace
-
-    from legged_jump.planning import JumpReference, JumpTarget, PlannerCfg, plan_jump, robot_from_file
-    from legged_jump.sim.model import robot_file
-
-    r = cfg.reference
-    if r.file:
-        return JumpReference.load(r.file)
-    target = JumpTarget(distance=r.distance, lateral=r.lateral, height=r.height, yaw=r.yaw, landing=r.landing)
-    planner_cfg = PlannerCfg()
-    planner_cfg = replace(
-        planner_cfg,
-        t_flight_bounds=(float(r.min_flight_time), planner_cfg.t_flight_bounds[1]),
-        flight_foot_clearance=float(r.flight_foot_clearance),
-    )
-    return plan_jump(target, planner_cfg, robot=robot_from_file(robot_file(cfg.asset.file)))  # the task's own robot
+def load_reference(cfg: JumpTaskConfig) -> Any:
+    """Default reference loader: the plan the task config asks for (:meth:`~legged_jump.task.JumpTaskConfig.
+    planner_request`: its reference file, else its target and planner settings for its own robot), solved through
+    the plan cache."""
+    return cfg.planner_request().solve()
 
 
 @dataclass
 class TaskEntry:
+    """One registered task: what a run of it is built from. A run opened from disk
+    (:func:`legged_jump.utils.run_folder.open_run`) keeps its entry, so the task name is looked up once."""
+
     env_class: type
     task_cfg: type
     train_cfg: type
     reference_loader: Callable[[Any], Any]
+    name: str = ""
+
+    def seed(self, args: argparse.Namespace | None = None) -> int:
+        """The run's one seed: ``--seed``, else the task's train config's ``seed``. The env's draws and torch's
+        (weights, PPO's sampling) both take it; ``make_task_runner`` records the same value in the run's
+        ``train_cfg.yaml``."""
+        given = getattr(args, "seed", None) if args is not None else None
+        return int(given) if given is not None else int(self.train_cfg.seed)
+
+    def make_env(self, args: argparse.Namespace | None = None, env_cfg: Any = None, reference: Any = None):
+        """The task's environment, ``(env, env_cfg)``: ``env_cfg`` (default: the task's) with the command line's
+        ``--num_envs``, ``--set`` and ``--threads``, seeded with :meth:`seed`, tracking ``reference`` (default: the
+        task's reference loader), on ``--device`` / ``--sim_device``."""
+        device = getattr(args, "device", None) or "cpu"
+        check_torch_device(device)  # before any planning or world building
+        if env_cfg is None:
+            env_cfg = self.task_cfg()
+        if args is not None:
+            env_cfg.runtime(num_envs=getattr(args, "num_envs", None))
+        if args is not None and getattr(args, "overrides", None):
+            update_from_dict(env_cfg, split_overrides(args.overrides)[0])
+        from legged_jump.sim.factory import check_backend, env_device
+
+        check_backend(env_cfg.sim.backend)  # a misspelt --set sim.backend fails before any planning
+        threads = getattr(args, "threads", None) if args is not None else None
+        env_cfg.runtime(nthread=threads)  # --threads: the rollout and torch share one count (configure_threads says why)
+        configure_threads(threads, int(env_cfg.sim.nthread or 0))
+        seed = self.seed(args)
+        set_seed(seed)  # torch's weights and sampling from the same seed as the env's draws
+        if reference is None:
+            reference = self.reference_loader(env_cfg)
+        if getattr(args, "sim_device", None):  # where the physics runs; for sim.backend=warp also the env's device
+            device = args.device = env_device(env_cfg.sim.backend, args.sim_device, getattr(args, "device", None))
+        env = self.env_class(env_cfg, reference, device=device, seed=seed)
+        return env, env_cfg
 
 
 class TaskRegistry:
@@ -62,7 +87,7 @@ class TaskRegistry:
         self, name: str, env_class: type, task_cfg: type, train_cfg: type,
         reference_loader: Callable[[Any], Any] = load_reference,
     ) -> None:
-        self.tasks[name] = TaskEntry(env_class, task_cfg, train_cfg, reference_loader)
+        self.tasks[name] = TaskEntry(env_class, task_cfg, train_cfg, reference_loader, name)
 
     def get(self, name: str) -> TaskEntry:
         if name not in self.tasks:
@@ -75,32 +100,13 @@ class TaskRegistry:
         env_cfg, train_cfg = entry.task_cfg(), entry.train_cfg()
         return env_cfg, train_cfg
 
+    def seed(self, name: str, args: argparse.Namespace | None = None) -> int:
+        """The run's one seed (:meth:`TaskEntry.seed`)."""
+        return self.get(name).seed(args)
+
     def make_env(self, name: str, args: argparse.Namespace | None = None, env_cfg: Any = None, reference: Any = None):
         """Create the environment of a registered task; command-line overrides come from ``args``."""
-        entry = self.get(name)
-        device = getattr(args, "device", None) or "cpu"
-        check_torch_device(device)  # before any planning or world building
-        if env_cfg is None:
-            env_cfg = entry.task_cfg()
-        if args is not None and getattr(args, "num_envs", None):
-            env_cfg.env.num_envs = int(args.num_envs)
-        if args is not None and getattr(args, "overrides", None):
-            update_from_dict(env_cfg, split_overrides(args.overrides)[0])
-        from legged_jump.sim.factory import check_backend, env_device
-
-        check_backend(env_cfg.sim.backend)  # a misspelt --set sim.backend fails before any planning
-        threads = getattr(args, "threads", None) if args is not None else None
-        if threads:  # --threads: the rollout and torch share one count (configure_threads says why)
-            env_cfg.sim.nthread = int(threads)
-        configure_threads(threads, int(env_cfg.sim.nthread or 0))
-        seed = int(getattr(args, "seed", None) or 0) if args is not None else 0
-        set_seed(seed)
-        if reference is None:
-            reference = entry.reference_loader(env_cfg)
-        if getattr(args, "sim_device", None):  # where the physics runs; for sim.backend=warp also the env's device
-            device = args.device = env_device(env_cfg.sim.backend, args.sim_device, getattr(args, "device", None))
-        env = entry.env_class(env_cfg, reference, device=device, seed=seed)
-        return env, env_cfg
+        return self.get(name).make_env(args, env_cfg=env_cfg, reference=reference)
 
 
 def split_overrides(items: list[str]) -> tuple[dict, dict]:
