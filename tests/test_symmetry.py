@@ -166,3 +166,112 @@ def test_critic_foothold_terms_mirror_foot_by_foot():
     feet = e.state.foot_pos[0, :, :2] - e.env_origins[0, :2] - e.ref_touchdown_feet_xy
     torch.testing.assert_close(obs["privileged"][0, sl], feet.flatten(), atol=1e-6, rtol=0)
     e.sim.close()
+
+
+def test_the_symmetric_twin_has_its_mass_on_the_sagittal_plane(tmp_path):
+    """The A1's trunk centre of mass sits 2.2 mm left; its twin's on the plane, the legs mirror images, the same
+    total mass, joints and mirror map."""
+    import mujoco
+
+    from envs.base.symmetry import write_symmetric_robot
+    from legged_jump import A1_XML
+
+    a1 = mujoco.MjModel.from_xml_path(str(A1_XML))
+    twin = mujoco.MjModel.from_xml_path(str(write_symmetric_robot(A1_XML, tmp_path / "twin.xml")))
+    trunk = twin.body("trunk").id
+    assert abs(a1.body_ipos[trunk, 1] - 0.002186) < 1e-9 and twin.body_ipos[trunk, 1] == 0.0
+    assert twin.body_ipos[trunk, 0] == a1.body_ipos[trunk, 0]
+    np.testing.assert_allclose(twin.body_subtreemass[trunk], a1.body_subtreemass[trunk])
+    for leg, partner in (("FR", "FL"), ("RR", "RL")):
+        for part in ("hip", "thigh", "calf"):
+            b, p = twin.body(f"{leg}_{part}").id, twin.body(f"{partner}_{part}").id
+            np.testing.assert_allclose(twin.body_ipos[b] * [1, -1, 1], twin.body_ipos[p], atol=1e-12)
+            np.testing.assert_allclose(twin.body_inertia[b], twin.body_inertia[p], atol=1e-12)
+    assert twin.nq == a1.nq and twin.nu == a1.nu
+    np.testing.assert_array_equal(mirror_joint_map(twin, LEGS)[0], mirror_joint_map(a1, LEGS)[0])
+
+
+def test_a_symmetric_robot_jumps_as_its_own_mirror_image(tmp_path, monkeypatch):
+    """The whole task is mirror-equivariant: on the symmetric twin (and its plan, exactly symmetric), world 1 driven
+    by the mirror image of world 0's controller stays world 0's mirror image for a whole episode -- the physics, every
+    observation term (critic's foothold terms included) and every reward. This is what makes mirrored samples valid
+    and what showed that the rough policies' one-sided drift comes from the policy, not the task (docs/training.md,
+    session 9)."""
+    from envs.a1.a1_jump_config import A1JumpRoughCfg
+    from envs.base.symmetry import write_symmetric_robot
+    from legged_jump import A1_XML
+
+    monkeypatch.setenv("LEGGED_JUMP_CACHE", str(tmp_path / "plans"))
+    cfg = A1JumpRoughCfg()
+    cfg.asset.file = str(write_symmetric_robot(A1_XML, tmp_path / "twin.xml"))
+    cfg.env.num_envs = 2
+    cfg.terrain.kind = "flat"
+    cfg.observations.add_noise = False
+    cfg.observations.critic_footholds = True
+    cfg.domain_rand.randomize_friction = False
+    cfg.domain_rand.trigger_jitter = False
+    cfg.init_state.joint_noise = 0.0
+    cfg.init_state.reference_init_prob = cfg.init_state.landing_init_prob = 0.0
+    cfg.sim.nthread = 1
+    env, _ = task_registry.make_env("a1_jump_rough", env_cfg=cfg)
+    m = JumpMirror(env)
+    q = env.ref_joint_pos
+    assert float((m.joints(q) - q).abs().max()) < 1e-6  # the twin's plan is symmetric to the solver's precision
+    from legged_jump import RESOURCES_DIR
+    from legged_jump.rl.playback import policy_from_checkpoint
+
+    _, train_cfg = task_registry.get_cfgs("a1_jump_rough")  # the shipped proposed policy as the controller
+    policy, _ = policy_from_checkpoint(env, train_cfg, RESOURCES_DIR / "policies" / "a1_jump_rough" / "model_100.pt")
+    obs, _ = env.reset()
+    origins = env.env_origins.clone()
+    for _ in range(env.max_episode_length - 1):
+        mirrored = m.observations(obs[0:1])
+        for group in ("policy", "privileged"):
+            torch.testing.assert_close(obs[group][1], mirrored[group][0], atol=1e-4, rtol=1e-4)
+        # world 1 runs the mirrored controller on its own observation: M pi(M o_1)
+        actions = torch.stack([policy(obs)[0], m.joints(policy(m.observations(obs[1:2]))[0])])
+        obs, rew, dones, _ = env.step(actions)
+        torch.testing.assert_close(rew[1], rew[0], atol=1e-5, rtol=1e-5)
+        y = env.state.base_pos[:, 1] - origins[:, 1]
+        assert abs(float(y[0] + y[1])) < 1e-5  # mirror images to float precision (a drift is centimetres)
+        assert bool(dones[0]) == bool(dones[1])
+    env.sim.close()
+
+
+def test_a_mirrored_checkpoint_is_the_mirror_image_of_the_policy(env, tmp_path):
+    """pi'(o) = M pi(M o) and V'(o) = V(M o) for the actor and critic of a real rsl-rl checkpoint; Adam's moments
+    follow; mirroring twice gives the checkpoint back."""
+    from envs.base.symmetry import mirror_checkpoint
+
+    _, train_cfg = task_registry.get_cfgs("a1_jump_narrow")
+    cfg = train_cfg_to_dict(train_cfg)
+    runner = make_runner(env, cfg, log_dir=None)
+    runner.save(str(tmp_path / "model.pt"))
+    ck = torch.load(tmp_path / "model.pt", weights_only=False)
+    params = list(runner.alg.actor.parameters()) + list(runner.alg.critic.parameters())
+    assert len(params) == len(ck["actor_state_dict"]) + len(ck["critic_state_dict"])
+    gen = torch.Generator().manual_seed(1)
+    ck["optimizer_state_dict"]["state"] = {  # Adam's moments as after some training, so their mirror is checked too
+        i: {"step": torch.tensor(3.0), "exp_avg": torch.randn(p.shape, generator=gen),
+            "exp_avg_sq": torch.rand(p.shape, generator=gen)} for i, p in enumerate(params)}
+    mirrored = mirror_checkpoint(env, ck, cfg["obs_groups"])
+    m = JumpMirror(env)
+    obs = env.get_observations()
+    obs["policy"] = obs["policy"] + torch.randn_like(obs["policy"])
+    runner.alg.actor.load_state_dict(ck["actor_state_dict"])
+    runner.alg.critic.load_state_dict(ck["critic_state_dict"])
+    with torch.no_grad():
+        want_a = m.joints(runner.alg.actor(m.observations(obs)))
+        want_v = runner.alg.critic(m.observations(obs))
+        runner.alg.actor.load_state_dict(mirrored["actor_state_dict"])
+        runner.alg.critic.load_state_dict(mirrored["critic_state_dict"])
+        torch.testing.assert_close(runner.alg.actor(obs), want_a, atol=1e-5, rtol=1e-5)
+        torch.testing.assert_close(runner.alg.critic(obs), want_v, atol=1e-5, rtol=1e-5)
+    twice = mirror_checkpoint(env, mirrored, cfg["obs_groups"])
+    for part in ("actor_state_dict", "critic_state_dict"):
+        for k, v in ck[part].items():
+            torch.testing.assert_close(twice[part][k], v)
+    for i, st in ck["optimizer_state_dict"]["state"].items():
+        for k in ("exp_avg", "exp_avg_sq"):
+            torch.testing.assert_close(twice["optimizer_state_dict"]["state"][i][k], st[k])
+        assert bool((mirrored["optimizer_state_dict"]["state"][i]["exp_avg_sq"] >= 0).all())

@@ -16,7 +16,14 @@ from collections.abc import Sequence
 import mujoco
 import numpy as np
 
-__all__ = ["mirror_axial", "mirror_joint_map", "mirror_leg_order", "mirror_polar", "mirror_quat"]
+__all__ = [
+    "mirror_axial",
+    "mirror_joint_map",
+    "mirror_leg_order",
+    "mirror_polar",
+    "mirror_quat",
+    "symmetric_robot_spec",
+]
 
 _SWAP = {"L": "R", "R": "L"}
 
@@ -89,3 +96,45 @@ def mirror_axial(w):
 def mirror_quat(q):
     """An orientation (w, x, y, z) under the reflection: ``M R M`` with ``M = diag(1, -1, 1)`` is (w, -x, y, -z)."""
     return _times(q, (1.0, -1.0, 1.0, -1.0))
+
+
+def symmetric_robot_spec(spec: mujoco.MjSpec, legs: Sequence[str]) -> mujoco.MjSpec:
+    """The robot of ``spec`` made exactly left-right symmetric in its mass distribution, in place (and returned).
+
+    A body on the sagittal plane (``trunk``) gets its centre of mass on the plane and no x-y / y-z products of
+    inertia; a body of a side (``FR_thigh``) and its partner (``FL_thigh``) get the mean of the one and the other's
+    mirror image. For experiments only: the A1's MJCF puts the trunk's centre of mass 2.2 mm to the left, so its
+    planned jumps and its policies are slightly one-sided, and a symmetric twin separates what that offset causes
+    from what the learning does by itself (docs/training.md, session 9). Bodies with a diagonal inertia must have
+    an identity ``iquat`` (their principal axes along the body's).
+    """
+    flip = np.array([1.0, -1.0, 1.0])
+    flip_inertia = np.array([1.0, 1.0, 1.0, -1.0, 1.0, -1.0])  # ixx iyy izz ixy ixz iyz under y -> -y
+    bodies = {b.name: b for b in spec.bodies if b.name and b.name != "world"}
+    done: set[str] = set()
+    for name, body in bodies.items():
+        if name in done or not body.explicitinertial:
+            continue
+        leg = next((leg for leg in legs if name.startswith(leg)), None)
+        partner = bodies.get(_partner_name(name, leg)) if leg is not None else None
+        full = np.asarray(body.fullinertia, dtype=float)
+        if np.isnan(full).any() and not np.allclose(body.iquat, [1.0, 0.0, 0.0, 0.0]):
+            raise ValueError(f"body '{name}': a diagonal inertia with a rotated frame (iquat) is not supported")
+        if partner is None:
+            body.ipos = np.asarray(body.ipos) * np.array([1.0, 0.0, 1.0])
+            if not np.isnan(full).any():
+                body.fullinertia = full * np.array([1.0, 1.0, 1.0, 0.0, 1.0, 0.0])
+            done.add(name)
+            continue
+        body.mass = partner.mass = 0.5 * (body.mass + partner.mass)
+        ipos = 0.5 * (np.asarray(body.ipos) + flip * np.asarray(partner.ipos))
+        body.ipos, partner.ipos = ipos, flip * ipos
+        other = np.asarray(partner.fullinertia, dtype=float)
+        if not (np.isnan(full).any() or np.isnan(other).any()):
+            mean = 0.5 * (full + flip_inertia * other)
+            body.fullinertia, partner.fullinertia = mean, flip_inertia * mean
+        else:
+            mean = 0.5 * (np.asarray(body.inertia) + np.asarray(partner.inertia))
+            body.inertia = partner.inertia = mean
+        done.update({name, partner.name})
+    return spec
