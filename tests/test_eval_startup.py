@@ -33,16 +33,17 @@ NOT_IMPORTED = (
 )
 
 
-def test_a_one_trial_flat_evaluation_imports_nothing_it_does_not_use(tmp_path):
-    """evaluate.py's imports and a whole one-trial, no-figures evaluation of the shipped baseline's checkpoint in a
-    fresh interpreter, then sys.modules."""
+def test_a_one_trial_flat_and_landing_evaluation_imports_nothing_it_does_not_use(tmp_path):
+    """evaluate.py's imports and a whole no-figures evaluation of the shipped baseline's checkpoint (one flat trial,
+    one trial on a front plank) in a fresh interpreter, then sys.modules."""
     code = textwrap.dedent(f"""
         import json, sys
         sys.argv = ["evaluate.py"]
         import envs
         from legged_jump.eval.cli import main
-        main(["--task", "a1_jump_flat", "--load_run", {str(SHIPPED)!r}, "--suite", "flat", "--trials", "1",
-              "--nthread", "1", "--no_figures", "--out", {str(tmp_path / "out")!r}])
+        main(["--task", "a1_jump_flat", "--load_run", {str(SHIPPED)!r}, "--suite", "flat,landing",
+              "--scenarios", "front", "--heights", "0.05", "--trials", "1", "--nthread", "1", "--no_figures",
+              "--out", {str(tmp_path / "out")!r}])
         print(json.dumps(sorted(m for m in {list(NOT_IMPORTED)!r} if m in sys.modules)))
     """)
     env = {"LEGGED_JUMP_LOGS": str(tmp_path / "logs"), "PATH": "/usr/bin:/bin", "PYTHONPATH": str(ROOT_DIR),
@@ -51,9 +52,9 @@ def test_a_one_trial_flat_evaluation_imports_nothing_it_does_not_use(tmp_path):
                          timeout=300)
     assert out.returncode == 0, out.stderr[-2000:]
     imported = json.loads(out.stdout.strip().splitlines()[-1])
-    assert imported == [], f"a flat no-figures evaluation imported {imported}"
+    assert imported == [], f"a no-figures evaluation imported {imported}"
     res = json.loads((tmp_path / "out" / "results.json").read_text())
-    assert res["meta"]["policy"]["kind"] == "checkpoint"
+    assert res["meta"]["policy"]["kind"] == "checkpoint" and len(res["cells"]) == 2
 
 
 def _shipped_env(num_envs: int = 8, tensordict_obs: bool = True):
