@@ -14,17 +14,22 @@ from __future__ import annotations
 
 import json
 import os
+from dataclasses import replace
 
 import envs  # noqa: F401  (registers the tasks)
 from legged_jump.rl.export import export_policy
 from legged_jump.rl.playback import VideoRecorder, output_dir, policy_from_checkpoint, rollout_jump
-from legged_jump.utils.helpers import get_args, run_cli
+from legged_jump.utils.helpers import RunArgs, get_args, run_cli
 from legged_jump.utils.io import atomic_write, check_writable, jsonable
 from legged_jump.utils.run_folder import RunFolder
 
 #: train.py's flags that play.py would otherwise accept and ignore (get_args is shared by both scripts).
 TRAINING_ONLY = {"resume": "--resume", "max_iterations": "--max_iterations", "init_from": "--init_from",
                  "run_name": "--run_name"}
+
+
+#: Worlds play.py replays when --num_envs is not given (the task's training count would be thousands).
+PLAY_NUM_ENVS = 16
 
 
 def refuse_training_flags(args) -> None:
@@ -41,16 +46,19 @@ def play_cli(args) -> dict:
 
 
 def play(args) -> dict:
+    """Replay the run the flags in ``args`` (play.py's namespace) name; returns the printed summary."""
     if getattr(args, "json", ""):
         check_writable(args.json)  # before the rollout, not after it
     render_cfg = None if args.no_video else _render_cfg(args)  # a bad --video_size / --camera fails here
-    run = RunFolder.open(args.task, args.load_run, args.checkpoint, args.experiment_name)  # the task looked up here only
+    # the run's flags, resolved once (a bad --device or --set fails here); only this goes on into the library
+    run_args = RunArgs.from_namespace(args)
+    run_args = replace(run_args, num_envs=run_args.num_envs or PLAY_NUM_ENVS)
+    run = RunFolder.open(run_args.task, run_args.load_run, run_args.checkpoint, run_args.experiment)  # one lookup
     cfg = run.env_cfg.deployment()  # training aids off, as the evaluation runs it
-    cfg.runtime(num_envs=args.num_envs or 16)
-    env, _ = run.make_env(args, env_cfg=cfg)
+    env, _ = run.make_env(run_args, env_cfg=cfg)
     policy, runner = policy_from_checkpoint(env, run.train_cfg, run.checkpoint)
     out = output_dir(run.run_dir)
-    paths = export_policy(runner.alg.get_policy(), env.num_obs, out / "exported", env=env, task=args.task)
+    paths = export_policy(runner.alg.get_policy(), env.num_obs, out / "exported", env=env, task=run.task)
     print(f"Loaded {run.checkpoint}\nExported {paths['torchscript']} and {paths['onnx']}, with the plan and "
           f"{paths['deploy'].name} for legged_jump.deploy (docs/deploy.md)")
 
@@ -84,7 +92,7 @@ def play(args) -> dict:
         from legged_jump.rl.trial_plot import plot_trial_vs_plan
 
         plot = plot_trial_vs_plan(trial.series(), out / "plots" / f"{run.checkpoint.stem}_vs_plan.png",
-                                  title=f"{args.task}: {run.checkpoint.parent.name}/{run.checkpoint.name}, robot 0")
+                                  title=f"{run.task}: {run.checkpoint.parent.name}/{run.checkpoint.name}, robot 0")
         print(f"Trial vs plan: {plot}")
     return summary
 

@@ -18,15 +18,16 @@ import sys
 import envs  # noqa: F401  (registers the tasks)
 from legged_jump.rl import distributed
 from legged_jump.rl.runner import CheckpointWriteError, NothingToTrain, TrainingInterrupted, make_task_runner
-from legged_jump.utils.helpers import get_args, run_cli
+from legged_jump.utils.helpers import RunArgs, get_args, run_cli
 from legged_jump.utils.task_registry import task_registry
 
 
 def train(args) -> None:
     rank = distributed.configure(args)  # torchrun: this rank's GPU, seed + rank (legged_jump/rl/distributed.py)
-    env, _ = task_registry.make_env(args.task, args)
+    run_args = RunArgs.from_namespace(args)  # the flags resolved once; only this goes on into the library
+    env, _ = task_registry.make_env(run_args.task, run_args)
     try:
-        runner, train_cfg, log_dir = make_task_runner(env, args.task, args)
+        runner, train_cfg, log_dir = make_task_runner(env, run_args.task, run_args)
     except NothingToTrain as done:  # a resume that is already complete: no new folder, not a failure
         print(done)
         return

@@ -95,3 +95,53 @@ def test_threads_flag_sets_the_rollout_and_torch(monkeypatch):
         assert cfg.sim.nthread == 1 and env.sim.nthread == 1 and torch.get_num_threads() == 1
     finally:
         torch.set_num_threads(before)
+
+
+def test_run_args_resolve_the_command_line_once():
+    """The run's flags become one RunArgs: --set parsed (task and train parts), --device checked, absent flags None;
+    a bad value fails when the object is made, before any run is opened."""
+    import argparse
+
+    from legged_jump.utils.helpers import RunArgs
+
+    ns = argparse.Namespace(task="a1_jump_flat", load_run="r", checkpoint=3, experiment_name=None, num_envs=4,
+                            seed=None, device=None, sim_device=None, threads=1, resume=False, max_iterations=None,
+                            init_from=None, run_name=None, json="x.json",
+                            overrides=["control.kd=0.5", "train.algorithm.entropy_coef=0.005"])
+    run_args = RunArgs.from_namespace(ns)
+    assert (run_args.task, run_args.load_run, run_args.checkpoint, run_args.num_envs) == ("a1_jump_flat", "r", 3, 4)
+    assert run_args.env_overrides == {"control": {"kd": 0.5}}
+    assert run_args.train_overrides == {"algorithm": {"entropy_coef": 0.005}}
+    assert run_args.overrides == ("control.kd=0.5", "train.algorithm.entropy_coef=0.005")
+    assert not hasattr(run_args, "json")  # script flags stay with the script
+    assert RunArgs.of(run_args) is run_args and RunArgs.of(None) == RunArgs()
+    assert RunArgs.from_namespace(argparse.Namespace()) == RunArgs()  # a partial namespace: the rest not given
+    with pytest.raises(ValueError, match="--device 'gpu0' is not a torch device"):
+        RunArgs(device="gpu0")
+    with pytest.raises(ValueError, match="--set expects SECTION.FIELD=VALUE"):
+        RunArgs(overrides=("control.kd",))
+
+
+def test_configure_env_is_the_envs_command_line_handling(monkeypatch):
+    """RunArgs.configure_env sizes the config, applies --set, sets the threads and the seed and picks the device,
+    in that order (--set sim.nthread counts when --threads is absent)."""
+    import torch
+
+    import envs  # noqa: F401
+    from legged_jump.utils.helpers import RunArgs
+    from legged_jump.utils.task_registry import task_registry
+
+    before = torch.get_num_threads()
+    try:
+        cfg = task_registry.get("a1_jump_flat").task_cfg()
+        device, seed = RunArgs(num_envs=3, overrides=("sim.nthread=1", "control.kd=0.7")).configure_env(cfg, 5)
+        assert (device, seed) == ("cpu", 5)  # no --seed: the default handed in (the train config's)
+        assert cfg.env.num_envs == 3 and cfg.sim.nthread == 1 and cfg.control.kd == 0.7
+        assert torch.get_num_threads() == 1
+        assert RunArgs(seed=2, threads=1).configure_env(task_registry.get("a1_jump_flat").task_cfg(), 5)[1] == 2
+        with pytest.raises(ValueError, match="unknown sim.backend"):
+            RunArgs(overrides=("sim.backend=wrap",)).configure_env(task_registry.get("a1_jump_flat").task_cfg(), 0)
+        with pytest.raises(ValueError, match="simulates on the CPU"):
+            RunArgs(sim_device="cuda:0", threads=1).configure_env(task_registry.get("a1_jump_flat").task_cfg(), 0)
+    finally:
+        torch.set_num_threads(before)

@@ -187,6 +187,6 @@ def test_one_seed_for_the_env_and_ppo() -> None:
     _, train_cfg = task_registry.get_cfgs("a1_jump_flat")
     assert task_registry.seed("a1_jump_flat") == train_cfg.seed == 0
     _apply_train_args(train_cfg, _args())
-    assert train_cfg.seed == task_registry.seed("a1_jump_flat", _args()) == 0
+    assert train_cfg.seed == task_registry.seed("a1_jump_flat", _args().seed) == 0
     _apply_train_args(train_cfg, _args(seed=3))
-    assert train_cfg.seed == task_registry.seed("a1_jump_flat", _args(seed=3)) == 3
+    assert train_cfg.seed == task_registry.seed("a1_jump_flat", _args(seed=3).seed) == 3

@@ -80,6 +80,31 @@ def test_play_exports_policies_that_match_the_actor(trained):
             np.testing.assert_allclose(got.numpy(), expected[:batch].numpy(), atol=1e-5)
 
 
+def test_play_hands_the_library_one_resolved_object(trained, monkeypatch):
+    """play.py's namespace stays in the script: the env is built from one RunArgs, the task looked up once."""
+    import play
+    from legged_jump.utils.helpers import RunArgs
+    from legged_jump.utils.task_registry import TaskEntry, TaskRegistry
+
+    seen, lookups = [], []
+    make_env, get = TaskEntry.make_env, TaskRegistry.get
+
+    def spy_make_env(self, args=None, env_cfg=None, reference=None):
+        seen.append(args)
+        return make_env(self, args, env_cfg=env_cfg, reference=reference)
+
+    def spy_get(self, name):
+        lookups.append(name)
+        return get(self, name)
+
+    monkeypatch.setattr(TaskEntry, "make_env", spy_make_env)
+    monkeypatch.setattr(TaskRegistry, "get", spy_get)
+    summary = play.play(_args(num_envs=2, load_run=None))
+    assert summary["num_trials"] == 2
+    assert len(seen) == 1 and type(seen[0]) is RunArgs and seen[0].num_envs == 2 and seen[0].seed == 3
+    assert lookups == [TASK]
+
+
 def test_missing_run_says_where_it_looked(tmp_path, monkeypatch):
     monkeypatch.setenv("LEGGED_JUMP_LOGS", str(tmp_path))
     with pytest.raises(FileNotFoundError, match=str(tmp_path / TASK)):

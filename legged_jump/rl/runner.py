@@ -41,10 +41,10 @@ from rsl_rl.utils import resolve_callable
 from legged_jump import ROOT_DIR, logs_dir
 from legged_jump.rl.distributed import owns_run_folder
 from legged_jump.utils.config import class_to_dict, update_from_dict, validate_config
-from legged_jump.utils.helpers import checkpoint_problem, get_load_path
+from legged_jump.utils.helpers import RunArgs, checkpoint_problem, get_load_path
 from legged_jump.utils.io import WriteError, atomic_target
 from legged_jump.utils.run_folder import RunFolder, WrongTaskError, open_run
-from legged_jump.utils.task_registry import TaskRegistry, split_overrides, task_registry
+from legged_jump.utils.task_registry import TaskRegistry, task_registry
 
 
 class TrainingInterrupted(KeyboardInterrupt):
@@ -247,7 +247,7 @@ def make_runner(env: Any, cfg_dict: dict, log_dir: str | None, device: str = "cp
     return JumpRunner(env, cfg_dict, log_dir=log_dir, device=device)
 
 
-def make_task_runner(env: Any, task: str, args: argparse.Namespace | None = None, train_cfg: Any = None,
+def make_task_runner(env: Any, task: str, args: RunArgs | argparse.Namespace | None = None, train_cfg: Any = None,
                      log_root: str | Path | None = None, registry: TaskRegistry = task_registry,
                      ) -> tuple[JumpRunner, Any, Path]:
     """rsl-rl's runner for ``env`` of the registered ``task``, with a fresh run folder; resume or fine-tune if asked.
@@ -258,17 +258,20 @@ def make_task_runner(env: Any, task: str, args: argparse.Namespace | None = None
     ``max_iterations`` raises :class:`NothingToTrain`; a config that differs from the run's is reported (the new
     folder records the new one). ``--init_from`` starts a new run from another run's actor and critic weights. The
     folder is made exclusively (:meth:`RunFolder.create`): a second run started in the same second under the same
-    name gets its own folder.
+    name gets its own folder. ``args``: the command line, resolved (:class:`~legged_jump.utils.helpers.RunArgs`; a
+    namespace is converted first).
     """
+    run_args = RunArgs.of(args)
     entry = registry.get(task)
     if train_cfg is None:
         train_cfg = entry.train_cfg()
-    _apply_train_args(train_cfg, args)
+    # the env's device when --sim_device chose it (the warp backend's simulation device), else --device
+    device = str(env.device) if run_args.sim_device else run_args.device
+    _apply_train_args(train_cfg, run_args, device=device)
     validate_config(train_cfg, entry.train_cfg())
     check_train_counts(train_cfg)
     check_plan(env)
-    resume = bool(args is not None and getattr(args, "resume", False))
-    load_run, checkpoint = (getattr(args, "load_run", None), getattr(args, "checkpoint", None)) if args else (None, None)
+    resume, load_run, checkpoint = run_args.resume, run_args.load_run, run_args.checkpoint
     if not resume and (load_run or checkpoint is not None):
         raise ValueError("--load_run / --checkpoint pick the run that --resume continues: add --resume, or start a new "
                          "run from its weights with --init_from RUN_OR_CHECKPOINT")
@@ -289,11 +292,11 @@ def make_task_runner(env: Any, task: str, args: argparse.Namespace | None = None
             warnings.warn(f"resuming {previous.run_dir} with a changed config ({shown}); the new run folder "
                           "records the new values", stacklevel=2)
     init_path = None
-    if args is not None and getattr(args, "init_from", None):
+    if run_args.init_from:
         if resume_path is not None:
             raise ValueError("--init_from starts a new run from another run's weights; --resume continues a run: "
                              "pass one of them")
-        init_path = init_checkpoint(args.init_from)
+        init_path = init_checkpoint(run_args.init_from)
     cfg_dict = train_cfg_to_dict(train_cfg)
     sym = cfg_dict["algorithm"].get("symmetry_cfg")
     if sym is not None:  # the task's mirror refuses an asymmetric jump now, not after the first rollout
@@ -430,13 +433,13 @@ def init_checkpoint(path: str | Path) -> Path:
 _RESUME_FREE = frozenset({"train.runner.max_iterations", "train.runner.run_name", "train.seed"})
 
 
-def _apply_train_args(train_cfg: Any, args: argparse.Namespace | None) -> None:
-    """The train.py flags that set train config fields (``--set train.<...>`` included)."""
+def _apply_train_args(train_cfg: Any, args: RunArgs | argparse.Namespace | None, device: str | None = None) -> None:
+    """The train.py flags that set train config fields (``--set train.<...>`` included); ``device``: the one the
+    env runs on where it is not ``--device`` (``--sim_device``), else ``--device`` is taken."""
     if args is None:
         return
-    train_cfg.apply_flags(max_iterations=getattr(args, "max_iterations", None),
-                          experiment_name=getattr(args, "experiment_name", None),
-                          run_name=getattr(args, "run_name", None), seed=getattr(args, "seed", None),
-                          device=getattr(args, "device", None))
-    if getattr(args, "overrides", None):
-        update_from_dict(train_cfg, split_overrides(args.overrides)[1])
+    run_args = RunArgs.of(args)
+    train_cfg.apply_flags(max_iterations=run_args.max_iterations, experiment_name=run_args.experiment,
+                          run_name=run_args.run_name, seed=run_args.seed, device=device or run_args.device)
+    if run_args.train_overrides:
+        update_from_dict(train_cfg, run_args.train_overrides)

@@ -1,4 +1,8 @@
-"""Command-line flags (legged_gym's names), seeding, and finding runs and checkpoints."""
+"""Command-line flags (legged_gym's names), seeding, and finding runs and checkpoints.
+
+The scripts parse their flags with :func:`get_args` and turn the run's part of them into one :class:`RunArgs`
+(``RunArgs.from_namespace``), which is all the library is handed: the argparse ``Namespace`` stays in the script.
+"""
 
 from __future__ import annotations
 
@@ -10,7 +14,9 @@ import random
 import re
 import warnings
 import zipfile
+from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import torch
@@ -76,6 +82,91 @@ def get_args(description: str = "legged_jump", extra: list[dict] | None = None) 
         name = spec.pop("name")
         p.add_argument(name, **spec)
     return p.parse_args()
+
+
+@dataclass(frozen=True)
+class RunArgs:
+    """The command line of train.py / play.py, resolved once: which run, how many worlds, where, which seed.
+
+    Why one object: the env's command-line handling (device, threads, seed, ``--set``) used to be read out of the
+    argparse ``Namespace`` by whichever function needed a flag (the registry, the runner, the run folder), so a
+    flag's meaning was spread over several files. A script builds this once (:meth:`from_namespace`); ``--device``
+    is checked and ``--set`` parsed here, before any run is opened or world built, and :meth:`configure_env` is the
+    one place that applies the rest to an env config. ``None`` means "not given" (the task's default) throughout.
+    """
+
+    task: str = "a1_jump_rough"
+    load_run: str | None = None
+    checkpoint: int | None = None
+    experiment: str | None = None  # --experiment_name
+    num_envs: int | None = None
+    seed: int | None = None
+    device: str | None = None
+    sim_device: str | None = None
+    threads: int | None = None
+    overrides: tuple[str, ...] = ()  # --set, as typed (recorded in resume commands)
+    # train.py only (play.py refuses them)
+    resume: bool = False
+    max_iterations: int | None = None
+    init_from: str | None = None
+    run_name: str | None = None
+    #: ``overrides`` parsed: (task config part, train config part), see :func:`split_overrides`
+    env_overrides: dict = field(init=False, repr=False, compare=False)
+    train_overrides: dict = field(init=False, repr=False, compare=False)
+
+    def __post_init__(self) -> None:
+        check_torch_device(self.device or "cpu")  # a bad --device fails before any planning or world building
+        object.__setattr__(self, "overrides", tuple(self.overrides))
+        env_part, train_part = split_overrides(list(self.overrides))  # a bad --set fails here, by its text
+        object.__setattr__(self, "env_overrides", env_part)
+        object.__setattr__(self, "train_overrides", train_part)
+
+    @classmethod
+    def from_namespace(cls, args: argparse.Namespace) -> RunArgs:
+        """The run's flags out of :func:`get_args`' namespace (or any object with some of its attributes: absent
+        ones are "not given"); script-only flags (``--json``, ``--no_video``, ...) stay with the script."""
+        def get(name: str, default: Any = None) -> Any:
+            value = getattr(args, name, default)
+            return default if value is None else value
+
+        return cls(task=get("task", cls.task), load_run=get("load_run"), checkpoint=get("checkpoint"),
+                   experiment=get("experiment_name"), num_envs=get("num_envs"), seed=get("seed"),
+                   device=get("device"), sim_device=get("sim_device"), threads=get("threads"),
+                   overrides=tuple(get("overrides", ())), resume=bool(get("resume", False)),
+                   max_iterations=get("max_iterations"), init_from=get("init_from"), run_name=get("run_name"))
+
+    @classmethod
+    def of(cls, args: RunArgs | argparse.Namespace | None) -> RunArgs:
+        """``args`` as a RunArgs: itself, a namespace converted (callers such as tests and benchmarks that build
+        one by hand), or the defaults for None."""
+        if isinstance(args, RunArgs):
+            return args
+        return cls() if args is None else cls.from_namespace(args)
+
+    def configure_env(self, env_cfg: Any, default_seed: int) -> tuple[str, int]:
+        """Apply the command line to ``env_cfg`` in place and to this process; return the env's (device, seed).
+
+        In this order: ``--num_envs`` sizes the config, ``--set`` overrides its fields (so ``--set sim.backend=warp``
+        or ``sim.nthread`` count below), the backend is checked, ``--threads`` sets the rollout's and torch's thread
+        count together (:func:`configure_threads` says why), the process is seeded with ``--seed`` else
+        ``default_seed`` (the task's train config's: env draws and torch's weights from one seed), and
+        ``--sim_device`` decides the env's device (:func:`legged_jump.sim.factory.env_device`).
+        """
+        from legged_jump.sim.factory import check_backend, env_device
+        from legged_jump.utils.config import update_from_dict
+
+        env_cfg.runtime(num_envs=self.num_envs)
+        if self.env_overrides:
+            update_from_dict(env_cfg, self.env_overrides)
+        check_backend(env_cfg.sim.backend)  # a misspelt --set sim.backend fails before any planning
+        env_cfg.runtime(nthread=self.threads)
+        configure_threads(self.threads, int(env_cfg.sim.nthread or 0))
+        seed = int(self.seed) if self.seed is not None else int(default_seed)
+        set_seed(seed)
+        device = self.device or "cpu"
+        if self.sim_device:  # where the physics runs; for sim.backend=warp also the env's device
+            device = env_device(env_cfg.sim.backend, self.sim_device, self.device)
+        return device, seed
 
 
 def check_torch_device(spec: str, cpu_only: str | None = None) -> None:
@@ -240,6 +331,13 @@ def parse_overrides(items: list[str]) -> dict:
                 raise ValueError(f"--set {key}: '{part}' is set to a value and used as a section")
         node[last] = value
     return out
+
+
+def split_overrides(items: list[str]) -> tuple[dict, dict]:
+    """``--set`` items as (task config dict, train config dict): a ``train.`` prefix addresses the train config,
+    e.g. ``--set train.actor.distribution_cfg.init_std=0.5``; everything else the task config."""
+    overrides = parse_overrides(items)
+    return {k: v for k, v in overrides.items() if k != "train"}, overrides.get("train", {})
 
 
 def _numeric(value):

@@ -28,6 +28,7 @@ from legged_jump.utils.config import class_to_dict, config_schema, update_from_d
 from legged_jump.utils.io import WriteError, atomic_target, atomic_write
 
 if TYPE_CHECKING:
+    from legged_jump.utils.helpers import RunArgs
     from legged_jump.utils.task_registry import TaskEntry, TaskRegistry
 
 RUN_FILE = "run.yaml"
@@ -212,9 +213,9 @@ class OpenedRun:
         """The run's exported policy files (:meth:`RunFolder.exported`)."""
         return self.folder.exported()
 
-    def make_env(self, args: Any = None, env_cfg: Any = None) -> tuple[Any, Any]:
+    def make_env(self, args: RunArgs | None = None, env_cfg: Any = None) -> tuple[Any, Any]:
         """The task's env on this run's plan, from ``env_cfg`` (default: the run's own config; play and evaluation
-        pass its deployment form) and the command line in ``args`` (:meth:`TaskEntry.make_env`)."""
+        pass its deployment form) and the command line resolved in ``args`` (:meth:`TaskEntry.make_env`)."""
         return self.entry.make_env(args, env_cfg=self.env_cfg if env_cfg is None else env_cfg,
                                    reference=self.reference)
 

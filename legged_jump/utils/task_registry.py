@@ -3,8 +3,9 @@
 The task package fills it (``envs/__init__.py`` registers the A1 tasks when a script imports ``envs``); the library
 looks tasks up here and never imports the tasks itself.
 
-    env, env_cfg = task_registry.make_env("a1_jump_rough", args)
-    runner, train_cfg, log_dir = make_task_runner(env, "a1_jump_rough", args)   # legged_jump.rl.runner
+    run_args = RunArgs.from_namespace(get_args())                                 # legged_jump.utils.helpers
+    env, env_cfg = task_registry.make_env("a1_jump_rough", run_args)
+    runner, train_cfg, log_dir = make_task_runner(env, "a1_jump_rough", run_args)   # legged_jump.rl.runner
 """
 
 from __future__ import annotations
@@ -15,13 +16,9 @@ from dataclasses import dataclass
 from typing import Any
 
 from legged_jump.task import JumpTaskConfig
-from legged_jump.utils.config import update_from_dict
-from legged_jump.utils.helpers import (
-    check_torch_device,
-    configure_threads,
-    parse_overrides,
-    set_seed,
-)
+from legged_jump.utils.helpers import RunArgs, split_overrides
+
+__all__ = ["RunArgs", "TaskEntry", "TaskRegistry", "load_reference", "split_overrides", "task_registry"]
 
 
 def load_reference(cfg: JumpTaskConfig) -> Any:
@@ -42,37 +39,22 @@ class TaskEntry:
     reference_loader: Callable[[Any], Any]
     name: str = ""
 
-    def seed(self, args: argparse.Namespace | None = None) -> int:
-        """The run's one seed: ``--seed``, else the task's train config's ``seed``. The env's draws and torch's
-        (weights, PPO's sampling) both take it; ``make_task_runner`` records the same value in the run's
+    def seed(self, given: int | None = None) -> int:
+        """The run's one seed: ``given`` (``--seed``), else the task's train config's ``seed``. The env's draws and
+        torch's (weights, PPO's sampling) both take it; ``make_task_runner`` records the same value in the run's
         ``train_cfg.yaml``."""
-        given = getattr(args, "seed", None) if args is not None else None
         return int(given) if given is not None else int(self.train_cfg.seed)
 
-    def make_env(self, args: argparse.Namespace | None = None, env_cfg: Any = None, reference: Any = None):
-        """The task's environment, ``(env, env_cfg)``: ``env_cfg`` (default: the task's) with the command line's
-        ``--num_envs``, ``--set`` and ``--threads``, seeded with :meth:`seed`, tracking ``reference`` (default: the
-        task's reference loader), on ``--device`` / ``--sim_device``."""
-        device = getattr(args, "device", None) or "cpu"
-        check_torch_device(device)  # before any planning or world building
+    def make_env(self, args: RunArgs | argparse.Namespace | None = None, env_cfg: Any = None, reference: Any = None):
+        """The task's environment, ``(env, env_cfg)``: ``env_cfg`` (default: the task's) with the command line in
+        ``args`` applied (:meth:`RunArgs.configure_env`: sizes, ``--set``, threads, seed, device; a namespace is
+        converted first), tracking ``reference`` (default: the task's reference loader)."""
+        run_args = RunArgs.of(args)
         if env_cfg is None:
             env_cfg = self.task_cfg()
-        if args is not None:
-            env_cfg.runtime(num_envs=getattr(args, "num_envs", None))
-        if args is not None and getattr(args, "overrides", None):
-            update_from_dict(env_cfg, split_overrides(args.overrides)[0])
-        from legged_jump.sim.factory import check_backend, env_device
-
-        check_backend(env_cfg.sim.backend)  # a misspelt --set sim.backend fails before any planning
-        threads = getattr(args, "threads", None) if args is not None else None
-        env_cfg.runtime(nthread=threads)  # --threads: the rollout and torch share one count (configure_threads says why)
-        configure_threads(threads, int(env_cfg.sim.nthread or 0))
-        seed = self.seed(args)
-        set_seed(seed)  # torch's weights and sampling from the same seed as the env's draws
+        device, seed = run_args.configure_env(env_cfg, self.seed())
         if reference is None:
             reference = self.reference_loader(env_cfg)
-        if getattr(args, "sim_device", None):  # where the physics runs; for sim.backend=warp also the env's device
-            device = args.device = env_device(env_cfg.sim.backend, args.sim_device, getattr(args, "device", None))
         env = self.env_class(env_cfg, reference, device=device, seed=seed)
         return env, env_cfg
 
@@ -100,20 +82,14 @@ class TaskRegistry:
         env_cfg, train_cfg = entry.task_cfg(), entry.train_cfg()
         return env_cfg, train_cfg
 
-    def seed(self, name: str, args: argparse.Namespace | None = None) -> int:
+    def seed(self, name: str, given: int | None = None) -> int:
         """The run's one seed (:meth:`TaskEntry.seed`)."""
-        return self.get(name).seed(args)
+        return self.get(name).seed(given)
 
-    def make_env(self, name: str, args: argparse.Namespace | None = None, env_cfg: Any = None, reference: Any = None):
+    def make_env(self, name: str, args: RunArgs | argparse.Namespace | None = None, env_cfg: Any = None,
+                 reference: Any = None):
         """Create the environment of a registered task; command-line overrides come from ``args``."""
         return self.get(name).make_env(args, env_cfg=env_cfg, reference=reference)
-
-
-def split_overrides(items: list[str]) -> tuple[dict, dict]:
-    """``--set`` items as (task config dict, train config dict): a ``train.`` prefix addresses the train config,
-    e.g. ``--set train.actor.distribution_cfg.init_std=0.5``; everything else the task config."""
-    overrides = parse_overrides(items)
-    return {k: v for k, v in overrides.items() if k != "train"}, overrides.get("train", {})
 
 
 task_registry = TaskRegistry()
