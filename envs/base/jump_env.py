@@ -176,7 +176,10 @@ class JumpEnv(JumpTask):
         self.step_dt = cfg.sim.dt * cfg.sim.decimation
         self.max_episode_length = int(math.ceil(cfg.env.episode_length_s / self.step_dt))
         self._rng = np.random.default_rng(seed)
-        self._torch_gen = torch.Generator(device="cpu").manual_seed(seed)
+        # torch's draws (noise, jitter, friction variant, trigger, reference starts) come from a generator on the env's
+        # device, so a GPU env draws on the GPU instead of drawing on the host and copying every step; on the CPU
+        # this is the same CPU generator and seed as always, so every draw is unchanged
+        self._torch_gen = torch.Generator(device=self.device).manual_seed(seed)
 
         self.terrain = terrain if terrain is not None else make_terrain(cfg)
         self.frictions = np.linspace(*cfg.domain_rand.friction_range, cfg.domain_rand.num_friction_variants)
@@ -398,7 +401,7 @@ class JumpEnv(JumpTask):
         }
         torch.cat([terms[name] for name in self.policy_obs_layout], dim=-1, out=policy)
         if self.cfg.observations.add_noise:
-            noise = torch.rand(policy.shape, generator=self._torch_gen).to(self.device) * 2 - 1
+            noise = torch.rand(policy.shape, generator=self._torch_gen, device=self.device) * 2 - 1
             policy.add_(noise * self.obs_noise)
         base_lin_vel_b = quat_rotate_inverse(st.base_quat, st.base_lin_vel)
         pos_err = self.ref_base_pos[self.ref_step] + self.env_origins - st.base_pos
@@ -563,17 +566,17 @@ class JumpEnv(JumpTask):
         qpos[:, 2] += self.home_base_height
         qpos[:, 3] = 1.0
         noise = self.cfg.init_state.joint_noise
-        jitter = (torch.rand(k, self.num_actions, generator=self._torch_gen).to(self.device) * 2 - 1) * noise
+        jitter = (torch.rand(k, self.num_actions, generator=self._torch_gen, device=self.device) * 2 - 1) * noise
         qpos[:, 7:] = self.default_joint_pos + jitter
         qvel = torch.zeros(k, self.nv, device=self.device)
         if self.cfg.domain_rand.randomize_friction:
-            bank = torch.randint(0, len(self.frictions), (k,), generator=self._torch_gen).to(self.device)
+            bank = torch.randint(0, len(self.frictions), (k,), generator=self._torch_gen, device=self.device)
             self.sim.set_model_index(env_ids, bank)
             self.friction[env_ids] = torch.as_tensor(self.frictions, dtype=torch.float, device=self.device)[bank]
         self.sim.reset(env_ids, qpos, qvel)
         lo, hi = (int(round(t / self.step_dt)) for t in self.cfg.trigger.time_range)
         if self.cfg.domain_rand.trigger_jitter and hi > lo:
-            trig = torch.randint(lo, hi + 1, (k,), generator=self._torch_gen).to(self.device)
+            trig = torch.randint(lo, hi + 1, (k,), generator=self._torch_gen, device=self.device)
         else:
             trig = torch.full((k,), lo, dtype=torch.long, device=self.device)
         self.trigger_step[env_ids] = trig
@@ -615,23 +618,23 @@ class JumpEnv(JumpTask):
         lv = torch.where(up, lv + 1, lv - 1)
         wrapped = lv > top
         if wrapped.any():
-            lv[wrapped] = torch.randint(0, top + 1, (int(wrapped.sum()),), generator=self._torch_gen).to(self.device)
+            lv[wrapped] = torch.randint(0, top + 1, (int(wrapped.sum()),), generator=self._torch_gen, device=self.device)
         self.terrain_level[env_ids] = torch.clamp(lv, 0, top)
 
     def _reference_init(self, env_ids: torch.Tensor, qpos: torch.Tensor, prob: float, landing_prob: float = 0.0) -> None:
         """Move a random subset of ``env_ids`` to a random planned state before touch-down, already triggered: a
         share ``landing_prob`` into the flight (``init_state.landing_init_window`` before the planned touch-down),
         a share ``prob`` of the others anywhere from the first step on."""
-        u = torch.rand(len(env_ids), generator=self._torch_gen).to(self.device)
+        u = torch.rand(len(env_ids), generator=self._torch_gen, device=self.device)
         chosen = u < landing_prob + (1.0 - landing_prob) * prob
         if not chosen.any():
             return
         ids = env_ids[chosen]
-        k = torch.randint(1, max(self.touchdown_step, 2), (len(ids),), generator=self._torch_gen).to(self.device)
+        k = torch.randint(1, max(self.touchdown_step, 2), (len(ids),), generator=self._torch_gen, device=self.device)
         if landing_prob > 0:
             lo, hi = (int(round(w / self.step_dt)) for w in self.cfg.init_state.landing_init_window)
             k_lo, k_hi = max(self.touchdown_step - hi, 1), max(self.touchdown_step - lo, 1)
-            late = torch.randint(k_lo, k_hi + 1, (len(ids),), generator=self._torch_gen).to(self.device)
+            late = torch.randint(k_lo, k_hi + 1, (len(ids),), generator=self._torch_gen, device=self.device)
             k = torch.where(u[chosen] < landing_prob, late, k)
         q = qpos[chosen]
         q[:, :3] = self.env_origins[ids] + self.ref_base_pos[k]
