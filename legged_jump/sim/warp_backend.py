@@ -245,9 +245,7 @@ class WarpBackend(SimBackend):
         with wp.ScopedDevice(self.wp_device):
             self._m = mjw.put_model(m, batch_sizes=dict.fromkeys(self._variants, self.num_worlds))
             if nconmax is None:
-                from mujoco_warp._src.io import _default_nconmax
-
-                nconmax = _default_nconmax(m)
+                nconmax = _default_nconmax(m, mjw)
             if njmax is None:
                 njmax = _default_njmax(m, nconmax)
             self._d = mjw.make_data(m, nworld=self.num_worlds, nconmax=nconmax, njmax=njmax)
@@ -357,8 +355,7 @@ class WarpBackend(SimBackend):
     def check_overflow(self, raise_error: bool | None = None) -> int:
         """Warn or raise (``on_overflow``, or ``raise_error`` when given) if any world overflowed its contact or
         constraint buffers since the last check; returns how many worlds did."""
-        from mujoco_warp._src.types import OverflowType
-
+        OverflowType = self._mjw.OverflowType  # noqa: N806 (public since mujoco-warp 4.0: mujoco_warp.OverflowType)
         self._steps_since_check = 0
         flags = self._overflow_t
         bits = 0
@@ -559,6 +556,18 @@ class _nullcontext:
 
     def __exit__(self, *exc: object) -> None:
         return None
+
+
+def _default_nconmax(m: mujoco.MjModel, mjw) -> int:
+    """MuJoCo Warp's own default contacts per world for ``m`` (48 on flat ground, 128 with a heightfield).
+
+    Why a probe: mujoco-warp exports no function for its heuristic (``mujoco_warp._src.io._default_nconmax`` is
+    private), but ``make_data`` applies it when ``nconmax`` is left out and records the result as ``naconmax`` (all
+    worlds' contacts: one world here). The probe's njmax is given so that its own heuristic is not run; it is freed
+    at once (a few kB).
+    """
+    probe = mjw.make_data(m, nworld=1, njmax=1)
+    return int(probe.naconmax)
 
 
 def _default_njmax(m: mujoco.MjModel, nconmax: int) -> int:
