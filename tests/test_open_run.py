@@ -99,3 +99,31 @@ def test_a_shipped_run_resumes(tmp_path: Path) -> None:
         assert not any(tmp_path.iterdir())
     finally:
         env.sim.close()
+
+
+def test_init_from_opens_a_run_folder_the_one_way(tmp_path: Path) -> None:
+    """--init_from RUN or RUN/model_<it>.pt opens that run with open_run under the task it recorded (one lookup, its
+    configs checked: a broken one fails by file name); a checkpoint file outside a run folder is taken as it is."""
+    import shutil
+
+    from legged_jump.rl.runner import init_checkpoint
+
+    shipped = ROOT_DIR / "resources" / "policies" / "a1_jump_flat"
+    registry = CountingRegistry()
+    assert init_checkpoint(shipped, registry=registry) == shipped / "model_149.pt"
+    assert registry.lookups == ["a1_jump_flat"]  # the run's own task, not the one being trained
+    assert init_checkpoint(shipped / "model_149.pt", registry=registry) == shipped / "model_149.pt"
+    alone = tmp_path / "alone"
+    alone.mkdir()
+    shutil.copy(shipped / "model_149.pt", alone / "weights.pt")
+    assert init_checkpoint(alone / "weights.pt", registry=registry) == alone / "weights.pt"
+    assert registry.lookups == ["a1_jump_flat"] * 2  # a file standing alone opens no run
+    broken = tmp_path / "broken"
+    shutil.copytree(shipped, broken, ignore=shutil.ignore_patterns("exported"))
+    (broken / "env_cfg.yaml").write_text("control: [unclosed\n")
+    with pytest.raises(ValueError, match="env_cfg.yaml is not valid YAML"):
+        init_checkpoint(broken / "model_149.pt", registry=registry)
+    (broken / "env_cfg.yaml").write_text((shipped / "env_cfg.yaml").read_text())
+    (broken / "run.yaml").write_text("task: a1_jump_gone\n")
+    with pytest.raises(ValueError, match="trained as task 'a1_jump_gone', which is not registered"):
+        init_checkpoint(broken, registry=registry)

@@ -43,7 +43,7 @@ from legged_jump.rl.distributed import owns_run_folder
 from legged_jump.utils.config import class_to_dict, update_from_dict, validate_config
 from legged_jump.utils.helpers import RunArgs, checkpoint_problem, get_load_path
 from legged_jump.utils.io import WriteError, atomic_target
-from legged_jump.utils.run_folder import RunFolder, WrongTaskError, open_run
+from legged_jump.utils.run_folder import RUN_FILE, RunFolder, WrongTaskError, open_run
 from legged_jump.utils.task_registry import TaskRegistry, task_registry
 
 
@@ -296,7 +296,7 @@ def make_task_runner(env: Any, task: str, args: RunArgs | argparse.Namespace | N
         if resume_path is not None:
             raise ValueError("--init_from starts a new run from another run's weights; --resume continues a run: "
                              "pass one of them")
-        init_path = init_checkpoint(run_args.init_from)
+        init_path = init_checkpoint(run_args.init_from, registry=registry)
     cfg_dict = train_cfg_to_dict(train_cfg)
     sym = cfg_dict["algorithm"].get("symmetry_cfg")
     if sym is not None:  # the task's mirror refuses an asymmetric jump now, not after the first rollout
@@ -414,17 +414,39 @@ def critic_fits(runner: OnPolicyRunner, path: str | Path) -> bool:
     return saved.keys() == own.keys() and all(saved[k].shape == own[k].shape for k in own)
 
 
-def init_checkpoint(path: str | Path) -> Path:
-    """The checkpoint ``--init_from`` names: a ``model_<it>.pt`` file, or a run folder's latest readable one."""
+def init_checkpoint(path: str | Path, registry: TaskRegistry = task_registry) -> Path:
+    """The checkpoint ``--init_from`` names: a run folder's latest readable one, or a ``model_<it>.pt`` file.
+
+    A run folder (one with ``run.yaml``), or a ``model_<it>.pt`` inside one, is opened the one way every run is
+    (:func:`~legged_jump.utils.run_folder.open_run` under the task it recorded): its configs are read and checked
+    and its checkpoint found as ``--resume``, play and evaluate find theirs, so an unreadable run fails here by
+    file name, not half-way into loading weights. A checkpoint file elsewhere, or a folder without ``run.yaml``
+    (runs older than the file), is taken as it is (only its weights are used either way).
+    """
     p = Path(path)
+    if p.is_file():
+        problem = checkpoint_problem(p)
+        if problem:
+            raise ValueError(f"--init_from {path}: {problem}")
+    elif not p.is_dir():
+        raise FileNotFoundError(f"--init_from {path}: no such run folder or checkpoint file")
+    folder = RunFolder(p if p.is_dir() else p.parent)
+    iteration = None if p.is_dir() else _checkpoint_iteration(p)
+    task = folder.info().get("task") if (folder.path / RUN_FILE).is_file() else None
+    if task is not None and (p.is_dir() or iteration is not None):
+        if task not in registry.tasks:
+            raise ValueError(f"--init_from {path}: its run was trained as task '{task}', which is not registered "
+                             f"here (known: {', '.join(sorted(registry.tasks))})")
+        return open_run(task, folder.path, iteration, registry=registry, root=folder.path.parent).checkpoint
     if p.is_dir():
         return get_load_path(p.parent, str(p), None)
-    if not p.is_file():
-        raise FileNotFoundError(f"--init_from {path}: no such run folder or checkpoint file")
-    problem = checkpoint_problem(p)
-    if problem:
-        raise ValueError(f"--init_from {path}: {problem}")
     return p
+
+
+def _checkpoint_iteration(path: Path) -> int | None:
+    """The ``<it>`` of a ``model_<it>.pt`` file name, else None (a checkpoint under another name)."""
+    m = re.fullmatch(r"model_(\d+)\.pt", path.name)
+    return int(m.group(1)) if m and path.name == f"model_{int(m.group(1))}.pt" else None
 
 
 #: Fields a resume is expected to change (the new target length, the new folder's name).
