@@ -221,6 +221,27 @@ def test_evaluating_the_shipped_policy_writes_nothing_into_resources(tmp_path, m
     assert res["meta"]["scoring"] == "S/WS/M/F" and res["cells"][0]["counts"]["S"] == 1  # it lands on flat ground
 
 
+def test_an_exported_policy_file_is_opened_once(tmp_path, monkeypatch):
+    """--policy FILE: the file loaded to check it up front is the one the trials run; it is not opened again."""
+    from legged_jump.rl import export
+
+    monkeypatch.setenv("LEGGED_JUMP_LOGS", str(tmp_path / "logs"))
+    opened = []
+    load = export.load_exported_policy
+
+    def counting(path):
+        opened.append(Path(path))
+        return load(path)
+
+    monkeypatch.setattr(export, "load_exported_policy", counting)
+    policy = SHIPPED / "exported" / "policy.onnx"
+    paths = main(["--task", "a1_jump_flat", "--policy", str(policy), "--suite", "flat", "--trials", "1",
+                  "--nthread", "1", "--no_figures", "--out", str(tmp_path / "res")])
+    assert opened == [policy]
+    res = json.loads(paths["json"].read_text())
+    assert res["meta"]["policy"] == {"kind": "exported", "path": str(policy)}
+
+
 # -------------------------------------------------------------------------------- scoring again
 def test_rescore_turns_an_old_missed_plank_ws_into_a_miss(tmp_path, monkeypatch):
     """A results.json of the S/WS/F scheme (a stable landing beside the plank counted WS, 0.8): --rescore (and

@@ -18,7 +18,7 @@ from dataclasses import asdict
 from pathlib import Path
 from typing import Any
 
-from legged_jump.eval.policies import open_exported_policy
+from legged_jump.eval.policies import ExportedPolicy, open_exported_policy
 from legged_jump.eval.records import SCORING, rescore
 from legged_jump.eval.report import (
     compare_results,
@@ -174,11 +174,13 @@ def _resolve_policy(args: argparse.Namespace, registry: TaskRegistry
     meta: dict = {"task": args.task}
     reference = None
     run = None
+    exported = None
     if args.policy is None:
         run = open_run(args.task, args.load_run, args.checkpoint, experiment=args.experiment_name, registry=registry)
         source = PolicySource("checkpoint", run.train_cfg, run.checkpoint)
         meta.update(run_dir=str(run.run_dir), checkpoint=str(run.checkpoint))
     elif args.policy not in BUILTIN_POLICIES:
+        exported = _open_policy_file(Path(args.policy))  # opened once: the rollout runs this same one
         run = _exported_run(args.task, Path(args.policy), meta, registry)
     if run is not None:
         entry, env_cfg, train_cfg = run.entry, run.env_cfg, run.train_cfg
@@ -187,7 +189,7 @@ def _resolve_policy(args: argparse.Namespace, registry: TaskRegistry
         entry = registry.get(args.task)
         env_cfg, train_cfg = entry.task_cfg(), entry.train_cfg()
     if args.policy is not None:
-        source = PolicySource(args.policy, train_cfg)
+        source = PolicySource(args.policy, train_cfg, exported=exported)
     _apply_overrides(env_cfg, entry.task_cfg(), args.overrides, meta)
     if args.reference:
         reference = JumpReference.load(args.reference)
@@ -200,13 +202,18 @@ def _resolve_policy(args: argparse.Namespace, registry: TaskRegistry
 BUILTIN_POLICIES = ("zero", "init", "reference")
 
 
-def _exported_run(task: str, path: Path, meta: dict, registry: TaskRegistry) -> OpenedRun | None:
-    """For an export inside a run folder (``<run>/exported/policy.onnx``): that run, opened (its configs and
-    reference); for a file standing alone: None (the task's configs and plan are used)."""
+def _open_policy_file(path: Path) -> ExportedPolicy:
+    """``--policy FILE`` loaded, once: a missing file or one that does not load fails here, before any output
+    folder or simulation, and the evaluation runs this loaded policy (the file is not read again)."""
     if not path.is_file():
         raise FileNotFoundError(f"--policy {path}: no such file (an exported .onnx / .pt, or one of "
                                 f"{', '.join(BUILTIN_POLICIES)})")
-    open_exported_policy(path)  # a file that does not load fails here, before any output folder or simulation
+    return open_exported_policy(path)
+
+
+def _exported_run(task: str, path: Path, meta: dict, registry: TaskRegistry) -> OpenedRun | None:
+    """For an export inside a run folder (``<run>/exported/policy.onnx``): that run, opened (its configs and
+    reference); for a file standing alone: None (the task's configs and plan are used)."""
     run_dir = next((d for d in (path.parent, path.parent.parent) if (d / "env_cfg.yaml").is_file()), None)
     if run_dir is None:
         return None

@@ -18,6 +18,7 @@ from legged_jump.rl.playback import policy_from_checkpoint
 from legged_jump.task import JumpTask
 
 __all__ = [
+    "ExportedPolicy",
     "Policy",
     "PolicyFileError",
     "PolicyMismatchError",
@@ -30,6 +31,8 @@ __all__ = [
 ]
 
 Policy = Callable[[Any], torch.Tensor]
+#: An exported file loaded (:func:`open_exported_policy`): observation vectors (N, D) -> actions, ``obs_dim`` set.
+ExportedPolicy = Callable[[torch.Tensor], torch.Tensor]
 
 
 class PolicyMismatchError(ValueError):
@@ -81,9 +84,11 @@ class ReferenceReplay:
         return (env.ref_joint_pos[env.ref_step] - env.action_offset()) / float(env.cfg.control.action_scale)
 
 
-def load_policy(spec: str, env: JumpTask, train_cfg: Any, checkpoint: Path | None = None) -> tuple[Policy, dict]:
+def load_policy(spec: str, env: JumpTask, train_cfg: Any, checkpoint: Path | None = None,
+                exported: ExportedPolicy | None = None) -> tuple[Policy, dict]:
     """Resolve a policy for ``env``: ``zero``, ``init`` (a freshly initialised rsl-rl actor), ``reference``
-    (open-loop replay of the plan's joint angles), an exported ``.onnx`` / ``.pt`` file, or ``checkpoint`` (a run's
+    (open-loop replay of the plan's joint angles), an exported ``.onnx`` / ``.pt`` file (``exported``: the file
+    ``spec`` names, already loaded by :func:`open_exported_policy`; None: loaded here), or ``checkpoint`` (a run's
     ``model_<it>.pt``, when ``spec`` is ``checkpoint``).
 
     Returns the policy (observation TensorDict -> actions) and a description for the results' metadata.
@@ -109,7 +114,7 @@ def load_policy(spec: str, env: JumpTask, train_cfg: Any, checkpoint: Path | Non
     elif spec == "checkpoint":
         policy, info = _checkpoint_policy(env, train_cfg, checkpoint), {"kind": "checkpoint", "path": str(checkpoint)}
     else:
-        policy, info = _exported_policy(spec, env.num_obs), {"kind": "exported", "path": str(spec)}
+        policy, info = _exported_policy(spec, env.num_obs, exported), {"kind": "exported", "path": str(spec)}
     check_policy(policy, env)
     return policy, info
 
@@ -137,7 +142,7 @@ def _checkpoint_policy(env: JumpTask, train_cfg: Any, checkpoint: Path | None) -
     return policy
 
 
-def open_exported_policy(path: str | Path) -> Callable[[torch.Tensor], torch.Tensor]:
+def open_exported_policy(path: str | Path) -> ExportedPolicy:
     """:func:`legged_jump.rl.export.load_exported_policy`, with a file that does not load refused by name.
 
     The loaders fail in their own words (TorchScript: "PytorchStreamReader failed reading zip archive",
@@ -161,8 +166,9 @@ def open_exported_policy(path: str | Path) -> Callable[[torch.Tensor], torch.Ten
     return load_exported_policy(path)
 
 
-def _exported_policy(path: str, num_obs: int) -> Policy:
-    fn = open_exported_policy(path)
+def _exported_policy(path: str, num_obs: int, fn: ExportedPolicy | None = None) -> Policy:
+    if fn is None:
+        fn = open_exported_policy(path)
     want = getattr(fn, "obs_dim", None)
     if isinstance(want, int) and want != num_obs:
         raise PolicyMismatchError(f"policy {path} takes observations of size {want}, but the task gives {num_obs}")

@@ -23,7 +23,7 @@ from typing import Any
 
 import numpy as np
 
-from legged_jump.eval.policies import Policy, load_policy
+from legged_jump.eval.policies import ExportedPolicy, Policy, load_policy
 from legged_jump.eval.records import SCORING, cell_record, trial_phases, trial_record
 from legged_jump.eval.runner import (
     BandCfg,
@@ -131,14 +131,17 @@ def build_cells(suites: str | Sequence[str], scenarios: str | Sequence[str] = PA
 
 @dataclass
 class PolicySource:
-    """A policy to resolve once the first env exists: ``zero``, ``init``, ``checkpoint`` or an exported file."""
+    """A policy to resolve once the first env exists: ``zero``, ``init``, ``checkpoint`` or an exported file
+    (``exported``: that file already loaded, :func:`~legged_jump.eval.policies.open_exported_policy`, so that it is
+    opened once; None: loaded from ``spec`` here)."""
 
     spec: str
     train_cfg: Any = None
     checkpoint: Path | None = None
+    exported: ExportedPolicy | None = None
 
     def resolve(self, env) -> tuple[Policy, dict]:
-        return load_policy(self.spec, env, self.train_cfg, self.checkpoint)
+        return load_policy(self.spec, env, self.train_cfg, self.checkpoint, exported=self.exported)
 
 
 @dataclass
