@@ -184,6 +184,12 @@ class JumpEnv(JumpTask):
         self.terrain = terrain if terrain is not None else make_terrain(cfg)
         self.frictions = np.linspace(*cfg.domain_rand.friction_range, cfg.domain_rand.num_friction_variants)
         self.sim = backend if backend is not None else self._make_backend()
+        #: Reset the worlds that ended with masks over all worlds (``_reset_where``) instead of reading their ids on
+        #: the host (``_reset_idx``): no host sync in ``step`` on a GPU. The CPU keeps the index path, whose draws
+        #: (k values for k resets, numpy spawns) every CPU result so far was made with; tests switch it on there.
+        self.sync_free = self.device.type == "cuda"
+        self._device_terrain = None  # the terrain's queries on the device, built on first use by the mask path
+        self._friction_table: torch.Tensor | None = None  # the bank's frictions on the device (the mask path)
         self.state = self.sim.state
         self._init_sizes()
         self._init_reference(reference)
@@ -433,10 +439,13 @@ class JumpEnv(JumpTask):
             self._update_landed()
         self._check_termination()
         self._compute_reward()
-        env_ids = self.reset_buf.nonzero(as_tuple=False).flatten()
         self.extras["time_outs"] = self.time_out_buf.clone()
-        if len(env_ids) > 0:
-            self._reset_idx(env_ids)
+        if self.sync_free:
+            self._reset_where(self.reset_buf)
+        else:
+            env_ids = self.reset_buf.nonzero(as_tuple=False).flatten()  # the one host sync of the CPU path
+            if len(env_ids) > 0:
+                self._reset_idx(env_ids)
         self._compute_observations()
         self.last_last_actions[:] = self.last_actions
         self.last_actions[:] = self.actions
@@ -589,6 +598,135 @@ class JumpEnv(JumpTask):
         self.actions[env_ids] = 0.0
         self.last_actions[env_ids] = 0.0
         self.last_last_actions[env_ids] = 0.0
+
+    def _reset_where(self, mask: torch.Tensor) -> None:
+        """``_reset_idx`` over all worlds with ``mask`` (N,) saying which ended: every draw is made for every world
+        and applied with ``torch.where``, and the backend takes the mask (``reset_where``), so nothing is read on
+        the host. It computes what ``_reset_idx`` does (tests/test_jump_env.py: identical states, observations,
+        rewards and episode logs where no draw is involved); its random draws are other samples from the same
+        distributions, and the spawns come from :class:`~legged_jump.sim.device_terrain.DeviceTerrain`. One
+        backend reset carries both the standing and the reference starts. The episode log before the first
+        world ever ended holds zeros where the index path logs nothing."""
+        n, dev, gen = self.num_envs, self.device, self._torch_gen
+        rows = mask.unsqueeze(-1)
+        self._log_episodes_where(mask)
+        if self._curriculum:
+            self._update_terrain_levels_where(mask)
+        if self.cfg.terrain.redraw_spawn and not self.terrain.is_flat:
+            levels = self.terrain_level if self._curriculum else None
+            spawn = self._dev_terrain.spawn_points(n, gen, levels).to(torch.float)
+            self.env_origins[:] = torch.where(rows, spawn, self.env_origins)
+        if self.cfg.observations.critic_footholds:
+            self.foothold_height[:] = torch.where(rows, self._foothold_height_all(), self.foothold_height)
+        qpos = torch.zeros(n, self.nq, device=dev)
+        qpos[:, :3] = self.env_origins
+        qpos[:, 2] += self.home_base_height
+        qpos[:, 3] = 1.0
+        noise = self.cfg.init_state.joint_noise
+        jitter = (torch.rand(n, self.num_actions, generator=gen, device=dev) * 2 - 1) * noise
+        qpos[:, 7:] = self.default_joint_pos + jitter
+        qvel = torch.zeros(n, self.nv, device=dev)
+        if self.cfg.domain_rand.randomize_friction:
+            bank = torch.randint(0, len(self.frictions), (n,), generator=gen, device=dev)
+            self.sim.set_model_index_where(mask, bank)
+            if self._friction_table is None:  # once: a host-to-device copy waits for the device on a GPU
+                self._friction_table = torch.as_tensor(self.frictions, dtype=torch.float, device=dev)
+            self.friction[:] = torch.where(mask, self._friction_table[bank], self.friction)
+        lo, hi = (int(round(t / self.step_dt)) for t in self.cfg.trigger.time_range)
+        if self.cfg.domain_rand.trigger_jitter and hi > lo:
+            trig = torch.randint(lo, hi + 1, (n,), generator=gen, device=dev)
+        else:
+            trig = torch.full((n,), lo, dtype=torch.long, device=dev)
+        self.trigger_step[:] = torch.where(mask, trig, self.trigger_step)
+        self.episode_length_buf.masked_fill_(mask, 0)
+        self.landed_buf.masked_fill_(mask, False)
+        self.ref_step.masked_fill_(mask, 0)
+        p_rsi, p_land = self.cfg.init_state.reference_init_prob, self.cfg.init_state.landing_init_prob
+        if p_rsi > 0 or p_land > 0:
+            qpos, qvel = self._reference_init_where(mask, qpos, qvel, p_rsi, p_land)
+        self.sim.reset_where(mask, qpos, qvel)
+        for buf in (self.actions, self.last_actions, self.last_last_actions):
+            buf.masked_fill_(rows, 0.0)
+
+    @property
+    def _dev_terrain(self):
+        """The terrain's height and spawn queries on the env's device (built once)."""
+        if self._device_terrain is None:
+            from legged_jump.sim.device_terrain import DeviceTerrain
+
+            self._device_terrain = DeviceTerrain(self.terrain, self.device)
+        return self._device_terrain
+
+    def _foothold_height_all(self) -> torch.Tensor:
+        """``_update_foothold_height``'s ground under the planned footholds minus the spawn, for every world, on the
+        device (the same float32 sums, the same float64 height query)."""
+        feet = self.env_origins[:, None, :2] + self.ref_touchdown_feet_xy[None]
+        height = self._dev_terrain.height_at(feet) - self.env_origins[:, None, 2].double()
+        return height.to(torch.float)
+
+    def _update_terrain_levels_where(self, mask: torch.Tensor) -> None:
+        """``_update_terrain_levels`` on the worlds of ``mask``: the wrapped ones' random band drawn for all worlds."""
+        top = self.terrain.num_levels - 1
+        lv = self.terrain_level
+        up = (self.episode_length_buf >= self.max_episode_length) | self.settled_buf
+        new = torch.where(up, lv + 1, lv - 1)
+        drawn = torch.randint(0, top + 1, (self.num_envs,), generator=self._torch_gen, device=self.device)
+        new = torch.clamp(torch.where(new > top, drawn, new), 0, top)
+        self.terrain_level[:] = torch.where(mask, new, lv)
+
+    def _reference_init_where(self, mask: torch.Tensor, qpos: torch.Tensor, qvel: torch.Tensor, prob: float,
+                              landing_prob: float) -> tuple[torch.Tensor, torch.Tensor]:
+        """``_reference_init`` on the worlds of ``mask``: the start states (qpos, qvel) with the chosen worlds moved
+        onto the plan, for the one backend reset that follows."""
+        n, dev, gen = self.num_envs, self.device, self._torch_gen
+        u = torch.rand(n, generator=gen, device=dev)
+        chosen = mask & (u < landing_prob + (1.0 - landing_prob) * prob)
+        k = torch.randint(1, max(self.touchdown_step, 2), (n,), generator=gen, device=dev)
+        if landing_prob > 0:
+            lo, hi = (int(round(w / self.step_dt)) for w in self.cfg.init_state.landing_init_window)
+            k_lo, k_hi = max(self.touchdown_step - hi, 1), max(self.touchdown_step - lo, 1)
+            late = torch.randint(k_lo, k_hi + 1, (n,), generator=gen, device=dev)
+            k = torch.where(u < landing_prob, late, k)
+        q = qpos.clone()
+        q[:, :3] = self.env_origins + self.ref_base_pos[k]
+        q[:, 3:7] = self.ref_base_quat[k]
+        q[:, 7:] = self.ref_joint_pos[k]
+        v = torch.zeros_like(qvel)
+        v[:, :3] = self.ref_base_vel[k]
+        v[:, 6:] = self.ref_joint_vel[k]
+        rows = chosen.unsqueeze(-1)
+        self.trigger_step[:] = torch.where(chosen, -k, self.trigger_step)
+        self.ref_step[:] = torch.where(chosen, k, self.ref_step)
+        return torch.where(rows, q, qpos), torch.where(rows, v, qvel)
+
+    def _log_episodes_where(self, mask: torch.Tensor) -> None:
+        """``_log_episodes`` on the worlds of ``mask``: masked means, and the previous values kept when no world
+        ended (as the index path leaves its last log in place). A new dict every step: rsl-rl's logger keeps a
+        reference to each step's."""
+        count = mask.sum()
+        ended = count > 0
+        denom = count.clamp(min=1).float()
+        prev = self.extras.get("episode", {})
+
+        def mean(x: torch.Tensor) -> torch.Tensor:  # where, not a product: a diverged world's NaN stays out
+            return torch.sum(torch.where(mask, x, 0.0)) / denom
+
+        def keep(name: str, value: torch.Tensor) -> torch.Tensor:
+            old = prev.get(name)
+            return torch.where(ended, value, old if isinstance(old, torch.Tensor) else torch.zeros_like(value))
+
+        ep: dict[str, torch.Tensor] = {}
+        for name, total in self.episode_sums.items():
+            ep[f"rew_{name}"] = keep(f"rew_{name}", mean(total) / self.cfg.env.episode_length_s)
+            total.masked_fill_(mask, 0.0)
+        ep["jump_distance"] = keep("jump_distance", mean(self.state.base_pos[:, 0] - self.env_origins[:, 0]))
+        ep["base_collision_rate"] = keep("base_collision_rate", mean(self.state.trunk_contact.float()))
+        ep["fall_rate"] = keep("fall_rate", mean(self.fall_buf.float()))
+        ep["settled_rate"] = keep("settled_rate", mean(self.settled_buf.float()))
+        if self._curriculum:
+            ep["terrain_level"] = keep("terrain_level", torch.mean(self.terrain_level.float()))
+        ep["nan_resets"] = keep("nan_resets", torch.sum((self.nan_buf & mask).float()))
+        self.extras["episode"] = ep
 
     def _foothold_targets(self) -> torch.Tensor:
         """Each world's planned touch-down footholds in the world frame, xy (N, feet, 2)."""

@@ -100,6 +100,29 @@ class SimBackend(ABC):
     def set_external_wrench(self, body_name: str, wrench: torch.Tensor) -> None:
         """Apply a persistent wrench (N, 6) = (force, torque), world frame, at the body's centre of mass."""
 
+    #: True where the backend skips the checks that read device values on the host (GPU backends): a bad input
+    #: then shows up as a diverged world instead of an error. The env's per-step reset path relies on it.
+    sync_free: bool = False
+
+    def reset_where(self, mask: torch.Tensor, qpos: torch.Tensor, qvel: torch.Tensor) -> None:
+        """Put the worlds where ``mask`` (N,) is True in rows of ``qpos`` (N, nq) / ``qvel`` (N, nv); the other
+        worlds (and rows) are untouched.
+
+        Why a mask: the ids of the worlds that ended are a host read of a device tensor (one sync per policy step);
+        a GPU backend takes the mask as it is. This default goes through :meth:`reset` (that read included), which
+        is what a host backend does anyway.
+        """
+        ids = torch.nonzero(mask).flatten()
+        if len(ids):
+            self.reset(ids, qpos[ids], qvel[ids])
+
+    def set_model_index_where(self, mask: torch.Tensor, idx: torch.Tensor) -> None:
+        """Move the worlds where ``mask`` (N,) is True to variant ``idx`` (N,) (rows elsewhere ignored): the mask
+        form of :meth:`set_model_index`, as :meth:`reset_where` is of :meth:`reset`."""
+        ids = torch.nonzero(mask).flatten()
+        if len(ids):
+            self.set_model_index(ids, idx[ids])
+
 
 class SensorLayout:
     """Where the backend finds each quantity: state columns, sensordata columns (looked up by sensor name once),

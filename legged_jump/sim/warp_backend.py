@@ -278,6 +278,8 @@ class WarpBackend(SimBackend):
         if use_graph and self.device.type != "cuda":
             raise ValueError("graph=True needs a CUDA device (CUDA graphs)")
         self.uses_graph = bool(use_graph)
+        # no host reads in step / reset_where on a GPU (see SimBackend.sync_free); tests set it on the CPU device
+        self.sync_free = self.device.type == "cuda"
         self._step_graph = self._reset_graph = None
         self._steps_since_check = 0
         self.overflow_count = 0  # worlds found overflowing since construction
@@ -302,7 +304,7 @@ class WarpBackend(SimBackend):
         else:
             t = self._check_rows(t, nu, "targets")
             self._ctrl_sub_t.copy_(t.unsqueeze(1).expand(-1, self.decimation, -1))
-        if self.device.type == "cpu" and not torch.isfinite(self._ctrl_sub_t).all():
+        if not self.sync_free and not torch.isfinite(self._ctrl_sub_t).all():
             raise ValueError("targets contain NaN or inf")
         self._run("step")
         self._steps_since_check += 1
@@ -325,6 +327,44 @@ class WarpBackend(SimBackend):
         self._qpos_in_t[ids] = q
         self._qvel_in_t[ids] = v
         self._run("reset")
+
+    def reset_where(self, mask: torch.Tensor, qpos: torch.Tensor, qvel: torch.Tensor) -> None:
+        """The reset graph on ``mask`` as given: no ids, no host read where ``sync_free`` (a GPU; the CPU device
+        still refuses non-finite rows). It runs even when no world is masked (finding out would be a host read);
+        its kernels then change nothing that the next step reads (``_reset_kernels``)."""
+        m = self.model
+        q = self._check_rows(qpos, m.nq, "qpos")
+        v = self._check_rows(qvel, m.nv, "qvel")
+        mask = torch.as_tensor(mask).to(device=self.device, dtype=torch.bool)
+        if mask.shape != (self.num_worlds,):
+            raise ValueError(f"mask must have shape ({self.num_worlds},), got {tuple(mask.shape)}")
+        if not self.sync_free:
+            bad = mask & ~(torch.isfinite(q).all(dim=-1) & torch.isfinite(v).all(dim=-1))
+            if bool(bad.any()):
+                raise ValueError("reset state contains NaN or inf")
+        self._mask_t.copy_(mask)
+        self._qpos_in_t.copy_(q)  # load_state reads the masked rows only
+        self._qvel_in_t.copy_(v)
+        self._run("reset")
+
+    def set_model_index_where(self, mask: torch.Tensor, idx: torch.Tensor) -> None:
+        """Every world's variant rewritten from ``where(mask, idx, model_index)``: a gather over all worlds instead
+        of an index write, so no ids are read on the host; out-of-range indices are clamped where ``sync_free``."""
+        mask = torch.as_tensor(mask).to(device=self.device, dtype=torch.bool)
+        idx_t = torch.as_tensor(idx).to(self.device).long()
+        if mask.shape != (self.num_worlds,) or idx_t.shape != (self.num_worlds,):
+            raise ValueError(f"mask and idx must have shape ({self.num_worlds},), got {tuple(mask.shape)} and "
+                             f"{tuple(idx_t.shape)}")
+        if not self.sync_free and bool((mask & ((idx_t < 0) | (idx_t >= len(self.models)))).any()):
+            raise ValueError(f"model index must lie in [0, {len(self.models)})")
+        chosen = torch.where(mask, idx_t.clamp(0, len(self.models) - 1), self.model_index)
+        self.model_index.copy_(chosen)
+        for name, view in self._per_world_t.items():
+            view.copy_(self._bank_t[name][chosen])
+        if self._static is not None:
+            geoms, xpos, xmat = self._static
+            self._geom_xpos_t[:, geoms] = xpos[chosen]
+            self._geom_xmat_t[:, geoms] = xmat[chosen]
 
     def set_model_index(self, env_ids: torch.Tensor, idx: torch.Tensor) -> None:
         ids = self._as_ids(env_ids)
