@@ -324,3 +324,24 @@ def test_rough_task_on_warp_cpu_matches_rollout() -> None:
     assert float(err[..., 15:].max()) < 5e-3, float(err[..., 15:].max())
     assert float((wr - cr).abs().max()) < 5e-2, float((wr - cr).abs().max())
     torch.testing.assert_close(ws, cs, atol=2e-3, rtol=0)  # the reset world stands at home on its new pad
+
+
+@needs_warp
+@pytest.mark.slow
+def test_gpu_train_script_on_warp_cpu(tmp_path) -> None:
+    """``benchmarks/gpu_train.py`` end to end on warp's CPU device: train.py on a1_jump_rough for a short wall time,
+    stopped by SIGTERM, leaves steps/s, curves and the last checkpoint in one folder."""
+    import json
+    import subprocess
+    import sys
+
+    from legged_jump import ROOT_DIR
+
+    out = tmp_path / "run"
+    cmd = [sys.executable, str(ROOT_DIR / "benchmarks" / "gpu_train.py"), "--out", str(out), "--device", "cpu",
+           "--num_envs", "4", "--wall_s", "240", "--", "--threads", "1"]
+    done = subprocess.run(cmd, capture_output=True, text=True, timeout=600)
+    assert done.returncode == 0, done.stdout[-2000:] + done.stderr[-2000:]
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["iterations"] >= 2 and summary["env_steps_per_s"] > 0, summary
+    assert (out / summary["checkpoint"]).is_file() and (out / "curves.png").is_file() and (out / "train.log").is_file()
