@@ -347,7 +347,7 @@ def test_sim_device_flag_resolution(monkeypatch) -> None:
     assert args.sim_device == "cpu" and args.device is None
     env, cfg = task_registry.make_env(args.task, args, reference=JumpReference.load(SHIPPED_REFERENCE))
     assert type(env.sim).__name__ == "WarpBackend" and cfg.sim.backend == "warp"
-    assert args.device == "cpu" and env.state.base_pos.device.type == "cpu"
+    assert str(env.device) == "cpu" and env.state.base_pos.device.type == "cpu"  # args are read, never written
     from envs.a1.a1_jump_config import A1JumpFlatCfg
 
     bad = A1JumpFlatCfg()
