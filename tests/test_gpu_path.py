@@ -297,6 +297,7 @@ def test_rough_task_on_warp_cpu_matches_rollout() -> None:
         cfg.observations.add_noise = False
         cfg.init_state.reference_init_prob = cfg.init_state.landing_init_prob = 0.0
         cfg.trigger.time_range = [0.1, 0.1]
+        cfg.init_state.joint_noise = 0.0  # the two reset paths draw differently; the reset world must start at home
         env = _make(cfg, backend=backend, sync_free=backend == "warp")
         assert env.terrain.heights.shape == (801, 801)
         trace, rewards = [], []
