@@ -23,6 +23,19 @@ def test_subclass_changes_only_its_fields():
     assert rough.rewards.scales.base_pos == 5.0 and rough.rewards.sigmas.joint_pos_landing == 2.0
 
 
+def test_the_rough_tasks_train_with_the_mirror_loss():
+    """Session 9: rsl-rl's mirror loss (weight ROUGH_MIRROR_LOSS) held the rough policies on their footholds; the
+    flat tasks train without it, and mirrored samples stay off everywhere."""
+    from envs.a1.a1_jump_config import ROUGH_MIRROR_LOSS
+
+    for task in ("a1_jump_rough", "a1_jump_rough_norelax"):
+        sym = train_cfg_to_dict(task_registry.get_cfgs(task)[1])["algorithm"]["symmetry_cfg"]
+        assert sym["use_mirror_loss"] is True and sym["mirror_loss_coeff"] == ROUGH_MIRROR_LOSS == 5.0
+        assert sym["use_data_augmentation"] is False
+    for task in ("a1_jump_flat", "a1_jump_narrow", "a1_jump_wide"):
+        assert train_cfg_to_dict(task_registry.get_cfgs(task)[1])["algorithm"]["symmetry_cfg"] is None
+
+
 def test_instances_do_not_share_state():
     a, b = JumpTaskCfg(), JumpTaskCfg()
     a.rewards.scales.base_pos = 1.0

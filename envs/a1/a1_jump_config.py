@@ -177,12 +177,21 @@ FLAT_STD_CAP = {"start_iteration": 200, "end_iteration": 300, "start": 0.5, "end
 #: feet 7-16 cm off their footholds (issue 22). With it session 7's runs kept them within 4 cm to it. 200-300 and
 #: then drifted too (a ceiling of 0.15 as well): docs/training.md, session 7.
 ROUGH_STD_CAP = {"start_iteration": 0, "end_iteration": 200, "start": 0.45, "end": 0.25}
+#: The rough tasks' mirror loss (rsl-rl's Symmetry extension, train.algorithm.symmetry_cfg): the actor's mean action
+#: on a mirrored observation is pulled to the mirror of its mean action. Without it PPO amplified whatever asymmetry
+#: the policy started with, and every rough run drifted sideways and off its footholds within 50-150 iterations; with
+#: it (weight 5, from the shipped policies) both held their footholds for 200-250 iterations (3.1-3.4 cm, lateral
+#: < 1 cm) while their eight-scenario landing means rose (0.48 -> 0.62, 0.57 -> 0.69): docs/training.md, session 9.
+#: A loss, not mirrored samples: rsl-rl gives a mirrored sample the original's old log-probability, which is wrong
+#: for a one-sided checkpoint.
+ROUGH_MIRROR_LOSS = 5.0
 
 
-def train_cfg(experiment: str, init_std: float = 0.5, std_cap: dict | None = None) -> type[JumpTrainCfg]:
+def train_cfg(experiment: str, init_std: float = 0.5, std_cap: dict | None = None,
+              mirror_loss: float = 0.0) -> type[JumpTrainCfg]:
     """The paper's PPO (Table II) logging to ``logs/<experiment>``; the initial action std is 0.5 (rsl-rl's
     default 1.0 is 0.25 rad of noise per joint around a plan that already jumps); ``std_cap`` fills
-    ``runner.std_cap`` (default: none)."""
+    ``runner.std_cap`` (default: none); ``mirror_loss`` > 0 turns on rsl-rl's mirror loss with that weight."""
 
     class _Cfg(JumpTrainCfg):
         class runner(JumpTrainCfg.runner):
@@ -195,10 +204,17 @@ def train_cfg(experiment: str, init_std: float = 0.5, std_cap: dict | None = Non
             class distribution_cfg(JumpTrainCfg.actor.distribution_cfg):
                 pass
 
+        class algorithm(JumpTrainCfg.algorithm):
+            class symmetry_cfg(JumpTrainCfg.algorithm.symmetry_cfg):
+                pass
+
     _Cfg.actor.distribution_cfg.init_std = init_std
     for key, value in (std_cap or {}).items():
         if not hasattr(_Cfg.runner.std_cap, key):
             raise KeyError(f"std_cap: unknown field '{key}' (fields: start_iteration, end_iteration, start, end)")
         setattr(_Cfg.runner.std_cap, key, value)
+    if mirror_loss > 0:
+        _Cfg.algorithm.symmetry_cfg.use_mirror_loss = True
+        _Cfg.algorithm.symmetry_cfg.mirror_loss_coeff = float(mirror_loss)
     _Cfg.__name__ = f"TrainCfg_{experiment}"
     return _Cfg
