@@ -180,8 +180,9 @@ ROUGH_STD_CAP = {"start_iteration": 0, "end_iteration": 200, "start": 0.45, "end
 #: The rough tasks' mirror loss (rsl-rl's Symmetry extension, train.algorithm.symmetry_cfg): the actor's mean action
 #: on a mirrored observation is pulled to the mirror of its mean action. Without it PPO amplified whatever asymmetry
 #: the policy started with, and every rough run drifted sideways and off its footholds within 50-150 iterations; with
-#: it (weight 5, from the shipped policies) both held their footholds for 200-250 iterations (3.1-3.4 cm, lateral
-#: < 1 cm) while their eight-scenario landing means rose (0.48 -> 0.62, 0.57 -> 0.69): docs/training.md, session 9.
+#: it (weight 5, from the shipped policies) both held their footholds for the 220-315 iterations they ran (2.6-3.8 cm,
+#: lateral < 1 cm) while their eight-scenario landing means rose (0.48 -> 0.60-0.62, 0.57 -> 0.70-0.71):
+#: docs/training.md, session 9.
 #: A loss, not mirrored samples: rsl-rl gives a mirrored sample the original's old log-probability, which is wrong
 #: for a one-sided checkpoint.
 ROUGH_MIRROR_LOSS = 5.0

@@ -1,0 +1,25 @@
+task: a1_jump_rough_norelax
+created: '2026-12-18T16:05:10'
+argv:
+- train.py
+- --task=a1_jump_rough_norelax
+- --resume
+- --load_run
+- /work/main/resources/policies/a1_jump_rough_norelax
+- --max_iterations=1500
+- --num_envs=512
+- --seed=1
+- --threads
+- '1'
+- --run_name
+- s9_A_mloss
+- --set
+- train.runner.save_interval=25
+- --set
+- train.runner.std_cap.start=0.25
+- --set
+- train.algorithm.learning_rate=1e-5
+- --set
+- train.algorithm.symmetry_cfg.use_mirror_loss=True
+- --set
+- train.algorithm.symmetry_cfg.mirror_loss_coeff=5.0

@@ -1,0 +1,25 @@
+task: a1_jump_rough
+created: '2026-12-18T15:50:21'
+argv:
+- train.py
+- --task=a1_jump_rough
+- --resume
+- --load_run
+- /work/main/resources/policies/a1_jump_rough
+- --max_iterations=1500
+- --num_envs=512
+- --seed=1
+- --threads
+- '1'
+- --run_name
+- s9_P_mloss
+- --set
+- train.runner.save_interval=25
+- --set
+- train.runner.std_cap.start=0.25
+- --set
+- train.algorithm.learning_rate=1e-5
+- --set
+- train.algorithm.symmetry_cfg.use_mirror_loss=True
+- --set
+- train.algorithm.symmetry_cfg.mirror_loss_coeff=5.0
