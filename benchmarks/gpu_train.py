@@ -109,18 +109,10 @@ def _steps_per_env(run: Path) -> int:
 
 
 def _machine(device: str) -> str:
-    import torch
+    """The card (or CPU) and the torch / warp versions, worded as train_throughput.py's table rows are."""
+    from train_throughput import machine_line  # benchmarks/ is this script's sys.path[0]
 
-    where = torch.cuda.get_device_name(torch.device(device)) if device.startswith("cuda") else "CPU (warp's CPU device)"
-    versions = [f"torch {torch.__version__}"]
-    try:
-        import mujoco_warp
-        import warp
-
-        versions += [f"mujoco-warp {mujoco_warp.__version__}", f"warp-lang {warp.__version__}"]
-    except ImportError:
-        versions.append("mujoco-warp not installed")
-    return f"{where}; {', '.join(versions)}"
+    return machine_line(device)
 
 
 def main(argv: list[str] | None = None) -> int:
