@@ -126,6 +126,23 @@ class JumpTaskCfg(BaseConfig):
         num_levels = 10
         max_init_level = 4
 
+        class landing_planks:
+            """Beyond the paper (envs/base/landing_terrain.py): on ``fraction`` of the pads the landing area ahead
+            (``margin`` beyond the planned footholds) is levelled and planks stand under a random subset of the
+            planned touch-down feet (one of ``scenarios``, the landing grid's names), height U[heights], raised
+            above the take-off or (``lower_prob``) level with it with the rest of the landing lower; ``jitter``
+            shifts each plank, ``spawn_jitter_scale`` shrinks the spawn jitter on those pads so the feet meet their
+            planks. Only pads whose landing area is clear of the other pads take planks (about 45 % of the 2 m
+            grid's). 0: Table III's terrain alone."""
+
+            fraction = 0.0
+            scenarios = ["front", "hind", "right", "left", "front_right", "front_left", "hind_right", "hind_left"]
+            heights = [0.03, 0.16]
+            lower_prob = 0.5
+            jitter = 0.02
+            spawn_jitter_scale = 0.3
+            margin = 0.3
+
     class reference:
         """The planned jump the policy tracks (solved by the TO, or loaded from ``file``)."""
 

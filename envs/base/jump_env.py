@@ -103,13 +103,14 @@ def as_tensor(a: np.ndarray, device: torch.device) -> torch.Tensor:
     return torch.as_tensor(np.asarray(a), dtype=torch.float, device=device)
 
 
-def make_terrain(cfg: JumpTaskCfg) -> Terrain:
-    """Build the terrain the config asks for (flat, or the paper's discrete obstacles)."""
+def make_terrain(cfg: JumpTaskCfg, reference: JumpReference | None = None) -> Terrain:
+    """Build the terrain the config asks for (flat, or the paper's discrete obstacles, with landing planks under the
+    ``reference``'s footholds where ``terrain.landing_planks.fraction`` > 0)."""
     t = cfg.terrain
     if t.kind == "flat":
         return Terrain.flat()
     if t.kind == "discrete_obstacles":
-        return Terrain.discrete_obstacles(
+        terrain = Terrain.discrete_obstacles(
             seed=cfg.env.seed_terrain,
             heights=t.heights,
             grid=t.grid,
@@ -126,6 +127,14 @@ def make_terrain(cfg: JumpTaskCfg) -> Terrain:
             pad_size=tuple(t.pad_size),
             pad_spacing=t.pad_spacing,
         )
+        if t.landing_planks.fraction > 0:
+            if reference is None:
+                raise ValueError("terrain.landing_planks needs the planned jump (make_terrain(cfg, reference))")
+            from envs.base.landing_terrain import with_landing_planks  # only rough tasks that ask for planks
+
+            rng = np.random.default_rng([cfg.env.seed_terrain, 1])  # its own stream: the blocks stay as they were
+            terrain = with_landing_planks(terrain, reference, t.landing_planks, rng)
+        return terrain
     raise ValueError(f"unknown terrain.kind '{t.kind}': use 'flat' or 'discrete_obstacles'")
 
 
@@ -181,7 +190,7 @@ class JumpEnv(JumpTask):
         # this is the same CPU generator and seed as always, so every draw is unchanged
         self._torch_gen = torch.Generator(device=self.device).manual_seed(seed)
 
-        self.terrain = terrain if terrain is not None else make_terrain(cfg)
+        self.terrain = terrain if terrain is not None else make_terrain(cfg, reference)
         self.frictions = np.linspace(*cfg.domain_rand.friction_range, cfg.domain_rand.num_friction_variants)
         self.sim = backend if backend is not None else self._make_backend()
         #: Reset the worlds that ended with masks over all worlds (``_reset_where``) instead of reading their ids on

@@ -29,6 +29,8 @@ class DeviceTerrain:
         self.spawn_xy = torch.as_tensor(terrain.spawn_xy, **f64)
         self.spawn_jitter = torch.as_tensor(terrain.spawn_jitter, **f64)
         self.has_jitter = max(terrain.spawn_jitter) > 0
+        self.pad_jitter_scale = (None if terrain.pad_jitter_scale is None
+                                 else torch.as_tensor(terrain.pad_jitter_scale, **f64))
         self.num_levels = int(terrain.num_levels)
         self.band_pads: torch.Tensor | None = None  # (levels, most pads in a band): pad indices, padded
         self.band_count: torch.Tensor | None = None  # (levels,): pads in each band
@@ -70,5 +72,7 @@ class DeviceTerrain:
             idx = torch.randint(0, len(self.spawn_xy), (n,), generator=generator, device=dev)
         xy = self.spawn_xy[idx]
         if self.has_jitter:
-            xy = xy + (torch.rand(n, 2, generator=generator, device=dev, dtype=torch.float64) * 2 - 1) * self.spawn_jitter
+            jitter = self.spawn_jitter if self.pad_jitter_scale is None else (
+                self.spawn_jitter * self.pad_jitter_scale[idx, None])
+            xy = xy + (torch.rand(n, 2, generator=generator, device=dev, dtype=torch.float64) * 2 - 1) * jitter
         return torch.cat([xy, self.height_at(xy)[:, None]], dim=1)

@@ -9,11 +9,11 @@ thing to the reward as to the contact solver.
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-__all__ = ["Box", "Terrain", "boxes_height_at"]
+__all__ = ["Box", "PadLayout", "Terrain", "boxes_height_at"]
 
 # The four home foot centres relative to the trunk origin (x, y), used to size spawn pads.
 _HOME_FOOT_XY = np.array([[0.1805, -0.131], [0.1805, 0.131], [-0.1805, -0.131], [-0.1805, 0.131]])
@@ -48,6 +48,25 @@ class Box:
         return (np.abs(xy[..., 0] - self.pos[0]) <= self.size[0]) & (np.abs(xy[..., 1] - self.pos[1]) <= self.size[1])
 
 
+@dataclass(frozen=True)
+class PadLayout:
+    """A landing area built on purpose ahead of one spawn pad, in place of the random blocks there.
+
+    Why: random blocks put a given step under given feet rarely (``legged_jump.sim.landings``: a one-sided step of
+    10 cm in about 4 % of landings), so a task that must learn such landings can lay them out where its robots land.
+    Coordinates are relative to the pad: x, y from its centre, heights from its level (the take-off ground).
+    ``zone_lo`` / ``zone_hi`` (x, y) bound the area levelled at ``ground``; ``boxes`` stand in it; the spawn on this
+    pad is jittered by ``jitter_scale`` times the terrain's ``spawn_jitter`` (small, so the feet meet the boxes).
+    """
+
+    pad: int
+    zone_lo: tuple[float, float]
+    zone_hi: tuple[float, float]
+    ground: float
+    boxes: tuple[Box, ...]
+    jitter_scale: float = 1.0
+
+
 def boxes_height_at(xy: np.ndarray, boxes: Sequence[Box], ground: np.ndarray) -> np.ndarray:
     """Ground height including box tops: the max of ``ground`` (...) and the top of every box covering the point."""
     height = np.array(ground, dtype=float, copy=True)
@@ -74,6 +93,8 @@ class Terrain:
     spawn_jitter: tuple[float, float] = (0.0, 0.0)  # a spawn lies within this (x, y) of its pad's centre
     pad_level: np.ndarray | None = None  # (P,) curriculum band of each pad (discrete_obstacles' levels)
     num_levels: int = 1
+    pad_jitter_scale: np.ndarray | None = None  # (P,) each pad's share of spawn_jitter (with_layouts); None: all 1
+    layouts: tuple[PadLayout, ...] = ()  # the landing areas laid out on purpose (with_layouts)
 
     # ------------------------------------------------------------------ constructors
     @classmethod
@@ -162,9 +183,7 @@ class Terrain:
         for cx, cy in pads:  # at most a few hundred pads, once at construction
             level = grid_h[np.argmin(np.abs(ys - cy)), np.argmin(np.abs(xs - cx))]
             _flatten(grid_h, xs, ys, (cx, cy), flat_half, level)
-        # MuJoCo stores heights as float32 fractions of the elevation range: keep exactly what it will see.
-        lo, span = float(grid_h.min()), float(max(np.ptp(grid_h), 1e-6))
-        grid_h = ((grid_h - lo) / span).astype(np.float32).astype(np.float64) * span + lo
+        grid_h = _as_mujoco_stores(grid_h)
         pad_level = np.minimum(((pads[:, 1] + size[1] / 2) / size[1] * levels).astype(int), levels - 1)
         if len(np.unique(pad_level)) < levels:
             raise ValueError(f"{levels} curriculum levels on a {size[1]:g} m wide terrain leave some level without a "
@@ -172,6 +191,55 @@ class Terrain:
         return cls(kind="heightfield", size=(float(size[0]), float(size[1])), heights=grid_h, spawn_xy=pads,
                    pad_half_size=half_pad, platform_size=float(platform_size), seed=seed, spawn_jitter=jitter,
                    pad_level=pad_level, num_levels=int(levels))
+
+    def clear_pads(self, zone_lo: Sequence[float], zone_hi: Sequence[float]) -> np.ndarray:
+        """Indices of the pads whose area from ``zone_lo`` to ``zone_hi`` (x, y from the pad's centre) stays clear of
+        every other pad's spawn area (the pad widened by the spawn jitter): the pads that can take a layout there."""
+        reach = np.asarray(self.pad_half_size) + np.asarray(self.spawn_jitter)
+        centres = self.spawn_xy + (np.asarray(zone_lo) + np.asarray(zone_hi)) / 2
+        half = (np.asarray(zone_hi) - np.asarray(zone_lo)) / 2 + reach
+        hits = np.all(np.abs(centres[:, None, :] - self.spawn_xy[None, :, :]) < half, axis=2)  # (zone of i, pad j)
+        np.fill_diagonal(hits, False)
+        return np.flatnonzero(~hits.any(axis=1))
+
+    def with_layouts(self, layouts: Sequence[PadLayout]) -> Terrain:
+        """A copy with each layout's landing area levelled and its boxes raised on the height grid (vertices inside
+        a box's footprint take its top; the cells along its sides become MuJoCo's usual heightfield slopes).
+
+        Raises:
+            ValueError: on flat ground (no height grid), for a pad index out of range, a pad laid out twice, or an
+                area that reaches into another pad's spawn area.
+        """
+        if self.heights is None:
+            raise ValueError("landing layouts need a heightfield terrain (terrain.kind = 'discrete_obstacles')")
+        pads = [lay.pad for lay in layouts]
+        if len(set(pads)) != len(pads) or any(not 0 <= p < len(self.spawn_xy) for p in pads):
+            raise ValueError(f"layout pads must be distinct indices below {len(self.spawn_xy)}, got {sorted(pads)}")
+        heights = self.heights.copy()
+        nrow, ncol = heights.shape
+        xs = np.linspace(-self.size[0] / 2, self.size[0] / 2, ncol)
+        ys = np.linspace(-self.size[1] / 2, self.size[1] / 2, nrow)
+        gx, gy = np.meshgrid(xs, ys, indexing="xy")
+        grid_xy = np.stack([gx, gy], axis=-1)
+        scale = np.ones(len(self.spawn_xy)) if self.pad_jitter_scale is None else self.pad_jitter_scale.copy()
+        for lay in layouts:
+            cx, cy = self.spawn_xy[lay.pad]
+            level = float(self.height_at(np.array([cx, cy])))
+            lo = np.array([cx, cy]) + lay.zone_lo
+            hi = np.array([cx, cy]) + lay.zone_hi
+            if lay.pad not in self.clear_pads(lay.zone_lo, lay.zone_hi):
+                raise ValueError(f"the landing area of pad {lay.pad} reaches into another pad's spawn area: lay it out "
+                                 "on a pad of clear_pads(), or use a larger terrain.pad_spacing or a smaller area")
+            _flatten(heights, xs, ys, tuple((lo + hi) / 2), tuple((hi - lo) / 2), level + lay.ground)
+            moved = [Box(pos=(b.pos[0] + cx, b.pos[1] + cy, b.pos[2] + level), size=b.size) for b in lay.boxes]
+            r0, r1 = np.searchsorted(ys, [lo[1] - 0.5, hi[1] + 0.5])
+            c0, c1 = np.searchsorted(xs, [lo[0] - 0.5, hi[0] + 0.5])
+            window = heights[r0:r1, c0:c1]
+            window[...] = np.maximum(window, boxes_height_at(grid_xy[r0:r1, c0:c1], moved, np.full(window.shape,
+                                                                                                  -np.inf)))
+            scale[lay.pad] = lay.jitter_scale
+        return replace(self, heights=_as_mujoco_stores(heights), pad_jitter_scale=scale,
+                       layouts=tuple(self.layouts) + tuple(layouts))
 
     # ------------------------------------------------------------------ queries
     @property
@@ -235,7 +303,10 @@ class Terrain:
                 idx[pick] = pads[rng.integers(0, len(pads), size=len(pick))]
         xy = self.spawn_xy[idx]
         if max(self.spawn_jitter) > 0:  # anywhere on the widened pad (discrete_obstacles' spawn_jitter)
-            xy = xy + rng.uniform(-1.0, 1.0, (n, 2)) * np.asarray(self.spawn_jitter)
+            jitter = np.asarray(self.spawn_jitter)
+            if self.pad_jitter_scale is not None:
+                jitter = jitter * self.pad_jitter_scale[idx, None]
+            xy = xy + rng.uniform(-1.0, 1.0, (n, 2)) * jitter
         return np.concatenate([xy, self.height_at(xy)[:, None]], axis=1)
 
     def pad_is_flat(self, xy: np.ndarray, tol: float = 1e-9) -> bool:
@@ -243,6 +314,12 @@ class Terrain:
         offsets = _HOME_FOOT_XY[:, None, :] + np.array([[0, 0], [0.03, 0.03], [-0.03, -0.03], [0.03, -0.03]])
         z = self.height_at(np.asarray(xy, dtype=float)[None, None, :] + offsets)
         return bool(np.ptp(z) <= tol)
+
+
+def _as_mujoco_stores(heights: np.ndarray) -> np.ndarray:
+    """The heights as MuJoCo will see them: it stores float32 fractions of the elevation range."""
+    lo, span = float(heights.min()), float(max(np.ptp(heights), 1e-6))
+    return ((heights - lo) / span).astype(np.float32).astype(np.float64) * span + lo
 
 
 def _check_positive(**values: float) -> None:
