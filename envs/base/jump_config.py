@@ -132,7 +132,7 @@ class JumpTaskCfg(BaseConfig):
             planned touch-down feet (one of ``scenarios``, the landing grid's names), height U[heights], raised
             above the take-off or (``lower_prob``) level with it with the rest of the landing lower; ``jitter``
             shifts each plank, ``spawn_jitter_scale`` shrinks the spawn jitter on those pads so the feet meet their
-            planks. Only pads whose landing area is clear of the other pads take planks (about 45 % of the 2 m
+            planks. Only pads whose landing area is clear of the other pads take planks (322 of the 361 on the 2 m
             grid's). 0: Table III's terrain alone."""
 
             fraction = 0.0

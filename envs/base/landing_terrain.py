@@ -63,3 +63,35 @@ def with_landing_planks(terrain: Terrain, reference, cfg, rng: np.random.Generat
         layouts.append(PadLayout(pad=int(pad), zone_lo=zone_lo, zone_hi=zone_hi, ground=ground, boxes=tuple(boxes),
                                  jitter_scale=float(cfg.spawn_jitter_scale)))
     return terrain.with_layouts(layouts)
+
+
+def main(argv: list[str] | None = None) -> str:
+    """Print the landing classes at a task's planned footholds on its terrain, without and with landing planks."""
+    import argparse
+
+    from envs import task_registry
+    from envs.base.jump_env import make_terrain
+    from legged_jump.sim.landings import _table, landing_classes
+
+    p = argparse.ArgumentParser(description="Landing classes on a task's terrain, without and with landing planks")
+    p.add_argument("--task", default="a1_jump_rough")
+    p.add_argument("--fraction", type=float, default=1.0, help="terrain.landing_planks.fraction of the second row")
+    p.add_argument("--landings", type=int, default=5000)
+    args = p.parse_args(argv)
+    entry = task_registry.get(args.task)
+    cfg = entry.task_cfg()
+    reference = entry.reference_loader(cfg)
+    feet = planned_touchdown_feet(reference)[:, :2]
+    rows = {}
+    for fraction in (0.0, args.fraction):
+        cfg.terrain.landing_planks.fraction = fraction
+        terrain = make_terrain(cfg, reference)
+        label = f"{args.task}, landing planks {fraction:g} ({len(terrain.layouts)} of {len(terrain.spawn_xy)} pads)"
+        rows[label] = landing_classes(terrain, feet, args.landings)
+    text = _table(rows)
+    print(text)
+    return text
+
+
+if __name__ == "__main__":
+    main()
