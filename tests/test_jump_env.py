@@ -47,7 +47,7 @@ def _set_known_state(env, rng):
 def test_reward_terms_match_hand_computation(env):
     rng = np.random.default_rng(0)
     qpos, qvel = _set_known_state(env, rng)
-    env.ref_step[:] = torch.arange(env.num_envs) * 5
+    env.ref_step[:] = torch.arange(env.num_envs) * 8  # flight and landing steps both
     env.episode_length_buf[:] = env.trigger_step + env.ref_step
     a, a1, a2 = (torch.as_tensor(rng.normal(size=(env.num_envs, 12)), dtype=torch.float) for _ in range(3))
     env.actions[:], env.last_actions[:], env.last_last_actions[:] = a, a1, a2
@@ -64,6 +64,10 @@ def test_reward_terms_match_hand_computation(env):
     dot = np.abs(np.sum(q * q_ref, -1))
     sin_half = np.sqrt(np.clip(1 - dot**2, 0, 1))
     np.testing.assert_allclose(env._reward_base_rot().numpy(), np.exp(-((sin_half / sig.base_rot) ** 2)), rtol=1e-3, atol=1e-6)
+    landing = k >= env.touchdown_step  # the wide landing kernel counts from the planned touch-down only
+    assert 0 < landing.sum() < env.num_envs
+    np.testing.assert_allclose(env._reward_base_rot_landing().numpy(),
+                               landing * np.exp(-((sin_half / sig.base_rot_landing) ** 2)), rtol=1e-3, atol=1e-6)
 
     j_err = ref.joint_pos[k] - st.joint_pos.numpy()
     np.testing.assert_allclose(env._reward_joint_pos().numpy(), np.exp(-np.sum((j_err / sig.joint_pos) ** 2, -1)), rtol=1e-4, atol=1e-6)

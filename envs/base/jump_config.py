@@ -214,12 +214,16 @@ class JumpTaskCfg(BaseConfig):
             # Not in the paper (0 = off): feet on their planned footholds after the planned touch-down, the mean over
             # the four feet of exp(-||xy - xy*||^2 / sigma^2) for each foot in contact (0 for a foot in the air).
             feet_landing = 0.0
+            # Not in the paper (0 = off): the trunk orientation after the planned touch-down with the wide kernel
+            # sigmas.base_rot_landing, a graded signal for staying upright on a landing the plan never saw
+            base_rot_landing = 0.0
 
         class sigmas:  # Table I parameters of exp(-||(x* - x)/sigma||^2)
             base_pos = 0.02
             base_rot = 0.01
             joint_pos = 0.2  # stance and flight
             joint_pos_landing = 2.0  # landing, only with relaxation on
+            base_rot_landing = 0.25  # rad, the landing orientation term
             feet_landing = 0.10  # m, the foothold term (always the paper's kernel form; 0.05 gave no gradient at 10 cm)
 
     class termination:

@@ -836,6 +836,14 @@ class JumpEnv(JumpTask):
         err = quat_error(self.ref_base_quat[self.ref_step], self.state.base_quat)
         return self._tracking(err, self.cfg.rewards.sigmas.base_rot)
 
+    def _reward_base_rot_landing(self) -> torch.Tensor:
+        """The trunk orientation against the plan after the planned touch-down, with the wide kernel
+        ``sigmas.base_rot_landing``: ``base_rot``'s 0.01 rad kernel is 0 for any trunk tilted by a plank under one
+        side, so without it nothing but the fall says which of two failing landings tipped less."""
+        landing = (self.ref_step >= self.touchdown_step) & (self.episode_length_buf >= self.trigger_step)
+        err = quat_error(self.ref_base_quat[self.ref_step], self.state.base_quat)
+        return landing.float() * self._tracking(err, self.cfg.rewards.sigmas.base_rot_landing)
+
     def _reward_joint_pos(self) -> torch.Tensor:
         err = self.ref_joint_pos[self.ref_step] - self.state.joint_pos
         return self._tracking(err, self._joint_sigma())
