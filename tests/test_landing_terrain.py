@@ -127,3 +127,12 @@ def test_bad_plank_settings_are_refused(task) -> None:
             make_terrain(cfg)
     finally:
         planks.fraction = 0.0
+
+
+def test_landing_classes_cli_prints_both_terrains(capsys) -> None:
+    from envs.base.landing_terrain import main
+
+    text = main(["--fraction", "0.2", "--landings", "300"])
+    rows = [line for line in text.splitlines() if line.startswith("| a1_jump_rough")]
+    assert len(rows) == 6 and "landing planks 0 (0 of" in rows[0] and "landing planks 0.2 (" in rows[3]
+    assert text in capsys.readouterr().out
