@@ -9,6 +9,7 @@ import ast
 from pathlib import Path
 
 import pytest
+import yaml
 
 import envs  # noqa: F401  (registers the tasks)
 from envs.base.jump_env import JumpEnv
@@ -176,7 +177,8 @@ def test_shipped_runs_resolve_the_posture_and_seed_they_ran_with(folder: Path) -
     env_cfg, train_cfg, _ = read_run_dir(task, folder)
     assert env_cfg.init_state.default_joint_angles == A1_HOME
     assert env_cfg.init_state.base_height == A1_HOME_HEIGHT
-    assert train_cfg.seed == 1  # what they recorded
+    recorded = yaml.safe_load((folder / "train_cfg.yaml").read_text())["seed"]
+    assert train_cfg.seed == recorded  # what they recorded, not the task's default
 
 
 def test_one_seed_for_the_env_and_ppo() -> None:
