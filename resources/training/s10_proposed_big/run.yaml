@@ -1,20 +1,18 @@
 task: a1_jump_rough
-created: '2026-12-18T18:45:30'
+created: '2026-12-18T19:45:09'
 argv:
 - train.py
 - --task=a1_jump_rough
 - --resume
 - --load_run
-- /work/main/logs/a1_jump_rough/Dec18_17-27-24_s10_P_planks
-- --checkpoint
-- '550'
+- /work/main/resources/training/s10_proposed_big
 - --max_iterations=1500
 - --num_envs=512
 - --seed=4
 - --threads
 - '1'
 - --run_name
-- s10_P_big
+- s10_P_big2
 - --set
 - train.runner.save_interval=5
 - --set

@@ -50,7 +50,7 @@ runner:
     critic:
     - policy
     - privileged
-  run_name: s10_P_big
+  run_name: s10_P_big2
   save_interval: 5
   std_cap:
     end: 0.25
