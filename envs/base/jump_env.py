@@ -810,13 +810,18 @@ class JumpEnv(JumpTask):
         self.extras["episode"] = ep
 
     # --------------------------------------------------------------- rewards
+    def _after_planned_touchdown(self) -> torch.Tensor:
+        """(N,) bool: the world's jump is triggered and its plan is past the planned touch-down (the landing phase
+        the relaxation and the landing terms count from)."""
+        return (self.ref_step >= self.touchdown_step) & (self.episode_length_buf >= self.trigger_step)
+
     def _joint_sigma(self) -> torch.Tensor:
         """sigma of the joint tracking term: relaxed from the planned touch-down step on, if enabled."""
         sig = self.cfg.rewards.sigmas
         if self.cfg.rewards.relaxation_from == "contact":
             landing = self.landed_buf & (self.episode_length_buf >= self.trigger_step)
         else:
-            landing = (self.ref_step >= self.touchdown_step) & (self.episode_length_buf >= self.trigger_step)
+            landing = self._after_planned_touchdown()
         if not self.cfg.rewards.relaxation:
             landing = torch.zeros_like(landing)
         return torch.where(landing, sig.joint_pos_landing, sig.joint_pos)
@@ -840,7 +845,7 @@ class JumpEnv(JumpTask):
         """The trunk orientation against the plan after the planned touch-down, with the wide kernel
         ``sigmas.base_rot_landing``: ``base_rot``'s 0.01 rad kernel is 0 for any trunk tilted by a plank under one
         side, so without it nothing but the fall says which of two failing landings tipped less."""
-        landing = (self.ref_step >= self.touchdown_step) & (self.episode_length_buf >= self.trigger_step)
+        landing = self._after_planned_touchdown()
         err = quat_error(self.ref_base_quat[self.ref_step], self.state.base_quat)
         return landing.float() * self._tracking(err, self.cfg.rewards.sigmas.base_rot_landing)
 
@@ -874,7 +879,7 @@ class JumpEnv(JumpTask):
 
     def _reward_feet_landing(self) -> torch.Tensor:
         """After the planned touch-down: feet in contact on their planned footholds (xy), mean over the feet."""
-        landing = (self.ref_step >= self.touchdown_step) & (self.episode_length_buf >= self.trigger_step)
+        landing = self._after_planned_touchdown()
         sq = torch.sum(torch.square(self.state.foot_pos[..., :2] - self._foothold_targets()), dim=-1)
         sigma = self.cfg.rewards.sigmas.feet_landing
         per_foot = torch.exp(-sq / (sigma * sigma)) * self.state.foot_contact.float()

@@ -222,12 +222,16 @@ class Terrain:
         gx, gy = np.meshgrid(xs, ys, indexing="xy")
         grid_xy = np.stack([gx, gy], axis=-1)
         scale = np.ones(len(self.spawn_xy)) if self.pad_jitter_scale is None else self.pad_jitter_scale.copy()
+        clear: dict[tuple, np.ndarray] = {}  # per landing area: every pad checked against every pad once, not per layout
         for lay in layouts:
             cx, cy = self.spawn_xy[lay.pad]
             level = float(self.height_at(np.array([cx, cy])))
             lo = np.array([cx, cy]) + lay.zone_lo
             hi = np.array([cx, cy]) + lay.zone_hi
-            if lay.pad not in self.clear_pads(lay.zone_lo, lay.zone_hi):
+            zone = (tuple(lay.zone_lo), tuple(lay.zone_hi))
+            if zone not in clear:
+                clear[zone] = self.clear_pads(*zone)
+            if lay.pad not in clear[zone]:
                 raise ValueError(f"the landing area of pad {lay.pad} reaches into another pad's spawn area: lay it out "
                                  "on a pad of clear_pads(), or use a larger terrain.pad_spacing or a smaller area")
             _flatten(heights, xs, ys, tuple((lo + hi) / 2), tuple((hi - lo) / 2), level + lay.ground)
