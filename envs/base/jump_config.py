@@ -76,6 +76,19 @@ class JumpTaskCfg(BaseConfig):
         reference_sampling = "end_sample"
         clip_actions = 10.0
 
+        class landing_reflex:
+            """Beyond the paper: a tilt reflex added to the PD targets after the planned touch-down. Each leg whose
+            hip corner the trunk's tilt lowers extends, ``gain`` rad per rad of tilt (calf straighter by that, thigh
+            back by half of it); the tilt is roll and ``pitch_weight`` x the pitch away from the plan's, each led by
+            ``lead`` s of its rate. Why: on a one-sided step the blind policy lets the low side fold (calf -1.8 ->
+            -2.7 rad, PD error 0.8 rad at Kp 20) and never reacts; the correction that lands it (about 1 rad) is
+            ~16 x PPO's exploration (std 0.25 x action_scale 0.25 rad), so PPO does not find it. The policy's
+            action stays a residual on top; the IMU and the clock are all it needs on a robot. 0: off (the paper)."""
+
+            gain = 0.0  # rad of leg extension per rad of tilt
+            pitch_weight = 0.0  # 0: roll only
+            lead = 0.1  # s
+
     class init_state:
         # The start (homing) posture: None = the robot's MJCF keyframe 'home' (its trunk height qpos[2] and joint
         # angles qpos[7:]), the one source; a value overrides it. The A1's keyframe is the paper's homing posture,

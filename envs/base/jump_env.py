@@ -25,6 +25,7 @@ import numpy as np
 import torch
 
 from envs.base.jump_config import JumpTaskCfg
+from legged_jump.conventions import LEGS
 from legged_jump.sim import (
     SimBackend,
     Terrain,
@@ -340,6 +341,10 @@ class JumpEnv(JumpTask):
         self.episode_length_buf = torch.zeros(n, dtype=torch.long, device=dev)
         self.trigger_step = torch.zeros(n, dtype=torch.long, device=dev)
         self.ref_step = torch.zeros(n, dtype=torch.long, device=dev)
+        self.reflex_offset = f(n, self.num_actions)  # the landing reflex's share of the last PD targets
+        # (x, y) sign of each leg's hip corner, legs in the project's order: front/hind, left/right
+        self._corner_sign = torch.tensor([[1.0 if leg[0] == "F" else -1.0, 1.0 if leg[1] == "L" else -1.0]
+                                          for leg in LEGS], device=dev)
         self.env_origins = f(n, 3)
         self.foothold_height = f(n, self.state.foot_contact.shape[1])  # ground under the planned footholds - spawn
         self.friction = f(n)
@@ -464,9 +469,29 @@ class JumpEnv(JumpTask):
         """PD targets: the scaled actions around ``action_offset()`` (N, 12), or around ``substep_offsets()``
         (N, decimation, 12: one target per physics substep) with ``control.reference_sampling = "physics_rate"``."""
         scaled = self.cfg.control.action_scale * self.actions
+        if self.cfg.control.landing_reflex.gain:
+            self.reflex_offset = self.landing_reflex()
+            scaled = scaled + self.reflex_offset
         if self.cfg.control.action_offset == "reference" and self.cfg.control.reference_sampling == "physics_rate":
             return self.substep_offsets() + scaled.unsqueeze(1)
         return self.action_offset() + scaled
+
+    def landing_reflex(self) -> torch.Tensor:
+        """The tilt reflex's joint offsets (N, 12; ``control.landing_reflex``): zero before the planned touch-down
+        and for legs the tilt raises. Computed from the state at the start of the step, as the policy's action."""
+        c = self.cfg.control.landing_reflex
+        rpy = quat_to_euler_xyz(self.state.base_quat)
+        plan_pitch = quat_to_euler_xyz(self.ref_base_quat[self.ref_step])[:, 1]
+        rate = self.state.base_ang_vel
+        roll = rpy[:, 0] + c.lead * rate[:, 0]
+        pitch = (rpy[:, 1] - plan_pitch) + c.lead * rate[:, 1]
+        # how far each hip corner drops (unit lever arms): +y roll lifts the left side, +pitch lowers the nose
+        drop = -(self._corner_sign[:, 1] * roll[:, None] - c.pitch_weight * self._corner_sign[:, 0] * pitch[:, None])
+        ext = c.gain * torch.clamp(drop, min=0.0) * self._after_planned_touchdown().unsqueeze(1)
+        out = torch.zeros(self.num_envs, 4, 3, device=self.device)
+        out[:, :, 1] = -0.5 * ext  # thigh back
+        out[:, :, 2] = ext  # calf straighter
+        return out.reshape(self.num_envs, self.num_actions)
 
     def joint_setpoint(self) -> torch.Tensor:
         """The joint angles the PD steered to over the last step (N, 12): the scaled action around the homing posture,
@@ -474,6 +499,8 @@ class JumpEnv(JumpTask):
         ``action_offset`` folds into the PD target as an angle). What a tracking figure compares with the measured
         and the planned angles."""
         scaled = self.cfg.control.action_scale * self.actions
+        if self.cfg.control.landing_reflex.gain:
+            scaled = scaled + self.reflex_offset
         if self.cfg.control.action_offset != "reference":
             return self.default_joint_pos + scaled
         end = torch.clamp(self.episode_length_buf - self.trigger_step, 0, self.ref_len - 1)
