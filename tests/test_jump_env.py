@@ -320,3 +320,40 @@ def test_base_config_keeps_the_original_control_law():
     assert env._joint_targets().shape == (2, 12)
     with pytest.raises(ValueError, match="reference_sampling"):
         _env(n=1, control__reference_sampling="bogus")
+
+
+def _quat_rpy(roll: float, pitch: float) -> list[float]:
+    """wxyz of roll about x, then pitch about y (yaw 0): q = q_pitch * q_roll."""
+    cr, sr, cp, sp = math.cos(roll / 2), math.sin(roll / 2), math.cos(pitch / 2), math.sin(pitch / 2)
+    return [cp * cr, cp * sr, sp * cr, -sp * sr]
+
+
+def test_landing_reflex_extends_the_lowered_legs_after_touchdown_only():
+    """control.landing_reflex, hand-computed: a right-side-down roll of 0.1 rad extends FR and RR by gain x 0.1
+    (calf +, thigh - half of it) and nothing else; the same roll before the planned touch-down does nothing; a
+    nose-down pitch beyond the plan's lowers the front corners; the PD targets carry the offset."""
+    env = _env(A1JumpRoughCfg, n=3, terrain__kind="flat", control__landing_reflex__gain=2.0,
+               control__landing_reflex__lead=0.0, control__landing_reflex__pitch_weight=1.0)
+    td = env.touchdown_step
+    env.episode_length_buf[:] = env.trigger_step + torch.tensor([td + 2, td - 3, td + 2])
+    env._update_ref_step()
+    q_ref = env.ref_base_quat[env.ref_step]
+    w, x, y, z = q_ref[2].tolist()
+    plan_pitch = math.asin(max(-1.0, min(1.0, 2 * (w * y - z * x))))
+    quats = torch.tensor([_quat_rpy(0.1, plan_pitch), _quat_rpy(0.1, 0.0), _quat_rpy(0.0, plan_pitch + 0.05)])
+    env.state.base_quat[:] = quats
+    env.state.base_ang_vel[:] = 0.0
+    off = env.landing_reflex().reshape(3, 4, 3)
+    # roll +0.1 about x (forward; y left, z up): the left side rises, the right side (FR, RR) goes down
+    expected = torch.zeros(3, 4, 3)
+    expected[0, [0, 2], 1], expected[0, [0, 2], 2] = -0.1, 0.2
+    expected[2, [0, 1], 1], expected[2, [0, 1], 2] = -0.05, 0.1  # nose down 0.05 beyond the plan: front legs
+    torch.testing.assert_close(off, expected, atol=1e-5, rtol=0)
+    env.actions[:] = 0.3
+    targets = env._joint_targets()  # (N, decimation, 12) with the rough task's physics-rate plan
+    last = targets[:, -1] if targets.dim() == 3 else targets
+    scaled = env.cfg.control.action_scale * env.actions
+    torch.testing.assert_close(last - env.action_offset() - scaled, off.reshape(3, 12), atol=1e-5, rtol=0)
+    torch.testing.assert_close(env.joint_setpoint() - env.ref_joint_pos[
+        torch.clamp(env.episode_length_buf - env.trigger_step, 0, env.ref_len - 1)] - scaled, off.reshape(3, 12),
+        atol=1e-5, rtol=0)
