@@ -199,3 +199,19 @@ def test_shipped_baseline_export_jumps_at_the_env_dt():
     assert not trace["trunk_contact"].any()
     assert np.isfinite(err).all() and err.max() < 0.08, err
     assert abs(trace["base_pos"][-1, 0] - 0.8) < 0.1
+
+
+def test_export_refuses_a_landing_reflex_before_writing(tmp_path):
+    """A policy trained with control.landing_reflex runs PD targets the deploy loop does not build yet: its export
+    says so and writes nothing (no policy files without the law they need)."""
+    run = load_run("a1_jump_flat", str(POLICY_DIR))
+    cfg = deployment_cfg(run.env_cfg)
+    cfg.env.num_envs = 1
+    cfg.sim.nthread = 1
+    cfg.control.landing_reflex.gain = 4.0
+    env, _ = task_registry.make_env("a1_jump_flat", env_cfg=cfg, reference=run.reference)
+    _, runner = policy_from_checkpoint(env, run.train_cfg, run.checkpoint)
+    out = tmp_path / "exported"
+    with pytest.raises(ValueError, match="landing_reflex"):
+        export_policy(runner.alg.get_policy(), env.num_obs, out, env=env, task="a1_jump_flat")
+    assert not out.exists()

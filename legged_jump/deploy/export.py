@@ -49,6 +49,12 @@ def deploy_config_from_env(env: JumpTask, task: str) -> DeployConfig:
         return [float(v) for v in np.broadcast_to(np.asarray(value, dtype=float), (model.nu,))]
 
     c = cfg.control
+    reflex = getattr(c, "landing_reflex", None)
+    if reflex is not None and float(reflex.gain) != 0.0:
+        # the PD targets of such a policy carry the reflex; a loop without it would run another controller
+        raise ValueError(f"control.landing_reflex.gain = {reflex.gain}: the deploy loop does not run the landing "
+                         "reflex yet, so this policy cannot be exported for deployment (evaluate it with "
+                         "evaluate.py, which runs the env's control law)")
     return DeployConfig(
         task=task,
         joint_names=names,
