@@ -11,7 +11,7 @@ from __future__ import annotations
 import mujoco
 import numpy as np
 
-__all__ = ["LEGS", "quat_to_mat"]
+__all__ = ["LEGS", "quat_to_mat", "roll_pitch"]
 
 LEGS: tuple[str, ...] = ("FR", "FL", "RR", "RL")
 
@@ -21,3 +21,11 @@ def quat_to_mat(quat: np.ndarray) -> np.ndarray:
     mat = np.zeros(9)
     mujoco.mju_quat2Mat(mat, np.asarray(quat, dtype=float))
     return mat.reshape(3, 3)
+
+
+def roll_pitch(quat: np.ndarray) -> np.ndarray:
+    """Roll and pitch (..., 2) of wxyz quaternions (ZYX Euler angles, as in the paper's figures)."""
+    w, x, y, z = np.moveaxis(np.asarray(quat, dtype=float), -1, 0)
+    roll = np.arctan2(2 * (w * x + y * z), 1 - 2 * (x * x + y * y))
+    pitch = np.arcsin(np.clip(2 * (w * y - z * x), -1.0, 1.0))
+    return np.stack([roll, pitch], axis=-1)

@@ -201,17 +201,32 @@ def test_shipped_baseline_export_jumps_at_the_env_dt():
     assert abs(trace["base_pos"][-1, 0] - 0.8) < 0.1
 
 
-def test_export_refuses_a_landing_reflex_before_writing(tmp_path):
-    """A policy trained with control.landing_reflex runs PD targets the deploy loop does not build yet: its export
-    says so and writes nothing (no policy files without the law they need)."""
+
+def test_deploy_loop_runs_the_landing_reflex_as_the_env(tmp_path):
+    """control.landing_reflex (gain 4, pitch weight 1) reaches deploy.json, and the loop at the env's dt runs the
+    same PD targets: the trunk path within 1 cm of the env's over the episode, with the reflex active (the targets
+    move by it after the planned touch-down)."""
     run = load_run("a1_jump_flat", str(POLICY_DIR))
     cfg = deployment_cfg(run.env_cfg)
     cfg.env.num_envs = 1
+    cfg.init_state.joint_noise = 0.0
     cfg.sim.nthread = 1
+    cfg.domain_rand.friction_range = [FRICTION, FRICTION]
+    cfg.domain_rand.num_friction_variants = 1
+    cfg.domain_rand.trigger_jitter = False
     cfg.control.landing_reflex.gain = 4.0
+    cfg.control.landing_reflex.pitch_weight = 1.0
     env, _ = task_registry.make_env("a1_jump_flat", env_cfg=cfg, reference=run.reference)
-    _, runner = policy_from_checkpoint(env, run.train_cfg, run.checkpoint)
+    policy, runner = policy_from_checkpoint(env, run.train_cfg, run.checkpoint)
     out = tmp_path / "exported"
-    with pytest.raises(ValueError, match="landing_reflex"):
-        export_policy(runner.alg.get_policy(), env.num_obs, out, env=env, task="a1_jump_flat")
-    assert not out.exists()
+    export_policy(runner.alg.get_policy(), env.num_obs, out, env=env, task="a1_jump_flat")
+    path, reflex = [], []
+    rollout_jump(env, policy, on_step=lambda e: (path.append(e.state.base_pos[0].numpy().copy()),
+                                                 reflex.append(e.reflex_offset[0].numpy().copy())))
+    assert np.abs(np.array(reflex)).max() > 0.05  # the reflex acted in the env
+    ctrl, dcfg = load_controller(out, dt=0.005, trigger_step=int(env.trigger_step[0]))
+    assert dcfg.landing_reflex == {"gain": 4.0, "pitch_weight": 1.0, "lead": 0.1}
+    trace = run_jump(ctrl, MujocoRobot(dcfg, 0.005, friction=FRICTION), len(path) * dcfg.policy_dt,
+                     origin=env.env_origins[0].numpy().copy())
+    gap = np.linalg.norm(trace["base_pos"] - np.array(path), axis=-1)
+    assert gap.max() < 0.01, f"max {gap.max():.4f} m at step {gap.argmax()}"

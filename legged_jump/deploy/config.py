@@ -77,6 +77,8 @@ class DeployConfig:
     base_height: float  # m: trunk origin above the ground in the start posture
     robot_mjcf: str  # the task's asset.file (relative to the repository root, or absolute)
     contact: dict[str, Any] = field(default_factory=dict)  # simulation only: cone, impratio of the task
+    # the task's control.landing_reflex ({gain, pitch_weight, lead}); {} (and files written before it): off
+    landing_reflex: dict[str, float] = field(default_factory=dict)
     files: dict[str, str] = field(default_factory=dict)  # role -> file name in the same folder
     sha256: dict[str, str] = field(default_factory=dict)  # file name -> digest at export
     format: str = FORMAT
@@ -160,6 +162,11 @@ class DeployConfig:
         if len(window) != 2 or not 0 <= _finite(window[0], source, "trigger_window") <= _finite(
                 window[1], source, "trigger_window"):
             raise DeployConfigError(f"{source}: trigger_window must be [earliest, latest] seconds, got {window}")
+        if not isinstance(self.landing_reflex, dict) or set(self.landing_reflex) - {"gain", "pitch_weight", "lead"}:
+            raise DeployConfigError(f"{source}: landing_reflex must be {{}} or {{gain, pitch_weight, lead}}, got "
+                                    f"{self.landing_reflex!r}")
+        for key, value in self.landing_reflex.items():
+            _finite(value, source, f"landing_reflex.{key}")
         for i, t in enumerate(self.obs_terms):
             if t.name in ("joint_pos", "joint_vel", "actions", "ref_joint_pos") and t.size != n:
                 raise DeployConfigError(f"{source}: obs_terms[{i}] ({t.name}) has size {t.size}, the robot {n} joints")

@@ -22,6 +22,7 @@ from pathlib import Path
 
 import numpy as np
 
+from legged_jump.conventions import LEGS, roll_pitch
 from legged_jump.deploy.config import DeployConfig
 
 __all__ = ["JointCommand", "JumpController", "RobotState", "gravity_in_body", "plan_torques"]
@@ -115,8 +116,39 @@ class JumpController:
         # the policy's view of the plan: one sample per policy step (JumpEnv.ref_joint_pos)
         self.ref_obs_q = np.asarray(reference.resample(cfg.policy_dt).joint_pos, dtype=float)
         self._init_law(reference, robot_mjcf)
+        self._init_reflex(reference)
         self.trigger_step = trigger_step
         self.reset()
+
+    def _init_reflex(self, reference) -> None:
+        """The landing reflex's constants (``JumpEnv.landing_reflex``): the planned touch-down's policy step, the
+        plan's pitch per policy step, and each leg's hip-corner signs from its joint names."""
+        self.reflex_gain = float(self.cfg.landing_reflex.get("gain", 0.0))
+        if not self.reflex_gain:
+            return
+        self.touchdown_step = int(round(reference.t_touchdown / self.cfg.policy_dt))
+        self.ref_pitch = roll_pitch(np.asarray(reference.resample(self.cfg.policy_dt).base_quat, dtype=float))[:, 1]
+        legs = [name[:2] for name in self.cfg.joint_names[::3]]
+        if sorted(legs) != sorted(LEGS):
+            raise ValueError(f"the landing reflex needs the legs {LEGS} (joint names starting with them), got {legs}")
+        self.corner = np.array([[1.0 if leg[0] == "F" else -1.0, 1.0 if leg[1] == "L" else -1.0] for leg in legs])
+
+    def reflex(self, state: RobotState, step: int) -> np.ndarray:
+        """The reflex's joint offsets (12,) at policy step ``step``: zero before the planned touch-down."""
+        out = np.zeros(self.cfg.num_actions)
+        if not self.reflex_gain or self.trigger_step is None or step < self.trigger_step:
+            return out
+        k = min(step - self.trigger_step, len(self.ref_pitch) - 1)
+        if k < self.touchdown_step:
+            return out
+        lead = float(self.cfg.landing_reflex.get("lead", 0.0))
+        pw = float(self.cfg.landing_reflex.get("pitch_weight", 0.0))
+        roll, pitch = roll_pitch(np.asarray(state.base_quat, dtype=float)[None])[0]
+        w = np.asarray(state.base_ang_vel, dtype=float)
+        r, p = roll + lead * w[0], (pitch - self.ref_pitch[k]) + lead * w[1]
+        ext = self.reflex_gain * np.clip(-(self.corner[:, 1] * r - pw * self.corner[:, 0] * p), 0.0, None)
+        out[1::3], out[2::3] = -0.5 * ext, ext  # thigh back by half, calf straighter
+        return out
 
     def _init_law(self, reference, robot_mjcf: str | Path | None) -> None:
         """Per-tick tables of the plan at the loop's rate: row 0 standing, row i + 1 the i-th tick after the trigger
@@ -143,6 +175,7 @@ class JumpController:
         """Back to the start: no tick done, zero previous action, the trigger as given at construction."""
         self.tick_count = 0
         self.action = np.zeros(self.cfg.num_actions)
+        self.reflex_offset = np.zeros(self.cfg.num_actions)
         self.last_obs: np.ndarray | None = None
 
     def trigger(self) -> None:
@@ -184,6 +217,7 @@ class JumpController:
                 raise ValueError(f"the policy returned {out.shape} actions (finite: {bool(np.isfinite(out).all())}), "
                                  f"the robot needs {self.cfg.num_actions} finite ones")
             self.action = np.clip(out, -self.cfg.action_clip, self.cfg.action_clip)
+            self.reflex_offset = self.reflex(state, step)
             self.last_obs = obs
         cmd = self.command(self.tick_count)
         self.tick_count += 1
@@ -191,7 +225,7 @@ class JumpController:
 
     def command(self, tick: int) -> JointCommand:
         """The joint command of ``tick`` for the action being held (the feedforward PD law)."""
-        scaled = self.cfg.action_scale * self.action
+        scaled = self.cfg.action_scale * self.action + self.reflex_offset
         if self.cfg.action_offset != "reference":
             q = self.default_q + scaled
             return JointCommand(q, np.zeros_like(q), self.kp, self.kd, np.zeros_like(q))

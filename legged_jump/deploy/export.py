@@ -49,12 +49,9 @@ def deploy_config_from_env(env: JumpTask, task: str) -> DeployConfig:
         return [float(v) for v in np.broadcast_to(np.asarray(value, dtype=float), (model.nu,))]
 
     c = cfg.control
-    reflex = getattr(c, "landing_reflex", None)
-    if reflex is not None and float(reflex.gain) != 0.0:
-        # the PD targets of such a policy carry the reflex; a loop without it would run another controller
-        raise ValueError(f"control.landing_reflex.gain = {reflex.gain}: the deploy loop does not run the landing "
-                         "reflex yet, so this policy cannot be exported for deployment (evaluate it with "
-                         "evaluate.py, which runs the env's control law)")
+    reflex = getattr(c, "landing_reflex", None)  # tasks without the field run no reflex
+    reflex_fields = ({} if reflex is None or float(reflex.gain) == 0.0 else
+                     {k: float(getattr(reflex, k)) for k in ("gain", "pitch_weight", "lead")})
     return DeployConfig(
         task=task,
         joint_names=names,
@@ -75,6 +72,7 @@ def deploy_config_from_env(env: JumpTask, task: str) -> DeployConfig:
         base_height=float(env.home_base_height),
         robot_mjcf=str(cfg.asset.file),
         contact={"cone": str(cfg.sim.cone or ""), "impratio": float(cfg.sim.impratio or 0.0)},
+        landing_reflex=reflex_fields,
     )
 
 

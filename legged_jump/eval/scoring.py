@@ -24,6 +24,7 @@ from dataclasses import asdict, dataclass, field
 
 import numpy as np
 
+from legged_jump.conventions import roll_pitch
 from legged_jump.eval.scenarios import FEET
 from legged_jump.sim.terrain import Box
 
@@ -163,14 +164,6 @@ class TrialResult:
 
     def to_dict(self) -> dict:
         return asdict(self)
-
-
-def roll_pitch(quat: np.ndarray) -> np.ndarray:
-    """Roll and pitch (..., 2) of wxyz quaternions (ZYX Euler angles, as in the paper's figures)."""
-    w, x, y, z = np.moveaxis(np.asarray(quat, dtype=float), -1, 0)
-    roll = np.arctan2(2 * (w * x + y * z), 1 - 2 * (x * x + y * y))
-    pitch = np.arcsin(np.clip(2 * (w * y - z * x), -1.0, 1.0))
-    return np.stack([roll, pitch], axis=-1)
 
 
 def longest_run(mask: np.ndarray) -> int:

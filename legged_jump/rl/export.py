@@ -45,7 +45,7 @@ def export_policy(actor: torch.nn.Module, obs_dim: int, out_dir: str | Path, env
     if env is not None:  # a run the deploy loop cannot reproduce is refused before anything is written
         from legged_jump.deploy.export import deploy_config_from_env
 
-        deploy_config_from_env(env, task or "")
+        deploy_config_from_env(env, task or "").check()
     out_dir.mkdir(parents=True, exist_ok=True)
     (out_dir / "deploy.json").unlink(missing_ok=True)  # the old config would vouch for files being replaced
     jit_module = actor.as_jit().to("cpu").eval()
