@@ -357,3 +357,9 @@ def test_landing_reflex_extends_the_lowered_legs_after_touchdown_only():
     torch.testing.assert_close(env.joint_setpoint() - env.ref_joint_pos[
         torch.clamp(env.episode_length_buf - env.trigger_step, 0, env.ref_len - 1)] - scaled, off.reshape(3, 12),
         atol=1e-5, rtol=0)
+
+
+
+def test_landing_reflex_refuses_a_negative_lead():
+    with pytest.raises(ValueError, match="landing_reflex.lead"):
+        _env(A1JumpRoughCfg, n=1, terrain__kind="flat", control__landing_reflex__lead=-0.1)

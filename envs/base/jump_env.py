@@ -177,6 +177,9 @@ class JumpEnv(JumpTask):
             raise ValueError(f"init_state.landing_init_window must be [lo, hi] seconds before touch-down with 0 <= lo <= "
                              f"hi (got {list(cfg.init_state.landing_init_window)}) and landing_init_prob in [0, 1] "
                              f"(got {cfg.init_state.landing_init_prob})")
+        if cfg.control.landing_reflex.lead < 0:
+            raise ValueError(f"control.landing_reflex.lead is the rate's lead in seconds and must be >= 0, got "
+                             f"{cfg.control.landing_reflex.lead}")
         if cfg.rewards.tracking_form not in ("paper", "legged_gym"):
             raise ValueError(f"rewards.tracking_form must be 'paper' or 'legged_gym', got '{cfg.rewards.tracking_form}'")
         self.cfg = cfg
