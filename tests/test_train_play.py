@@ -172,3 +172,47 @@ def test_std_cap_lowers_the_exploration_std_on_schedule(tmp_path, monkeypatch):
     assert seen[:2] == [pytest.approx(0.5, abs=0.02)] * 2  # init_std 0.5, no ceiling yet
     assert seen[2:] == [pytest.approx(0.4), pytest.approx(0.3), pytest.approx(0.2)]
     assert float(runner.alg.actor.distribution.std_param.detach().min()) > 0.45
+
+
+def test_ppo_stores_the_observation_it_acted_on(tmp_path, monkeypatch):
+    """rsl-rl's PPO.act keeps a reference to the observation and copies it into its storage after env.step: the
+    env must hand out new tensors each step, or the storage pairs a_t with o_t+1 (every run before session 11 did,
+    and the update's action distribution then differed from the rollout's by a KL of 0.15-0.25 before any update).
+    Checked on a real rollout: the stored observations are the ones the actor saw, and the first mini-batch's KL
+    between the rollout's distribution and the update's (the same parameters) is zero."""
+    from legged_jump.rl.runner import make_task_runner
+
+    monkeypatch.setenv("LEGGED_JUMP_LOGS", str(tmp_path))
+    args = _args(max_iterations=1, overrides=["train.runner.num_steps_per_env=6"], init_from=None)
+    env, _ = task_registry.make_env(TASK, args)
+    runner, _, _ = make_task_runner(env, TASK, args)
+    alg = runner.alg
+    acted: list[torch.Tensor] = []
+    act = alg.act
+
+    def spy_act(obs):
+        acted.append(obs["policy"].clone())
+        return act(obs)
+
+    kls: list[float] = []
+    kl_of = alg.actor.get_kl_divergence
+
+    def spy_kl(old, new):
+        kl = kl_of(old, new)
+        kls.append(float(kl.mean()))
+        return kl
+
+    stored: list[torch.Tensor] = []
+    update = alg.update
+
+    def spy_update(*a, **kw):
+        stored.append(alg.storage.observations["policy"].clone())
+        return update(*a, **kw)
+
+    alg.act, alg.update = spy_act, spy_update
+    alg.actor.get_kl_divergence = spy_kl
+    runner.learn(num_learning_iterations=1)
+    assert len(acted) == 6 and stored[0].shape[0] == 6
+    for t in range(6):
+        torch.testing.assert_close(stored[0][t], acted[t], atol=0, rtol=0)
+    assert kls[0] == pytest.approx(0.0, abs=1e-9)

@@ -368,13 +368,10 @@ class JumpEnv(JumpTask):
             self.observations_as_tensordict()
 
     def observations_as_tensordict(self) -> None:
-        """From now on return the observations as a ``TensorDict`` over the same tensors (no copy): the form
-        rsl-rl's runner, storage and models take. Idempotent."""
-        from tensordict import TensorDict
-
-        if not isinstance(self._obs, TensorDict):
-            self._obs = TensorDict(dict(self._obs), batch_size=[self.num_envs], device=self.device)
+        """From now on return the observations as a ``TensorDict`` (the current ones over the same tensors, no
+        copy): the form rsl-rl's runner, storage and models take. Idempotent."""
         self._tensordict_obs = True
+        self._obs = self._pack_observations(self._obs["policy"], self._obs["privileged"])
 
     def _prepare_reward_functions(self) -> None:
         """Find ``_reward_<name>`` for every non-zero weight; weights are per second (scaled by the step dt)."""
@@ -412,7 +409,6 @@ class JumpEnv(JumpTask):
         self.gravity_b[:] = quat_rotate_inverse(st.base_quat, self.gravity_w)
         ref_q = self.ref_joint_pos[self.ref_step]
         triggered = (self.episode_length_buf >= self.trigger_step).float().unsqueeze(-1)
-        policy = self._obs["policy"]
         terms = {
             "ang_vel": st.base_ang_vel * s.ang_vel,
             "gravity": self.gravity_b,
@@ -422,10 +418,15 @@ class JumpEnv(JumpTask):
             "ref_joint_pos": (ref_q - self.default_joint_pos) * s.joint_pos,
             "trigger": triggered,
         }
-        torch.cat([terms[name] for name in self.policy_obs_layout], dim=-1, out=policy)
+        # New tensors every step, never written in place: rsl-rl's PPO.act keeps a reference to the observation it
+        # acted on and copies it into its storage only after env.step; an in-place update would store the next
+        # step's observation with this step's action (every run before session 11 trained so: the update saw
+        # pi(a_t | o_t+1), a KL of 0.15-0.25 between the rollout's and the update's action distributions with no
+        # parameter change, which pinned the adaptive learning rate at its 1e-5 floor).
+        policy = torch.cat([terms[name] for name in self.policy_obs_layout], dim=-1)
         if self.cfg.observations.add_noise:
             noise = torch.rand(policy.shape, generator=self._torch_gen, device=self.device) * 2 - 1
-            policy.add_(noise * self.obs_noise)
+            policy = policy + noise * self.obs_noise
         base_lin_vel_b = quat_rotate_inverse(st.base_quat, st.base_lin_vel)
         pos_err = self.ref_base_pos[self.ref_step] + self.env_origins - st.base_pos
         phase = (self.ref_step.float() / max(self.ref_len - 1, 1)).unsqueeze(-1)
@@ -440,7 +441,17 @@ class JumpEnv(JumpTask):
         if self.cfg.observations.critic_footholds:
             terms["foothold_offset"] = (st.foot_pos[..., :2] - self._foothold_targets()).flatten(1)
             terms["foothold_height"] = self.foothold_height
-        torch.cat([terms[name] for name in self.privileged_obs_layout], dim=-1, out=self._obs["privileged"])
+        privileged = torch.cat([terms[name] for name in self.privileged_obs_layout], dim=-1)
+        self._obs = self._pack_observations(policy, privileged)
+
+    def _pack_observations(self, policy: torch.Tensor, privileged: torch.Tensor) -> Observations:
+        """The two observation sets in the form this env returns (a TensorDict for rsl-rl, else a plain dict)."""
+        obs = {"policy": policy, "privileged": privileged}
+        if not self._tensordict_obs:
+            return obs
+        from tensordict import TensorDict
+
+        return TensorDict(obs, batch_size=[self.num_envs], device=self.device)
 
     def get_observations(self) -> Observations:
         return self._obs
