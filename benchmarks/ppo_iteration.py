@@ -23,7 +23,7 @@ from legged_jump.rl.runner import make_runner, train_cfg_to_dict
 from legged_jump.utils.task_registry import task_registry
 
 #: What a variant changes: "none" no symmetry, "loss" rsl-rl's mirror loss (the rough tasks' default), "augment"
-#: mirrored samples; "+compile" wraps the actor's and critic's MLPs in torch.compile, "+mbK" K mini-batches per epoch.
+#: mirrored samples; "+compile" sets train.runner.compile (the MLPs through torch.compile), "+mbK" K mini-batches per epoch.
 VARIANT_HELP = "comma-separated: none | loss | augment, each optionally +compile and/or +mbK (e.g. loss+mb2)"
 
 
@@ -55,11 +55,9 @@ def measure(task: str, num_envs: int, iterations: int, symmetry: str = "none", c
         train_cfg.algorithm.symmetry_cfg.mirror_loss_coeff = 5.0
     if mini_batches:
         train_cfg.algorithm.num_mini_batches = mini_batches
+    train_cfg.runner.compile = compile  # what train.py does with --set train.runner.compile=true
     env, _ = task_registry.make_env(task, env_cfg=env_cfg)
     runner = make_runner(env, train_cfg_to_dict(train_cfg), log_dir=None)
-    if compile:
-        for model in (runner.alg.actor, runner.alg.critic):
-            model.mlp = torch.compile(model.mlp)
     steps = train_cfg.runner.num_steps_per_env
     collect, learn = [], []
     obs = env.get_observations()

@@ -216,3 +216,31 @@ def test_ppo_stores_the_observation_it_acted_on(tmp_path, monkeypatch):
     for t in range(6):
         torch.testing.assert_close(stored[0][t], acted[t], atol=0, rtol=0)
     assert kls[0] == pytest.approx(0.0, abs=1e-9)
+
+
+def test_compiled_training_writes_checkpoints_that_load_without_compile(tmp_path, monkeypatch):
+    """train.runner.compile runs the MLPs through torch.compile in place: a real iteration trains, the actions match
+    the plain module's, and the checkpoint's names are the plain ones, so play, evaluation and export load it with
+    compile off (strict load)."""
+    from legged_jump.rl.runner import make_task_runner
+
+    monkeypatch.setenv("LEGGED_JUMP_LOGS", str(tmp_path))
+    args = _args(max_iterations=1, overrides=["train.runner.num_steps_per_env=4", "train.runner.compile=true"],
+                 init_from=None)
+    env, _ = task_registry.make_env(TASK, args)
+    runner, _, _ = make_task_runner(env, TASK, args)
+    assert runner.compiled
+    runner.learn(num_learning_iterations=1)
+    path = tmp_path / "compiled.pt"
+    runner.save(str(path))
+    saved = torch.load(path, weights_only=False)
+    names = [k for part in ("actor_state_dict", "critic_state_dict") for k in saved[part]]
+    assert names and not any("_orig_mod" in k for k in names)
+
+    plain_args = _args(max_iterations=1, overrides=["train.runner.num_steps_per_env=4"], init_from=None)
+    plain, _, _ = make_task_runner(env, TASK, plain_args)
+    assert not plain.compiled
+    plain.load(str(path))  # strict
+    obs = env.get_observations()
+    with torch.inference_mode():
+        torch.testing.assert_close(plain.alg.actor(obs), runner.alg.actor(obs), atol=1e-5, rtol=1e-5)

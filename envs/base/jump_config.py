@@ -360,6 +360,11 @@ class JumpTrainCfg(BaseConfig):
         # observations.critic_footholds): its actor is loaded, the new critic starts from random weights, and its
         # first advantages would be noise the actor follows. 0 = off.
         critic_warmup = 0
+        # Run the actor's and critic's MLPs through torch.compile (nn.Module.compile: the weights keep their names,
+        # so checkpoints load anywhere without it). Not in rsl-rl. Why: on this CPU the PPO update with the mirror
+        # loss is half of a rough iteration, and compiling it saved 16 % of the update (docs/benchmarks.md, "PPO
+        # iteration"); it costs a compilation of tens of seconds at the start of each run.
+        compile = False
 
         class std_cap:
             """A ceiling on PPO's exploration std (not in the paper): none before ``start_iteration``, then lowered

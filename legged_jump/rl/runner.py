@@ -104,6 +104,7 @@ class JumpRunner(OnPolicyRunner):
         train_cfg = dict(train_cfg)
         self.std_cap = train_cfg.pop("std_cap", None)  # ours, not rsl-rl's
         self.critic_warmup = int(train_cfg.pop("critic_warmup", 0) or 0)  # ours too
+        self.compiled = bool(train_cfg.pop("compile", False))  # ours too
         # rsl-rl's storage and models take a TensorDict, which the env builds only when asked (an evaluation env
         # has a plain dict); and JumpEnv, which does not inherit rsl-rl's VecEnv (importing it costs an evaluation
         # 1-2 s), counts as one wherever rsl-rl or a user checks
@@ -115,6 +116,19 @@ class JumpRunner(OnPolicyRunner):
         # run, and an empty git/ folder); this repository's state is the one that says what code trained the run
         self.logger.git_status_repos = [str(ROOT_DIR)] if (ROOT_DIR / ".git").exists() else []
         self.last_saved: Path | None = None
+        if self.compiled:
+            self.compile_models()
+
+    def compile_models(self) -> None:
+        """Compile the actor's and critic's MLPs in place (``nn.Module.compile``): the state-dict names stay those
+        of the plain modules, so a checkpoint written here loads without torch.compile."""
+        for name in ("actor", "critic"):
+            model = getattr(self.alg, name, None)
+            mlp = getattr(model, "mlp", None)
+            if not isinstance(mlp, torch.nn.Module):
+                raise ValueError(f"train.runner.compile is set, but the {name} ({type(model).__name__}) has no MLP "
+                                 "to compile: set train.runner.compile = False")
+            mlp.compile()
 
     def apply_std_cap(self, iteration: int) -> float | None:
         """Set the actor distribution's upper std bound (rsl-rl clamps the std to ``std_range`` when it builds the
