@@ -363,3 +363,24 @@ def test_landing_reflex_extends_the_lowered_legs_after_touchdown_only():
 def test_landing_reflex_refuses_a_negative_lead():
     with pytest.raises(ValueError, match="landing_reflex.lead"):
         _env(A1JumpRoughCfg, n=1, terrain__kind="flat", control__landing_reflex__lead=-0.1)
+
+
+def test_stance_contact_counts_planned_stance_feet_in_the_air(env):
+    """Before the planned take-off, each foot the plan has on the ground but that is in the air counts 1/4; in the
+    flight and the landing nothing counts (on a plank a foot may rightly be in the air there)."""
+    rng = np.random.default_rng(1)
+    _set_known_state(env, rng)
+    env.ref_step[:] = torch.arange(env.num_envs) * 8
+    env.episode_length_buf[:] = env.trigger_step + env.ref_step
+    # half the robots lowered so their feet press the ground, the others held 3 cm above standing height
+    qpos = env.sim.state.qpos.clone()
+    qpos[:, 7:] = env.default_joint_pos
+    qpos[:, 2] = torch.where(torch.arange(env.num_envs) % 2 == 0, 0.25, 0.33)
+    env.sim.reset(torch.arange(env.num_envs), qpos, torch.zeros(env.num_envs, 18))
+    k = env.ref_step.numpy()
+    planned = env.reference.resample(env.step_dt).contact[k] & (k < env.takeoff_step)[:, None]
+    contact = env.state.foot_contact.numpy().astype(bool)
+    expected = (planned & ~contact).mean(-1)
+    assert contact.any() and not contact.all()
+    np.testing.assert_allclose(env._reward_stance_contact().numpy(), expected)
+    assert expected.max() > 0 and (expected[k >= env.takeoff_step] == 0).all()

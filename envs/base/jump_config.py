@@ -230,6 +230,9 @@ class JumpTaskCfg(BaseConfig):
             # Not in the paper (0 = off): the trunk orientation after the planned touch-down with the wide kernel
             # sigmas.base_rot_landing, a graded signal for staying upright on a landing the plan never saw
             base_rot_landing = 0.0
+            # Not in the paper (0 = off): before the planned take-off, the share of the feet the plan has on the ground
+            # that are in the air (a hop before the jump)
+            stance_contact = 0.0
 
         class sigmas:  # Table I parameters of exp(-||(x* - x)/sigma||^2)
             base_pos = 0.02

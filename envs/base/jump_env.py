@@ -918,6 +918,14 @@ class JumpEnv(JumpTask):
         """1 on the step an episode ends by tilt (``termination.max_tilt``) with the trunk clear of the ground."""
         return self.fall_buf.float()
 
+    def _reward_stance_contact(self) -> torch.Tensor:
+        """Before the planned take-off: the share of the feet the plan has on the ground that are in the air. Why:
+        nothing else in the table says the stance is a stance, and with PPO's learning rate free to adapt (session 12)
+        both rough chains learnt within 40 iterations to hop all four feet off the ground for 40-80 ms right after the
+        trigger, then jump; the evaluation reads that hop as the take-off and the landing as not settled in time."""
+        planned = (self.ref_contact[self.ref_step] > 0.5) & (self.ref_step < self.takeoff_step)[:, None]
+        return (planned & ~self.state.foot_contact.bool()).float().mean(dim=-1)
+
     def _reward_feet_landing(self) -> torch.Tensor:
         """After the planned touch-down: feet in contact on their planned footholds (xy), mean over the feet."""
         landing = self._after_planned_touchdown()
