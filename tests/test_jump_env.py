@@ -384,3 +384,26 @@ def test_stance_contact_counts_planned_stance_feet_in_the_air(env):
     assert contact.any() and not contact.all()
     np.testing.assert_allclose(env._reward_stance_contact().numpy(), expected)
     assert expected.max() > 0 and (expected[k >= env.takeoff_step] == 0).all()
+
+
+def test_early_takeoff_ends_a_hop_during_the_planned_stance_only():
+    """termination.early_takeoff: a robot with no foot on the ground for that long while the plan is in stance
+    ends its episode (early_takeoff_buf, the early_takeoff reward); one as long in the air past the take-off
+    does not, nor one standing; the deployment form turns it off."""
+    env = _env(n=4, termination__early_takeoff=0.04, rewards__scales__early_takeoff=-10.0)
+    assert env.cfg.deployment().termination.early_takeoff == 0.0
+    qpos = env.sim.state.qpos.clone()
+    qpos[:, 7:] = env.default_joint_pos
+    qpos[:, 2] = torch.tensor([0.36, 0.36, 0.27, 0.27])  # robots 0, 1 held 9 cm over standing height
+    env.sim.reset(torch.arange(4), qpos, torch.zeros(4, 18))
+    env.episode_length_buf[:] = 0
+    env.trigger_step[:] = torch.tensor([100, -env.takeoff_step, 100, 100])  # robot 1's plan is at its take-off
+    ended = torch.zeros(4, dtype=torch.bool)
+    paid = torch.zeros(4)
+    for _ in range(3):
+        _, rew, dones, _ = env.step(torch.zeros(4, 12))
+        ended |= dones & env.early_takeoff_buf
+        paid += torch.where(env.early_takeoff_buf, rew, 0.0)
+    assert ended.tolist() == [True, False, False, False]
+    assert paid[0] < -10.0 * env.step_dt * 0.5
+    assert "early_takeoff_rate" in env.extras["episode"]

@@ -233,6 +233,9 @@ class JumpTaskCfg(BaseConfig):
             # Not in the paper (0 = off): before the planned take-off, the share of the feet the plan has on the ground
             # that are in the air (a hop before the jump)
             stance_contact = 0.0
+            # Not in the paper (0 = off): 1 on the step an episode ends by termination.early_takeoff (a hop before
+            # the jump), so that it pays what a fall pays
+            early_takeoff = 0.0
 
         class sigmas:  # Table I parameters of exp(-||(x* - x)/sigma||^2)
             base_pos = 0.02
@@ -257,6 +260,12 @@ class JumpTaskCfg(BaseConfig):
         # robot has settled: |roll| and |pitch| below settled_tilt, trunk speed below settled_speed, every foot on
         # the ground (s; 0 = never; not in the paper). The rest of a 3 s episode is standing, which teaches little.
         end_after_landing = 0.0
+        # End the episode once no foot has touched the ground for this long (s) while the plan is still in stance,
+        # more than this long before the planned take-off (0 = never; not in the paper): a hop before the jump. With
+        # PPO's learning rate free to adapt, both rough chains learnt it within 40 iterations (session 12,
+        # docs/training.md): the plan unloads every foot to its 5 % minimum force 0.08-0.16 s after the start, and the
+        # policy turned that into 40-80 ms in the air. 0.04 s is the evaluation's shortest flight.
+        early_takeoff = 0.0
         settled_tilt = 0.2  # rad
         settled_speed = 0.25  # m/s
 
@@ -280,8 +289,8 @@ class JumpTaskCfg(BaseConfig):
           reference-state initialisation drops robots mid-plan, which a deployed policy never sees;
         * no early end after a settled landing (``termination.end_after_landing``): it saves training samples, but a
           deployed robot must be watched standing to the end;
-        * no episode end for leaving the plan (``termination.max_base_pos_error``) or for tilting
-          (``termination.max_tilt``): both cut hopeless training episodes short, but a deployed robot that tilts or
+        * no episode end for leaving the plan (``termination.max_base_pos_error``), for tilting
+          (``termination.max_tilt``) or for a hop before the jump (``termination.early_takeoff``): they cut hopeless training episodes short, but a deployed robot that tilts or
           drifts keeps going, and it must be *measured* doing so (the evaluation scores a tilted robot; a reset would
           hide it). One transform makes play and the evaluation read the same policy the same way.
 
@@ -292,7 +301,7 @@ class JumpTaskCfg(BaseConfig):
         for name in ("reference_init_prob", "landing_init_prob"):
             if hasattr(cfg.init_state, name):
                 setattr(cfg.init_state, name, 0.0)
-        for name in ("max_base_pos_error", "max_tilt", "end_after_landing"):
+        for name in ("max_base_pos_error", "max_tilt", "end_after_landing", "early_takeoff"):
             if hasattr(cfg.termination, name):
                 setattr(cfg.termination, name, 0.0)
         return cfg

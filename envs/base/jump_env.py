@@ -339,6 +339,8 @@ class JumpEnv(JumpTask):
         self.time_out_buf = torch.zeros(n, dtype=torch.bool, device=dev)
         self.nan_buf = torch.zeros(n, dtype=torch.bool, device=dev)
         self.fall_buf = torch.zeros(n, dtype=torch.bool, device=dev)  # ended by tilt without a trunk contact
+        self.early_takeoff_buf = torch.zeros(n, dtype=torch.bool, device=dev)  # ended by a hop before the jump
+        self.stance_air_steps = torch.zeros(n, dtype=torch.long, device=dev)  # steps in the air during the stance
         self.settled_buf = torch.zeros(n, dtype=torch.bool, device=dev)  # ended early after a settled landing
         self.landed_buf = torch.zeros(n, dtype=torch.bool, device=dev)  # a foot touched after mid-flight (latched)
         self.episode_length_buf = torch.zeros(n, dtype=torch.long, device=dev)
@@ -575,8 +577,22 @@ class JumpEnv(JumpTask):
             tilted = self.tilted()
             self.fall_buf[:] = tilted & ~collided & ~self.reset_buf
             self.reset_buf |= tilted
+        self.early_takeoff_buf[:] = self.hopped_before_takeoff() & ~self.reset_buf
+        self.reset_buf |= self.early_takeoff_buf
         if not self.cfg.env.send_timeouts:
             self.time_out_buf.zero_()
+
+    def hopped_before_takeoff(self) -> torch.Tensor:
+        """Worlds that have had no foot on the ground for ``termination.early_takeoff`` seconds while the plan is
+        in stance and at least that long before its take-off (all False when the option is 0)."""
+        limit = getattr(self.cfg.termination, "early_takeoff", 0.0)
+        if limit <= 0:
+            return torch.zeros_like(self.reset_buf)
+        steps = max(1, int(round(limit / self.step_dt)))
+        stance = self.ref_step < self.takeoff_step - steps
+        airborne = ~self.state.foot_contact.bool().any(dim=-1)
+        self.stance_air_steps[:] = torch.where(stance & airborne, self.stance_air_steps + 1, 0)
+        return self.stance_air_steps >= steps
 
     def settled_after_landing(self) -> torch.Tensor:
         """Worlds ``termination.end_after_landing`` or longer past the planned touch-down that stand still upright
@@ -772,6 +788,7 @@ class JumpEnv(JumpTask):
         ep["jump_distance"] = keep("jump_distance", mean(self.state.base_pos[:, 0] - self.env_origins[:, 0]))
         ep["base_collision_rate"] = keep("base_collision_rate", mean(self.state.trunk_contact.float()))
         ep["fall_rate"] = keep("fall_rate", mean(self.fall_buf.float()))
+        ep["early_takeoff_rate"] = keep("early_takeoff_rate", mean(self.early_takeoff_buf.float()))
         ep["settled_rate"] = keep("settled_rate", mean(self.settled_buf.float()))
         if self._curriculum:
             ep["terrain_level"] = keep("terrain_level", torch.mean(self.terrain_level.float()))
@@ -844,6 +861,7 @@ class JumpEnv(JumpTask):
         ep["jump_distance"] = torch.mean(dist)
         ep["base_collision_rate"] = torch.mean(self.state.trunk_contact[env_ids].float())
         ep["fall_rate"] = torch.mean(self.fall_buf[env_ids].float())  # ended by tilt, trunk clear
+        ep["early_takeoff_rate"] = torch.mean(self.early_takeoff_buf[env_ids].float())  # ended by a hop before the jump
         ep["settled_rate"] = torch.mean(self.settled_buf[env_ids].float())  # ended early, landed and settled
         if self._curriculum:
             ep["terrain_level"] = torch.mean(self.terrain_level.float())
@@ -917,6 +935,10 @@ class JumpEnv(JumpTask):
     def _reward_fall(self) -> torch.Tensor:
         """1 on the step an episode ends by tilt (``termination.max_tilt``) with the trunk clear of the ground."""
         return self.fall_buf.float()
+
+    def _reward_early_takeoff(self) -> torch.Tensor:
+        """1 on the step an episode ends by ``termination.early_takeoff`` (a hop before the planned take-off)."""
+        return self.early_takeoff_buf.float()
 
     def _reward_stance_contact(self) -> torch.Tensor:
         """Before the planned take-off: the share of the feet the plan has on the ground that are in the air. Why:
