@@ -407,3 +407,22 @@ def test_early_takeoff_ends_a_hop_during_the_planned_stance_only():
     assert ended.tolist() == [True, False, False, False]
     assert paid[0] < -10.0 * env.step_dt * 0.5
     assert "early_takeoff_rate" in env.extras["episode"]
+
+
+def test_early_takeoff_can_count_a_lifted_pair():
+    """termination.early_takeoff_feet = 2: two feet in the air during the planned stance are enough to end it."""
+    env = _env(n=2, termination__early_takeoff=0.04, termination__early_takeoff_feet=2)
+    qpos = env.sim.state.qpos.clone()
+    qpos[:, 7:] = env.default_joint_pos
+    qpos[:, 2] = 0.27
+    qpos[0, 3:7] = torch.tensor([math.cos(0.15), 0.0, math.sin(0.15), 0.0])  # pitched 0.3 rad: the hind feet up
+    env.sim.reset(torch.arange(2), qpos, torch.zeros(2, 18))
+    env.episode_length_buf[:] = 0
+    env.trigger_step[:] = 100
+    lifted = (~env.state.foot_contact.bool()).sum(-1)
+    assert lifted.tolist()[0] >= 2 and lifted.tolist()[1] == 0
+    ended = torch.zeros(2, dtype=torch.bool)
+    for _ in range(2):
+        _, _, dones, _ = env.step(torch.zeros(2, 12))
+        ended |= dones & env.early_takeoff_buf
+    assert ended.tolist() == [True, False]

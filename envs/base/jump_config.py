@@ -266,6 +266,7 @@ class JumpTaskCfg(BaseConfig):
         # docs/training.md): the plan unloads every foot to its 5 % minimum force 0.08-0.16 s after the start, and the
         # policy turned that into 40-80 ms in the air. 0.04 s is the evaluation's shortest flight.
         early_takeoff = 0.0
+        early_takeoff_feet = 4  # ... counted once at least this many feet are in the air (4: a hop; 2: a pair lifted)
         settled_tilt = 0.2  # rad
         settled_speed = 0.25  # m/s
 

@@ -583,14 +583,16 @@ class JumpEnv(JumpTask):
             self.time_out_buf.zero_()
 
     def hopped_before_takeoff(self) -> torch.Tensor:
-        """Worlds that have had no foot on the ground for ``termination.early_takeoff`` seconds while the plan is
-        in stance and at least that long before its take-off (all False when the option is 0)."""
+        """Worlds that have had ``termination.early_takeoff_feet`` feet (default all four) off the ground for
+        ``termination.early_takeoff`` seconds while the plan is in stance and at least that long before its
+        take-off (all False when the option is 0)."""
         limit = getattr(self.cfg.termination, "early_takeoff", 0.0)
         if limit <= 0:
             return torch.zeros_like(self.reset_buf)
         steps = max(1, int(round(limit / self.step_dt)))
         stance = self.ref_step < self.takeoff_step - steps
-        airborne = ~self.state.foot_contact.bool().any(dim=-1)
+        lifted = (~self.state.foot_contact.bool()).sum(dim=-1)
+        airborne = lifted >= int(getattr(self.cfg.termination, "early_takeoff_feet", 4))
         self.stance_air_steps[:] = torch.where(stance & airborne, self.stance_air_steps + 1, 0)
         return self.stance_air_steps >= steps
 
