@@ -110,7 +110,8 @@ def test_an_actor_it_does_not_rebuild_falls_back_to_rsl_rl(tmp_path):
 
 def test_plain_observations_become_a_tensordict_for_rsl_rl_without_a_copy():
     """An evaluation env (plain dict observations) still takes rsl-rl's runner (evaluate.py --policy init): the
-    runner turns the observations into a TensorDict over the same tensors, and counts JumpEnv as a VecEnv."""
+    runner turns the observations into a TensorDict over the same tensors, and counts JumpEnv as a VecEnv. A step
+    returns a new TensorDict over new tensors: rsl-rl keeps the one it acted on (session 11's bug was reusing it)."""
     from rsl_rl.env import VecEnv
 
     from legged_jump.rl.runner import make_runner, train_cfg_to_dict
@@ -125,7 +126,9 @@ def test_plain_observations_become_a_tensordict_for_rsl_rl_without_a_copy():
     assert isinstance(env, VecEnv)
     with torch.inference_mode():
         actions = runner.get_inference_policy()(td)
-    assert env.step(actions)[0] is td
+    nxt = env.step(actions)[0]
+    assert type(nxt).__name__ == "TensorDict" and nxt["policy"] is not policy_buf
+    assert nxt["policy"].data_ptr() != policy_buf.data_ptr()
 
 
 @pytest.mark.parametrize("name", ["JumpReference", "robot_from_file", "PlannerCfg"])
