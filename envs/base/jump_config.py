@@ -260,11 +260,12 @@ class JumpTaskCfg(BaseConfig):
         # robot has settled: |roll| and |pitch| below settled_tilt, trunk speed below settled_speed, every foot on
         # the ground (s; 0 = never; not in the paper). The rest of a 3 s episode is standing, which teaches little.
         end_after_landing = 0.0
-        # End the episode once no foot has touched the ground for this long (s) while the plan is still in stance,
-        # more than this long before the planned take-off (0 = never; not in the paper): a hop before the jump. With
-        # PPO's learning rate free to adapt, both rough chains learnt it within 40 iterations (session 12,
-        # docs/training.md): the plan unloads every foot to its 5 % minimum force 0.08-0.16 s after the start, and the
-        # policy turned that into 40-80 ms in the air. 0.04 s is the evaluation's shortest flight.
+        # End the episode once early_takeoff_feet feet have been off the ground for this long (s) while the plan is
+        # still in stance, more than this long before the planned take-off (0 = never; not in the paper): a hop before
+        # the jump. With PPO's learning rate free to adapt, both rough chains learnt it within 40 iterations (session
+        # 12, docs/training.md): the plan carries 0.2-0.4 body weights 0.07-0.13 s after the start, every foot near its
+        # 5 % minimum force, and the policy turned that into 40-80 ms in the air. 0.04 s: the evaluation's shortest
+        # flight.
         early_takeoff = 0.0
         early_takeoff_feet = 4  # ... counted once at least this many feet are in the air (4: a hop; 2: a pair lifted)
         settled_tilt = 0.2  # rad
@@ -291,8 +292,8 @@ class JumpTaskCfg(BaseConfig):
         * no early end after a settled landing (``termination.end_after_landing``): it saves training samples, but a
           deployed robot must be watched standing to the end;
         * no episode end for leaving the plan (``termination.max_base_pos_error``), for tilting
-          (``termination.max_tilt``) or for a hop before the jump (``termination.early_takeoff``): they cut hopeless training episodes short, but a deployed robot that tilts or
-          drifts keeps going, and it must be *measured* doing so (the evaluation scores a tilted robot; a reset would
+          (``termination.max_tilt``) or for a hop before the jump (``termination.early_takeoff``): they cut hopeless
+          training episodes short, but a deployed robot that tilts or drifts keeps going, and it must be *measured* doing so (the evaluation scores a tilted robot; a reset would
           hide it). One transform makes play and the evaluation read the same policy the same way.
 
         Fields an older run's config lacks are left alone (a run read from disk is this class with its values).

@@ -577,19 +577,18 @@ class JumpEnv(JumpTask):
             tilted = self.tilted()
             self.fall_buf[:] = tilted & ~collided & ~self.reset_buf
             self.reset_buf |= tilted
-        self.early_takeoff_buf[:] = self.hopped_before_takeoff() & ~self.reset_buf
-        self.reset_buf |= self.early_takeoff_buf
+        if getattr(self.cfg.termination, "early_takeoff", 0.0) > 0:
+            self.early_takeoff_buf[:] = self.hopped_before_takeoff() & ~self.reset_buf
+            self.reset_buf |= self.early_takeoff_buf
         if not self.cfg.env.send_timeouts:
             self.time_out_buf.zero_()
 
     def hopped_before_takeoff(self) -> torch.Tensor:
         """Worlds that have had ``termination.early_takeoff_feet`` feet (default all four) off the ground for
         ``termination.early_takeoff`` seconds while the plan is in stance and at least that long before its
-        take-off (all False when the option is 0)."""
-        limit = getattr(self.cfg.termination, "early_takeoff", 0.0)
-        if limit <= 0:
-            return torch.zeros_like(self.reset_buf)
-        steps = max(1, int(round(limit / self.step_dt)))
+        take-off. Counts the steps in ``stance_air_steps``, so it is called once per env step (only while the option
+        is on)."""
+        steps = max(1, int(round(self.cfg.termination.early_takeoff / self.step_dt)))
         stance = self.ref_step < self.takeoff_step - steps
         lifted = (~self.state.foot_contact.bool()).sum(dim=-1)
         airborne = lifted >= int(getattr(self.cfg.termination, "early_takeoff_feet", 4))
