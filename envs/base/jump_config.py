@@ -14,7 +14,7 @@ from __future__ import annotations
 import copy
 from dataclasses import replace
 
-from legged_jump.planning.config import PlannerCfg
+from legged_jump.planning.config import CostWeights, PlannerCfg
 from legged_jump.task import PlannerRequest
 from legged_jump.utils.config import BaseConfig
 
@@ -171,6 +171,12 @@ class JumpTaskCfg(BaseConfig):
         # 0 = the planner's plain swing (feet peak 0.146 m on the 0.8 m jump: a 16 cm obstacle under a foothold is
         # met at its side).
         flight_foot_clearance = PlannerCfg.flight_foot_clearance
+        # The stance's force costs (PlannerCfg.weights). support: weight on the distance of the four normal forces'
+        # sum from the body weight; force_rate: on how fast the forces change. At the planner's defaults (0, 1) the
+        # 0.8 m stance carries 0.2-0.4 body weights for 60-100 ms after a 2.1-body-weight front push, which every
+        # PPO chain turned into a hop (docs/planner.md); CARRIED_STANCE (3, 10) carries >= 0.78 throughout.
+        stance_support = CostWeights.support
+        force_rate = CostWeights.force_rate
         file = ""  # a .npz JumpReference to use instead of planning
 
     class trigger:
@@ -337,8 +343,9 @@ class JumpTaskCfg(BaseConfig):
         if r.file:
             return PlannerRequest(file=r.file)
         planner = PlannerCfg()
+        weights = replace(planner.weights, support=float(r.stance_support), force_rate=float(r.force_rate))
         planner = replace(planner, t_flight_bounds=(float(r.min_flight_time), planner.t_flight_bounds[1]),
-                          flight_foot_clearance=float(r.flight_foot_clearance))
+                          flight_foot_clearance=float(r.flight_foot_clearance), weights=weights)
         target = JumpTarget(distance=r.distance, lateral=r.lateral, height=r.height, yaw=r.yaw, landing=r.landing)
         return PlannerRequest(target=target, planner=planner, robot_file=robot_file(self.asset.file))
 

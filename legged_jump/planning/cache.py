@@ -19,7 +19,15 @@ import numpy as np
 from legged_jump import REFERENCES_DIR, ROOT_DIR
 
 from .checks import check_ground, check_target_values
-from .config import PLANK_GRID_CLEARANCE, JumpTarget, PlannerCfg, ReferenceFileError, plan_hash
+from .config import (
+    CARRIED_STANCE,
+    PLANK_GRID_CLEARANCE,
+    CostWeights,
+    JumpTarget,
+    PlannerCfg,
+    ReferenceFileError,
+    plan_hash,
+)
 from .interrupt import stop_on_signals
 from .planner import JumpPlanner, nlp_layout, target_distance
 from .reference import JumpReference
@@ -35,12 +43,19 @@ DEFAULT_PLANS: dict[str, JumpTarget] = {
     "jump_forward_0.8_clear0.24.npz": JumpTarget(distance=0.8),
     # the narrow task's plan: its feet drawn up the same way (its policy is fine-tuned from the forward one's)
     "jump_narrow_0.8_clear0.24.npz": JumpTarget(distance=0.8, landing="narrow"),
+    # the forward tasks' plan with a stance that carries the trunk (CARRIED_STANCE; what `reference.stance_support`
+    # and `reference.force_rate` ask for)
+    "jump_forward_0.8_clear0.24_carried.npz": JumpTarget(distance=0.8),
 }
 
 #: PlannerCfg fields that differ from the defaults for a shipped plan (name -> field -> value).
 DEFAULT_PLAN_OVERRIDES: dict[str, dict] = {
     f"jump_forward_0.8_clear{PLANK_GRID_CLEARANCE}.npz": {"flight_foot_clearance": PLANK_GRID_CLEARANCE},
     f"jump_narrow_0.8_clear{PLANK_GRID_CLEARANCE}.npz": {"flight_foot_clearance": PLANK_GRID_CLEARANCE},
+    f"jump_forward_0.8_clear{PLANK_GRID_CLEARANCE}_carried.npz": {
+        "flight_foot_clearance": PLANK_GRID_CLEARANCE,
+        "weights": CostWeights(**CARRIED_STANCE),
+    },
 }
 
 

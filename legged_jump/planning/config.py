@@ -116,6 +116,7 @@ class CostWeights:
 
     force: float = 1e-2  # J_stance: mean |f/mg|^2 over stance knots
     force_rate: float = 1.0  # J_stance: mean |d(f/mg)/ds|^2 / (N_s-1)^2 (smooth ground forces)
+    support: float = 0.0  # J_stance: mean (sum f_z/mg - 1)^2 over stance knots (a stance that carries the weight)
     takeoff_vel: float = 1e-2  # J_takeoff: |v_takeoff|^2 (less energy)
     flight: float = 1.0  # J_flight: mean squared arc height over the take-off->landing chord [m^2 * 1e2]
     land_pos: float = 1e3  # J_land: |r_land - r_target|^2 (the hard constraint holds it within the slack anyway)
@@ -125,6 +126,11 @@ class CostWeights:
     joint_rate: float = 1e-1  # J_q: mean |dq/ds|^2 / (N_s-1)^2 (smooth joint motion)
     slack: float = 1e3  # J_xi: linear in xi
 
+
+#: Stance weights that carry the trunk through the crouch (``CostWeights.support`` / ``force_rate``; session 13,
+#: docs/planner.md "A carried stance"): on the 0.8 m jump the four normal forces stay >= 0.78 body weights until the
+#: push instead of falling to 0.2 for 60-100 ms; peak joint torque 20.6 instead of 30.5 N m, take-off 0.64 s.
+CARRIED_STANCE = {"support": 3.0, "force_rate": 10.0}
 
 #: The flight clearance of the plans the A1 forward tasks track (m, ``PlannerCfg.flight_foot_clearance``): the landing
 #: grid's highest planks are 16 cm, and 8 cm more is room for tracking error. The shipped ``*_clear0.24`` plans and the
@@ -228,6 +234,11 @@ class PlannerCfg:
     min_normal_force: float = 0.05  # per foot between the first and the take-off knot [body weights]: keeps the
     # feet loaded (without it the optimum unloads all feet for ~50 ms mid-stance, a free fall before the push, which
     # a simulated foot turns into slipping); costs nothing in iterations
+    # Lowest sum of the four normal forces between the first and the take-off knot [body weights]; 0 = no such rows.
+    # The default plan (0) pushes 2.1 body weights with the front feet for 30 ms and then carries 0.2-0.4 for
+    # 60-100 ms: the trunk is nearly in free fall while all four feet touch, and every PPO chain learnt to hop there
+    # (docs/planner.md, Known limits). A floor on the total keeps the crouch carried, not fallen into.
+    min_total_normal_force: float = 0.0
     landing_tolerance: float = 0.005  # largest accepted landing slack xi (per axis) [m]; beyond: out of reach
     hold_time: float = 1.0  # landing posture held in the record after touch-down [s]
     hold_dt: float = 0.01  # sample spacing of the hold part of the record [s]
@@ -268,6 +279,11 @@ class PlannerCfg:
             problems.append(f"torque_scale={self.torque_scale} (need > 0)")
         if self.speed_limit is not None and self.speed_limit <= 0.0:
             problems.append(f"speed_limit={self.speed_limit} (need > 0)")
+        if not (0.0 <= self.min_total_normal_force <= 0.9):
+            problems.append(
+                f"min_total_normal_force={self.min_total_normal_force} (need 0 <= value <= 0.9 body weights: the "
+                "stance has to crouch, which needs less than the weight)"
+            )
         if not (0.0 <= self.min_normal_force <= 0.25):
             problems.append(f"min_normal_force={self.min_normal_force} (need 0 <= value <= 0.25 body weights)")
         if not (0.0 <= self.min_com_height < self.homing_height):
@@ -308,10 +324,22 @@ def _digest(obj) -> str:
     return hashlib.sha256(json.dumps(obj, sort_keys=True, default=str).encode()).hexdigest()[:16]
 
 
+#: PlannerCfg fields added after the shipped plans were made, with the value that leaves the NLP as it was: while a
+#: field has that value it stays out of the plan hash, so the shipped plans keep their hashes.
+_ADDED_FIELDS_OFF: dict[str, object] = {"min_total_normal_force": 0.0, "weights.support": 0.0}
+
+
 def plan_hash(target: JumpTarget, cfg: PlannerCfg, robot_fingerprint: dict) -> str:
     """Cache key of a plan: target, config (all but IPOPT's verbosity and ``SpeedCfg``, which do not change a plan
     that solves), robot numbers and the formulation version."""
     cfg_dict = cfg.to_dict()
+    for name, off in _ADDED_FIELDS_OFF.items():
+        *parents, leaf = name.split(".")
+        where = cfg_dict
+        for key in parents:
+            where = where[key]
+        if where.get(leaf) == off:  # a field added later, left off: the plan is the one before it existed
+            where.pop(leaf)
     cfg_dict["ipopt"].pop("print_level")
     cfg_dict.pop("speed")
     return _digest(

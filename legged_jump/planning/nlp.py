@@ -411,6 +411,10 @@ class JumpNLP:
                 qd_prev = qd[:, k - 1] if k > 0 else ca.DM.zeros(12)
                 rotor = armature * (qd[:, k] - qd_prev) * ((n - 1) / cfg.t_stance_ref)
                 add((tau(q[:, k], uk) * weight + rotor) * inv_limit, -1.0, 1.0, "torque limit")
+        if cfg.min_total_normal_force > 0:
+            # the stance carries the trunk: the four normal forces together, between the first and take-off knot
+            fz_total = ca.sum1(u[2::3, 1 : n - 1]).T
+            add(fz_total, cfg.min_total_normal_force, np.inf, "total normal force")
         # start: static equilibrium at the trigger
         add(ca.sum2(ca.reshape(u[:, 0], 3, 4)), np.array([0.0, 0.0, 1.0]), np.array([0.0, 0.0, 1.0]))
         # ballistic flight in closed form and the landing single-knot constraints
@@ -428,6 +432,8 @@ class JumpNLP:
         # cost
         inv = 1.0 / n
         j_stance = wts.force * inv * ca.sumsqr(u) + wts.force_rate * inv * ca.sumsqr(u[:, 1:] - u[:, :-1])
+        if wts.support:
+            j_stance = j_stance + wts.support * inv * ca.sumsqr(ca.sum1(u[2::3, : n - 1]) - 1.0)
         j_takeoff = wts.takeoff_vel * ca.sumsqr(v_to)
         s = np.arange(1, cfg.n_flight + 1) / cfg.n_flight
         arc = 0.5 * GRAVITY * t_f**2 * (s * (1 - s))  # ballistic arc height above the take-off->landing chord
