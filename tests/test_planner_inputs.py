@@ -201,6 +201,24 @@ def test_body_through_the_ground_in_stance_is_detected(robot, shipped_plan):
         assert (ground_violation(shifted, robot) is not None) is bad
 
 
+def test_feet_after_touch_down_get_the_landing_slack(robot, shipped_plan):
+    """The landing rows place the touch-down CoM (and with it the feet, in the fixed landing posture) within the
+    slack xi of the target, so from touch-down on a foot may stand up to xi below the landing ground; before
+    touch-down, and for every other body, the 1 mm holds (issue 23: two refusals by 2 mm were this)."""
+    base = shipped_plan.base_pos.copy()
+    landed = shipped_plan.t >= shipped_plan.t_touchdown
+    base[landed, 2] -= 0.003
+    low = dataclasses.replace(shipped_plan, base_pos=base)
+    problem = ground_violation(low, robot, landing_slack=0.0)
+    assert problem is not None and "_foot 3 mm below the landing ground" in problem and "(landing)" in problem
+    assert ground_violation(low, robot, landing_slack=0.004) is None
+    with_slack = dataclasses.replace(low, knots={**low.knots, "slack": np.array(0.004)})
+    assert ground_violation(with_slack, robot) is None  # the plan's own slack is the default
+    base[np.flatnonzero(shipped_plan.t <= shipped_plan.t_takeoff)[10], 2] -= 0.003  # and a stance dip is not excused
+    problem = ground_violation(dataclasses.replace(with_slack, base_pos=base), robot)
+    assert problem is not None and "(stance)" in problem
+
+
 def test_below_ground_plan_from_a_real_solve_is_refused(tmp_path, coarse):
     """IPOPT 'solves' a 1 m drop by passing the rear feet through the start platform; the plan is refused."""
     target = JumpTarget(distance=0.8, height=-1.0)

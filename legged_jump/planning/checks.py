@@ -242,14 +242,25 @@ def _geom_low_points(m: mujoco.MjModel, g: int, pos: np.ndarray, rot: np.ndarray
     return pos[:, None, :] + np.einsum("tij,pj->tpi", rot, local)
 
 
-def ground_violation(ref, robot: RobotModel, tolerance: float = GROUND_TOLERANCE) -> str | None:
+def ground_violation(
+    ref, robot: RobotModel, tolerance: float = GROUND_TOLERANCE, landing_slack: float | None = None
+) -> str | None:
     """None if no collision geom of the robot is below the terrain at any sample of ``ref``, else a description.
 
     The terrain of a plan: the start ground (z = 0) under the start feet, the landing ground (the landing feet's
     height) under the landing feet, and in between a step whose edge the plan does not know, so there only the lower
     of the two grounds is certain. A point over the start (landing) footprint must be above the start (landing)
     ground; any point must be above the lower one. Geom poses come from MuJoCo's forward kinematics.
+
+    ``landing_slack`` (default: the plan's own, ``knots["slack"]``): from touch-down on, the foot spheres may reach
+    that much further down. The landing rows put the touch-down CoM within the slack xi of its target (per axis)
+    with the landing posture fixed, so a plan the NLP accepted may stand its feet up to xi below the landing
+    ground; refusing that (the 2 mm refusals of 0.6 m x 0.4 m onto 0.2 m) judged the plan by a row it was not given.
+    Nothing else gets the slack: a knee, the trunk or a foot in stance or flight keeps the 1 mm.
     """
+    if landing_slack is None:
+        landing_slack = float(np.asarray(ref.knots.get("slack", 0.0)))
+    landing_slack = max(0.0, landing_slack)
     m = robot.model
     data = mujoco.MjData(m)
     r = robot.foot_radius
@@ -262,7 +273,10 @@ def ground_violation(ref, robot: RobotModel, tolerance: float = GROUND_TOLERANCE
         ((m.geom_contype != 0) | (m.geom_conaffinity != 0))
         & np.array([_in_subtree(m, int(b), robot.trunk_body_id) for b in m.geom_bodyid])
     )
+    foot_bodies = {int(m.site_bodyid[s]) for s in robot.foot_site_ids}
+    feet = {int(g) for g in geoms if int(m.geom_bodyid[g]) in foot_bodies and m.geom_type[g] == mujoco.mjtGeom.mjGEOM_SPHERE}
     n = ref.t.size
+    landed = ref.t >= ref.t_touchdown - 1e-9  # (T,) samples at and after touch-down
     xpos = np.empty((n, m.ngeom, 3))
     xmat = np.empty((n, m.ngeom, 3, 3))
     for k in range(n):
@@ -283,11 +297,15 @@ def ground_violation(ref, robot: RobotModel, tolerance: float = GROUND_TOLERANCE
             ground[inside] = z
             label[inside] = idx
         depth = ground - pts[..., 2]
-        below = np.flatnonzero(depth.max(axis=1) > tolerance)
+        allowed = np.full(n, tolerance)
+        if int(g) in feet:
+            allowed[landed] += landing_slack
+        excess = depth - allowed[:, None]
+        below = np.flatnonzero(excess.max(axis=1) > 0.0)
         if below.size == 0:
             continue
         first = int(below[0]) if first is None else min(first, int(below[0]))
-        k, i = np.unravel_index(int(np.argmax(depth)), depth.shape)
+        k, i = np.unravel_index(int(np.argmax(excess)), excess.shape)
         if worst is None or depth[k, i] > worst[0]:
             name = ("ground", *(reg[3] for reg in regions))[label[k, i]]
             worst = (float(depth[k, i]), int(k), int(g), name, pts[k, i])
