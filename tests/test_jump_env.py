@@ -386,6 +386,23 @@ def test_stance_contact_counts_planned_stance_feet_in_the_air(env):
     assert expected.max() > 0 and (expected[k >= env.takeoff_step] == 0).all()
 
 
+def test_stance_slip_is_the_feet_distance_from_their_planned_stance_spots(env):
+    """Standing where the plan stands costs nothing; feet moved back by 4 cm (the trunk with them) cost 0.04 m
+    each before the planned take-off, and nothing from the take-off on (the feet are meant to move then)."""
+    qpos = env.sim.state.qpos.clone()
+    qpos[:, :3] = env.env_origins + env.ref_base_pos[0]
+    qpos[:, 3:7] = env.ref_base_quat[0]
+    qpos[:, 7:] = env.ref_joint_pos[0]
+    shift = torch.where(torch.arange(env.num_envs) % 2 == 0, 0.0, -0.04)
+    qpos[:, 0] += shift
+    env.sim.reset(torch.arange(env.num_envs), qpos, torch.zeros(env.num_envs, 18))
+    env.ref_step[:] = torch.where(torch.arange(env.num_envs) < env.num_envs // 2, 0, env.takeoff_step)
+    slip = env._reward_stance_slip()
+    in_stance = env.ref_step < env.takeoff_step
+    torch.testing.assert_close(slip, torch.where(in_stance, -shift, 0.0), atol=2e-4, rtol=0)
+    assert slip[in_stance & (shift < 0)].min() > 0.039
+
+
 def test_early_takeoff_ends_a_hop_during_the_planned_stance_only():
     """termination.early_takeoff: a robot with no foot on the ground for that long while the plan is in stance
     ends its episode (early_takeoff_buf, the early_takeoff reward); one as long in the air past the take-off

@@ -242,6 +242,9 @@ class JumpTaskCfg(BaseConfig):
             # Not in the paper (0 = off): 1 on the step an episode ends by termination.early_takeoff (a hop before
             # the jump), so that it pays what a fall pays
             early_takeoff = 0.0
+            # Not in the paper (0 = off): before the planned take-off, the mean horizontal distance (m) of the feet
+            # from their planned stance spots (feet lifted and set back in the crouch; docs/training.md, session 13)
+            stance_slip = 0.0
 
         class sigmas:  # Table I parameters of exp(-||(x* - x)/sigma||^2)
             base_pos = 0.02

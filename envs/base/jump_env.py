@@ -256,6 +256,7 @@ class JumpEnv(JumpTask):
                              f"{self.cfg.rewards.relaxation_from!r}")
         self._init_control_tables(reference)
         self.ref_touchdown_feet_xy = as_t(reference.at(reference.t_touchdown)["foot_pos"][:, :2])
+        self.ref_stance_feet_xy = as_t(reference.foot_pos[0, :, :2])  # the start stance's foot spots (plan frame)
         window = self.cfg.termination.tracking_window_after_touchdown
         self.tracking_window_step = self.touchdown_step + int(round(window / self.step_dt))  # last checked step
 
@@ -948,6 +949,16 @@ class JumpEnv(JumpTask):
         trigger, then jump; the evaluation reads that hop as the take-off and the landing as not settled in time."""
         planned = (self.ref_contact[self.ref_step] > 0.5) & (self.ref_step < self.takeoff_step)[:, None]
         return (planned & ~self.state.foot_contact.bool()).float().mean(dim=-1)
+
+    def _reward_stance_slip(self) -> torch.Tensor:
+        """Before the planned take-off: the mean over the feet of each foot's horizontal distance (m) from its spot
+        in the planned stance. Why: the plan's feet do not move until take-off, but nothing in the table says so;
+        on the carried-stance plan (session 13) both rough chains learnt within 75 iterations to lift the hind feet
+        and set them up to 10 cm further back in the crouch, which flat ground forgives and the grid's 10 cm start
+        platform (8 cm behind the hind feet) does not: the hind feet stepped off it and the jump fell short."""
+        stance = (self.ref_step < self.takeoff_step).float()
+        spots = self.ref_stance_feet_xy.unsqueeze(0) + self.env_origins[:, None, :2]
+        return torch.linalg.vector_norm(self.state.foot_pos[..., :2] - spots, dim=-1).mean(dim=-1) * stance
 
     def _reward_feet_landing(self) -> torch.Tensor:
         """After the planned touch-down: feet in contact on their planned footholds (xy), mean over the feet."""
