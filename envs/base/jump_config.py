@@ -177,6 +177,11 @@ class JumpTaskCfg(BaseConfig):
         # PPO chain turned into a hop (docs/planner.md); CARRIED_STANCE (3, 10) carries >= 0.78 throughout.
         stance_support = CostWeights.support
         force_rate = CostWeights.force_rate
+        # Each foot's least normal force in the stance (body weights; PlannerCfg.min_normal_force). On the carried
+        # stance the front pair rides the 0.05 floor for 0.3 s with the CoM 9 cm behind the trunk origin, over the
+        # hind feet, and the chains learnt to step the hind feet back (docs/training.md, session 13); 0.15 keeps
+        # 0.3 body weights on the front pair and the CoM within 6 cm.
+        stance_min_normal_force = PlannerCfg.min_normal_force
         file = ""  # a .npz JumpReference to use instead of planning
 
     class trigger:
@@ -348,7 +353,8 @@ class JumpTaskCfg(BaseConfig):
         planner = PlannerCfg()
         weights = replace(planner.weights, support=float(r.stance_support), force_rate=float(r.force_rate))
         planner = replace(planner, t_flight_bounds=(float(r.min_flight_time), planner.t_flight_bounds[1]),
-                          flight_foot_clearance=float(r.flight_foot_clearance), weights=weights)
+                          flight_foot_clearance=float(r.flight_foot_clearance), weights=weights,
+                          min_normal_force=float(r.stance_min_normal_force))
         target = JumpTarget(distance=r.distance, lateral=r.lateral, height=r.height, yaw=r.yaw, landing=r.landing)
         return PlannerRequest(target=target, planner=planner, robot_file=robot_file(self.asset.file))
 
