@@ -99,3 +99,27 @@ def test_task_config_asks_for_the_shipped_carried_plan():
     digest = plan_hash(request.target, request.planner, robot_from_file(request.robot_file).fingerprint())
     found = find_plan(digest)
     assert found is not None and found.name == CARRIED_FILE
+
+
+def test_carried_plan_with_the_front_pair_loaded():
+    """``reference.stance_min_normal_force=0.15`` on the carried stance: each foot keeps 0.15 body weights (the
+    front pair 0.3, where the plain carried plan lets it ride 0.1 with the CoM 9 cm back over the hind feet), and
+    the task finds the shipped file."""
+    import envs  # noqa: F401  (registers the tasks)
+    from legged_jump.planning import robot_from_file
+    from legged_jump.planning.cache import find_plan
+    from legged_jump.utils.task_registry import task_registry
+
+    robot = default_robot()
+    ref = JumpReference.load(REFERENCES_DIR / "jump_forward_0.8_clear0.24_carried_floor0.15.npz")
+    fz = np.asarray(ref.knots["stance_grf"])[:-1, :, 2] / (robot.mass * 9.81)
+    assert fz.min() >= 0.15 - 1e-6 and fz[:, :2].sum(axis=1).min() >= 0.3 - 1e-6
+    carried = JumpReference.load(REFERENCES_DIR / CARRIED_FILE)
+    assert np.asarray(ref.knots["stance_com_pos"])[:, 0].min() > np.asarray(carried.knots["stance_com_pos"])[:, 0].min()
+    env_cfg, _ = task_registry.get_cfgs("a1_jump_rough")
+    env_cfg.reference.stance_support = CARRIED_STANCE["support"]
+    env_cfg.reference.force_rate = CARRIED_STANCE["force_rate"]
+    env_cfg.reference.stance_min_normal_force = 0.15
+    request = env_cfg.planner_request()
+    found = find_plan(plan_hash(request.target, request.planner, robot_from_file(request.robot_file).fingerprint()))
+    assert found is not None and found.name == "jump_forward_0.8_clear0.24_carried_floor0.15.npz"

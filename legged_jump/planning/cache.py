@@ -46,6 +46,9 @@ DEFAULT_PLANS: dict[str, JumpTarget] = {
     # the forward tasks' plan with a stance that carries the trunk (CARRIED_STANCE; what `reference.stance_support`
     # and `reference.force_rate` ask for)
     "jump_forward_0.8_clear0.24_carried.npz": JumpTarget(distance=0.8),
+    # the same with each foot's floor at 0.15 body weights (`reference.stance_min_normal_force`): the front pair
+    # keeps 0.3 body weights, the CoM stays within 6 cm of the start (the session-13 chains' plan)
+    "jump_forward_0.8_clear0.24_carried_floor0.15.npz": JumpTarget(distance=0.8),
 }
 
 #: PlannerCfg fields that differ from the defaults for a shipped plan (name -> field -> value).
@@ -55,6 +58,11 @@ DEFAULT_PLAN_OVERRIDES: dict[str, dict] = {
     f"jump_forward_0.8_clear{PLANK_GRID_CLEARANCE}_carried.npz": {
         "flight_foot_clearance": PLANK_GRID_CLEARANCE,
         "weights": CostWeights(**CARRIED_STANCE),
+    },
+    f"jump_forward_0.8_clear{PLANK_GRID_CLEARANCE}_carried_floor0.15.npz": {
+        "flight_foot_clearance": PLANK_GRID_CLEARANCE,
+        "weights": CostWeights(**CARRIED_STANCE),
+        "min_normal_force": 0.15,
     },
 }
 
