@@ -7,6 +7,7 @@ again (about a second) and cached.
 
 from __future__ import annotations
 
+import copy
 import json
 import os
 import warnings
@@ -27,6 +28,7 @@ from .config import (
     PlannerCfg,
     ReferenceFileError,
     plan_hash,
+    without_added_fields_off,
 )
 from .interrupt import stop_on_signals
 from .planner import JumpPlanner, nlp_layout, target_distance
@@ -136,7 +138,7 @@ def nearest_plan(
 def _warm_cfg(cfg: dict) -> str:
     """The configuration fields that make a plan a valid warm start (all but the record's and IPOPT's verbosity)."""
     skip = {"hold_time", "hold_dt", "flight_foot_clearance", "speed"}
-    out = {k: v for k, v in cfg.items() if k not in skip}
+    out = {k: v for k, v in without_added_fields_off(copy.deepcopy(cfg)).items() if k not in skip}
     out["ipopt"] = {k: v for k, v in out.get("ipopt", {}).items() if k != "print_level"}
     return json.dumps(out, sort_keys=True, default=str)
 

@@ -329,17 +329,24 @@ def _digest(obj) -> str:
 _ADDED_FIELDS_OFF: dict[str, object] = {"min_total_normal_force": 0.0, "weights.support": 0.0}
 
 
-def plan_hash(target: JumpTarget, cfg: PlannerCfg, robot_fingerprint: dict) -> str:
-    """Cache key of a plan: target, config (all but IPOPT's verbosity and ``SpeedCfg``, which do not change a plan
-    that solves), robot numbers and the formulation version."""
-    cfg_dict = cfg.to_dict()
+def without_added_fields_off(cfg_dict: dict) -> dict:
+    """``cfg_dict`` (a ``PlannerCfg.to_dict()``, edited in place and returned) without the fields added after the
+    shipped plans were made while they hold their off value, so that a configuration compares equal to the one a
+    file written before them recorded (the plan hash, and which stored plans can warm-start a planner)."""
     for name, off in _ADDED_FIELDS_OFF.items():
         *parents, leaf = name.split(".")
         where = cfg_dict
         for key in parents:
-            where = where[key]
-        if where.get(leaf) == off:  # a field added later, left off: the plan is the one before it existed
+            where = where.get(key, {})
+        if leaf in where and where[leaf] == off:  # added later, left off: the plan is the one before it existed
             where.pop(leaf)
+    return cfg_dict
+
+
+def plan_hash(target: JumpTarget, cfg: PlannerCfg, robot_fingerprint: dict) -> str:
+    """Cache key of a plan: target, config (all but IPOPT's verbosity and ``SpeedCfg``, which do not change a plan
+    that solves), robot numbers and the formulation version."""
+    cfg_dict = without_added_fields_off(cfg.to_dict())
     cfg_dict["ipopt"].pop("print_level")
     cfg_dict.pop("speed")
     return _digest(
