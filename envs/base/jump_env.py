@@ -953,7 +953,7 @@ class JumpEnv(JumpTask):
     def _reward_stance_slip(self) -> torch.Tensor:
         """Before the planned take-off: the mean over the feet of each foot's horizontal distance (m) from its spot
         in the planned stance. Why: the plan's feet do not move until take-off, but nothing in the table says so;
-        on the carried-stance plan (session 13) both rough chains learnt within 75 iterations to lift the hind feet
+        on the carried-stance plan (session 13) both rough chains learnt within 75-150 iterations to lift the hind feet
         and set them up to 10 cm further back in the crouch, which flat ground forgives and the grid's 10 cm start
         platform (8 cm behind the hind feet) does not: the hind feet stepped off it and the jump fell short."""
         stance = (self.ref_step < self.takeoff_step).float()

@@ -128,7 +128,7 @@ class CostWeights:
 
 
 #: Stance weights that carry the trunk through the crouch (``CostWeights.support`` / ``force_rate``; session 13,
-#: docs/planner.md "A carried stance"): on the 0.8 m jump the four normal forces stay >= 0.78 body weights until the
+#: docs/planner.md "A stance that carries the trunk"): on the 0.8 m jump the four normal forces stay >= 0.78 body weights until the
 #: push instead of falling to 0.2 for 60-100 ms; peak joint torque 20.6 instead of 30.5 N m, take-off 0.64 s.
 CARRIED_STANCE = {"support": 3.0, "force_rate": 10.0}
 
