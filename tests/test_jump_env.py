@@ -443,3 +443,21 @@ def test_early_takeoff_can_count_a_lifted_pair():
         _, _, dones, _ = env.step(torch.zeros(2, 12))
         ended |= dones & env.early_takeoff_buf
     assert ended.tolist() == [True, False]
+
+
+def test_tracking_lost_ends_and_pays_once_the_trunk_is_off_the_plan():
+    """termination.max_base_pos_error with rewards.scales.tracking_lost: a trunk put 0.3 m behind the plan after the
+    trigger ends its episode as tracking_lost (and pays the term); one on the plan does not; the rate is logged."""
+    env = _env(n=2, termination__max_base_pos_error=0.2, rewards__scales__tracking_lost=-10.0)
+    qpos = env.sim.state.qpos.clone()
+    qpos[:, 7:] = env.default_joint_pos
+    qpos[:, :3] = env.ref_base_pos[0] + env.env_origins
+    qpos[0, 0] -= 0.3  # robot 0 0.3 m behind the planned trunk
+    env.sim.reset(torch.arange(2), qpos, torch.zeros(2, 18))
+    env.episode_length_buf[:] = 0
+    env.trigger_step[:] = -1  # triggered: the tracking window is open
+    _, rew, dones, _ = env.step(torch.zeros(2, 12))
+    assert env.tracking_lost_buf.tolist() == [True, False]
+    assert dones.tolist()[0] and not dones.tolist()[1]
+    assert rew[0] < rew[1] - 10.0 * env.step_dt * 0.5
+    assert "tracking_lost_rate" in env.extras["episode"]

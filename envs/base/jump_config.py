@@ -247,6 +247,9 @@ class JumpTaskCfg(BaseConfig):
             # Not in the paper (0 = off): 1 on the step an episode ends by termination.early_takeoff (a hop before
             # the jump), so that it pays what a fall pays
             early_takeoff = 0.0
+            # Not in the paper (0 = off): 1 on the step an episode ends by termination.max_base_pos_error (the trunk
+            # too far off the plan), so that a jump cut short pays what a fall pays instead of nothing
+            tracking_lost = 0.0
             # Not in the paper (0 = off): before the planned take-off, the mean horizontal distance (m) of the feet
             # from their planned stance spots (feet lifted and set back in the crouch; docs/training.md, session 13)
             stance_slip = 0.0

@@ -341,6 +341,7 @@ class JumpEnv(JumpTask):
         self.nan_buf = torch.zeros(n, dtype=torch.bool, device=dev)
         self.fall_buf = torch.zeros(n, dtype=torch.bool, device=dev)  # ended by tilt without a trunk contact
         self.early_takeoff_buf = torch.zeros(n, dtype=torch.bool, device=dev)  # ended by a hop before the jump
+        self.tracking_lost_buf = torch.zeros(n, dtype=torch.bool, device=dev)  # ended max_base_pos_error off the plan
         self.stance_air_steps = torch.zeros(n, dtype=torch.long, device=dev)  # steps in the air during the stance
         self.settled_buf = torch.zeros(n, dtype=torch.bool, device=dev)  # ended early after a settled landing
         self.landed_buf = torch.zeros(n, dtype=torch.bool, device=dev)  # a foot touched after mid-flight (latched)
@@ -573,7 +574,8 @@ class JumpEnv(JumpTask):
         if max_err > 0:
             err = torch.linalg.norm(self.ref_base_pos[self.ref_step] + self.env_origins - st.base_pos, dim=-1)
             in_window = (self.episode_length_buf > self.trigger_step) & (self.ref_step <= self.tracking_window_step)
-            self.reset_buf |= (err > max_err) & in_window
+            self.tracking_lost_buf[:] = (err > max_err) & in_window & ~self.reset_buf
+            self.reset_buf |= self.tracking_lost_buf
         if self.cfg.termination.max_tilt > 0:
             tilted = self.tilted()
             self.fall_buf[:] = tilted & ~collided & ~self.reset_buf
@@ -791,6 +793,7 @@ class JumpEnv(JumpTask):
         ep["base_collision_rate"] = keep("base_collision_rate", mean(self.state.trunk_contact.float()))
         ep["fall_rate"] = keep("fall_rate", mean(self.fall_buf.float()))
         ep["early_takeoff_rate"] = keep("early_takeoff_rate", mean(self.early_takeoff_buf.float()))
+        ep["tracking_lost_rate"] = keep("tracking_lost_rate", mean(self.tracking_lost_buf.float()))
         ep["settled_rate"] = keep("settled_rate", mean(self.settled_buf.float()))
         if self._curriculum:
             ep["terrain_level"] = keep("terrain_level", torch.mean(self.terrain_level.float()))
@@ -864,6 +867,7 @@ class JumpEnv(JumpTask):
         ep["base_collision_rate"] = torch.mean(self.state.trunk_contact[env_ids].float())
         ep["fall_rate"] = torch.mean(self.fall_buf[env_ids].float())  # ended by tilt, trunk clear
         ep["early_takeoff_rate"] = torch.mean(self.early_takeoff_buf[env_ids].float())  # ended by a hop before the jump
+        ep["tracking_lost_rate"] = torch.mean(self.tracking_lost_buf[env_ids].float())  # ended off the plan
         ep["settled_rate"] = torch.mean(self.settled_buf[env_ids].float())  # ended early, landed and settled
         if self._curriculum:
             ep["terrain_level"] = torch.mean(self.terrain_level.float())
@@ -941,6 +945,12 @@ class JumpEnv(JumpTask):
     def _reward_early_takeoff(self) -> torch.Tensor:
         """1 on the step an episode ends by ``termination.early_takeoff`` (a hop before the planned take-off)."""
         return self.early_takeoff_buf.float()
+
+    def _reward_tracking_lost(self) -> torch.Tensor:
+        """1 on the step an episode ends by ``termination.max_base_pos_error`` (the trunk that far off the plan).
+        Why: without a price that end is free while a fall costs ``fall``, so a jump cut short, ended before it can
+        fall on a plank it cannot see, beats a full jump that might (session 14, docs/training.md)."""
+        return self.tracking_lost_buf.float()
 
     def _reward_stance_contact(self) -> torch.Tensor:
         """Before the planned take-off: the share of the feet the plan has on the ground that are in the air. Why:
