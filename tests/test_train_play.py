@@ -59,6 +59,18 @@ def test_resume_continues_from_saved_iteration(trained):
     assert ckpt["iter"] == 3
 
 
+def test_a_resume_runs_at_the_learning_rate_it_is_given(trained):
+    """rsl-rl's load takes the learning rate from the checkpoint's optimizer; a rate on the command line (or a fixed
+    schedule's) is the one the resumed run trains and saves with."""
+    import train
+
+    train.train(_args(resume=True, max_iterations=5, run_name="lr", overrides=[
+        "train.algorithm.learning_rate=3.3e-5", "train.algorithm.schedule=fixed"]))
+    resumed = [r for r in (trained / TASK).iterdir() if r.name.endswith("_lr")][0]
+    ckpt = torch.load(sorted(resumed.glob("model_*.pt"))[-1], weights_only=False)
+    assert [g["lr"] for g in ckpt["optimizer_state_dict"]["param_groups"]] == [3.3e-5]
+
+
 def test_play_exports_policies_that_match_the_actor(trained):
     import play
 

@@ -145,6 +145,15 @@ class JumpRunner(OnPolicyRunner):
             dist.log_std_range[1] = math.log(cap)
         return cap
 
+    def set_learning_rate(self, lr: float) -> None:
+        """PPO's learning rate now, in every parameter group. Why: rsl-rl's ``load`` takes the rate from the
+        checkpoint's optimizer, so a resume ran at the rate the run had stopped at whatever the config said; a
+        fixed schedule, or a rate given on the command line, is meant (session 14: every "fixed" resume of sessions
+        12-14 had run at its checkpoint's rate)."""
+        self.alg.learning_rate = lr
+        for group in self.alg.optimizer.param_groups:
+            group["lr"] = lr
+
     def save(self, path: str, infos: dict | None = None) -> None:
         """Like rsl-rl's save, but through a temporary file in the same folder and ``os.replace``."""
         path = Path(path)
@@ -321,6 +330,9 @@ def make_task_runner(env: Any, task: str, args: RunArgs | argparse.Namespace | N
     if resume_path is not None:
         print(f"Resuming from {resume_path}")
         runner.load(str(resume_path))
+        lr_given = "learning_rate" in (run_args.train_overrides.get("algorithm") or {})
+        if lr_given or train_cfg.algorithm.schedule == "fixed":
+            runner.set_learning_rate(float(train_cfg.algorithm.learning_rate))
         if runner.current_learning_iteration >= int(train_cfg.runner.max_iterations):
             raise NothingToTrain(f"run {resume_path.parent} is at iteration {runner.current_learning_iteration}, "
                                  f"--max_iterations is {train_cfg.runner.max_iterations}: nothing to train (give a "
