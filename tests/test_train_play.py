@@ -71,6 +71,25 @@ def test_a_resume_runs_at_the_learning_rate_it_is_given(trained):
     assert [g["lr"] for g in ckpt["optimizer_state_dict"]["param_groups"]] == [3.3e-5]
 
 
+def test_the_critic_trains_at_its_own_rate_and_the_run_resumes_without_it(trained):
+    """train.runner.critic_lr_scale: the critic's parameters get their own Adam group at that multiple of PPO's rate,
+    under the adaptive schedule too; the checkpoint resumes into a run without the option (one group again)."""
+    import train
+
+    train.train(_args(resume=True, max_iterations=7, run_name="clr", overrides=[
+        "train.runner.critic_lr_scale=10", "train.algorithm.learning_rate=3e-5"]))
+    run = [r for r in (trained / TASK).iterdir() if r.name.endswith("_clr")][0]
+    ckpt = torch.load(sorted(run.glob("model_*.pt"))[-1], weights_only=False)
+    groups = ckpt["optimizer_state_dict"]["param_groups"]
+    critic = sum(1 for k in ckpt["critic_state_dict"] if not k.startswith("obs_normalizer"))
+    assert len(groups) == 2 and len(groups[1]["params"]) == critic
+    assert groups[1]["lr"] == pytest.approx(10 * groups[0]["lr"])  # the adaptive schedule moved the rate, not the ratio
+    train.train(_args(resume=True, max_iterations=9, run_name="plain"))
+    again = [r for r in (trained / TASK).iterdir() if r.name.endswith("_plain")][0]
+    ckpt = torch.load(sorted(again.glob("model_*.pt"))[-1], weights_only=False)
+    assert len(ckpt["optimizer_state_dict"]["param_groups"]) == 1
+
+
 def test_play_exports_policies_that_match_the_actor(trained):
     import play
 

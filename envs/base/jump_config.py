@@ -398,6 +398,10 @@ class JumpTrainCfg(BaseConfig):
         # loss is half of a rough iteration, and compiling it saved 16 % of the update (docs/benchmarks.md, "PPO
         # iteration"); it costs a compilation of tens of seconds at the start of each run.
         compile = False
+        # The critic's Adam learning rate as a multiple of PPO's (not in rsl-rl, which has one rate for both). Why:
+        # at a fine-tuning rate of 2e-5 the critic lags the policy and PPO's bootstrapped advantages carry its stale
+        # values (session 14, docs/training.md). 1 = rsl-rl's single rate.
+        critic_lr_scale = 1.0
 
         class std_cap:
             """A ceiling on PPO's exploration std (not in the paper): none before ``start_iteration``, then lowered

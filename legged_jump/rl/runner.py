@@ -105,6 +105,9 @@ class JumpRunner(OnPolicyRunner):
         self.std_cap = train_cfg.pop("std_cap", None)  # ours, not rsl-rl's
         self.critic_warmup = int(train_cfg.pop("critic_warmup", 0) or 0)  # ours too
         self.compiled = bool(train_cfg.pop("compile", False))  # ours too
+        self.critic_lr_scale = float(train_cfg.pop("critic_lr_scale", 1.0) or 1.0)  # ours too
+        if not (math.isfinite(self.critic_lr_scale) and self.critic_lr_scale > 0):
+            raise ValueError(f"train.runner.critic_lr_scale must be a positive number, got {self.critic_lr_scale}")
         # rsl-rl's storage and models take a TensorDict, which the env builds only when asked (an evaluation env
         # has a plain dict); and JumpEnv, which does not inherit rsl-rl's VecEnv (importing it costs an evaluation
         # 1-2 s), counts as one wherever rsl-rl or a user checks
@@ -118,6 +121,32 @@ class JumpRunner(OnPolicyRunner):
         self.last_saved: Path | None = None
         if self.compiled:
             self.compile_models()
+        if self.critic_lr_scale != 1.0:
+            self._split_critic_learning_rate()
+
+    def _split_critic_learning_rate(self) -> None:
+        """Give the critic its own parameter group at ``critic_lr_scale`` x PPO's learning rate (rsl-rl has one
+        group for both). Why: with one Adam rate the critic moves as slowly as the actor's small fine-tuning rate
+        and lags the policy; PPO's bootstrapped advantages then carry its stale values (session 14,
+        docs/training.md). The adaptive schedule sets every group to its rate at each mini-batch, so the scale is
+        put back before every step."""
+        alg = self.alg
+        actor = list(dict.fromkeys(alg.actor.parameters()))
+        seen = set(map(id, actor))
+        critic = [p for p in dict.fromkeys(alg.critic.parameters()) if id(p) not in seen]
+        lr = float(alg.learning_rate)
+        alg.optimizer = type(alg.optimizer)([{"params": actor, "lr": lr},
+                                             {"params": critic, "lr": lr * self.critic_lr_scale}],
+                                            **{k: v for k, v in alg.optimizer.defaults.items() if k != "lr"})
+        optimizer, scale = alg.optimizer, self.critic_lr_scale
+        step = optimizer.step
+
+        def scaled_step(*args: Any, **kwargs: Any) -> Any:
+            groups = optimizer.param_groups  # looked up each time: load_state_dict replaces the list
+            groups[1]["lr"] = groups[0]["lr"] * scale
+            return step(*args, **kwargs)
+
+        alg.optimizer.step = scaled_step  # type: ignore[method-assign]
 
     def compile_models(self) -> None:
         """Compile the actor's and critic's MLPs in place (``nn.Module.compile``): the state-dict names stay those
@@ -151,8 +180,8 @@ class JumpRunner(OnPolicyRunner):
         fixed schedule, or a rate given on the command line, is meant (session 14: every "fixed" resume of sessions
         12-14 had run at its checkpoint's rate)."""
         self.alg.learning_rate = lr
-        for group in self.alg.optimizer.param_groups:
-            group["lr"] = lr
+        for i, group in enumerate(self.alg.optimizer.param_groups):
+            group["lr"] = lr * (self.critic_lr_scale if i == 1 else 1.0)
 
     def save(self, path: str, infos: dict | None = None) -> None:
         """Like rsl-rl's save, but through a temporary file in the same folder and ``os.replace``."""
@@ -177,11 +206,32 @@ class JumpRunner(OnPolicyRunner):
     def load(self, path: str, load_cfg: dict | None = None, strict: bool = True,
              map_location: str | None = None) -> dict:
         """rsl-rl's load, with a message that names the file when it does not fit this network."""
+        opt = self.alg.optimizer
+        plain_load = opt.load_state_dict
+        opt.load_state_dict = lambda sd: plain_load(self._regroup(sd))  # type: ignore[method-assign]
         try:
             return super().load(path, load_cfg, strict, map_location)
         except (RuntimeError, KeyError, EOFError, OSError, ValueError) as exc:
             first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
             raise ValueError(f"checkpoint {path} does not fit this task's network or is unreadable: {first}") from exc
+        finally:
+            opt.load_state_dict = plain_load  # type: ignore[method-assign]
+
+    def _regroup(self, state: dict) -> dict:
+        """A saved optimizer state in this optimizer's layout: one group for actor and critic (rsl-rl's) or two
+        (``critic_lr_scale``), same parameter order, so a run resumes with or without the option; the critic's rate
+        is this run's."""
+        groups, mine = state["param_groups"], self.alg.optimizer.param_groups
+        if len(groups) == len(mine):
+            return state
+        ids = [i for g in groups for i in g["params"]]
+        if len(mine) == 1:
+            return {"state": state["state"], "param_groups": [dict(groups[0], params=ids)]}
+        n_actor = len(mine[0]["params"])
+        lr = groups[0]["lr"]
+        first = dict(groups[0], params=ids[:n_actor])
+        return {"state": state["state"], "param_groups": [first, dict(groups[0], params=ids[n_actor:],
+                                                                        lr=lr * self.critic_lr_scale)]}
 
     def learn(self, num_learning_iterations: int, init_at_random_ep_len: bool = False) -> None:
         """rsl-rl's learning loop; on SIGINT or SIGTERM save the last finished iteration and raise
@@ -243,9 +293,7 @@ class JumpRunner(OnPolicyRunner):
         finally:
             for p in frozen:
                 p.requires_grad_(True)
-            self.alg.learning_rate = lr
-            for group in self.alg.optimizer.param_groups:
-                group["lr"] = lr
+            self.set_learning_rate(lr)
 
     def _save_interrupted(self, start: int, updates_done: int, signum: int = signal.SIGINT) -> TrainingInterrupted:
         """Save the last finished iteration; rsl-rl numbers the first iteration of a run ``start``."""
