@@ -90,6 +90,18 @@ def test_the_critic_trains_at_its_own_rate_and_the_run_resumes_without_it(traine
     assert len(ckpt["optimizer_state_dict"]["param_groups"]) == 1
 
 
+def test_adam_betas_reach_the_optimizer_and_survive_a_resume(trained):
+    """train.runner.adam_betas: every parameter group steps with them, also after the checkpoint's optimizer state
+    (torch's betas) was loaded."""
+    import train
+
+    train.train(_args(resume=True, max_iterations=11, run_name="betas", overrides=[
+        "train.runner.adam_betas=[0.99,0.999]"]))
+    run = [r for r in (trained / TASK).iterdir() if r.name.endswith("_betas")][0]
+    ckpt = torch.load(sorted(run.glob("model_*.pt"))[-1], weights_only=False)
+    assert [tuple(g["betas"]) for g in ckpt["optimizer_state_dict"]["param_groups"]] == [(0.99, 0.999)]
+
+
 def test_play_exports_policies_that_match_the_actor(trained):
     import play
 

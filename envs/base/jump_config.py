@@ -402,6 +402,11 @@ class JumpTrainCfg(BaseConfig):
         # at a fine-tuning rate of 2e-5 the critic lags the policy and PPO's bootstrapped advantages carry its stale
         # values (session 14, docs/training.md). 1 = rsl-rl's single rate.
         critic_lr_scale = 1.0
+        # Adam's (beta1, beta2) for actor and critic (not in rsl-rl, which keeps torch's (0.9, 0.999)); [] = torch's.
+        # Why: Adam moves every weight by about its learning rate per step whatever the gradient's size, so a
+        # gradient that is mostly sampling noise still walks the policy; a longer first-moment average (beta1 0.99)
+        # keeps less of that noise (session 14, docs/training.md).
+        adam_betas = []
 
         class std_cap:
             """A ceiling on PPO's exploration std (not in the paper): none before ``start_iteration``, then lowered

@@ -108,6 +108,10 @@ class JumpRunner(OnPolicyRunner):
         self.critic_lr_scale = float(train_cfg.pop("critic_lr_scale", 1.0) or 1.0)  # ours too
         if not (math.isfinite(self.critic_lr_scale) and self.critic_lr_scale > 0):
             raise ValueError(f"train.runner.critic_lr_scale must be a positive number, got {self.critic_lr_scale}")
+        betas = train_cfg.pop("adam_betas", None)  # ours too
+        self.adam_betas = None if not betas else tuple(float(b) for b in betas)
+        if self.adam_betas is not None and (len(self.adam_betas) != 2 or not all(0 <= b < 1 for b in self.adam_betas)):
+            raise ValueError(f"train.runner.adam_betas must be two numbers in [0, 1), got {betas}")
         # rsl-rl's storage and models take a TensorDict, which the env builds only when asked (an evaluation env
         # has a plain dict); and JumpEnv, which does not inherit rsl-rl's VecEnv (importing it costs an evaluation
         # 1-2 s), counts as one wherever rsl-rl or a user checks
@@ -123,6 +127,18 @@ class JumpRunner(OnPolicyRunner):
             self.compile_models()
         if self.critic_lr_scale != 1.0:
             self._split_critic_learning_rate()
+        self._apply_betas()
+
+    def _apply_betas(self) -> None:
+        """``adam_betas`` into every parameter group (Adam reads them there at each step; a loaded optimizer state
+        brings the checkpoint's back, so this runs after ``load`` too)."""
+        if self.adam_betas is None:
+            return
+        for group in self.alg.optimizer.param_groups:
+            if "betas" not in group:
+                raise ValueError(f"train.runner.adam_betas is set, but the optimizer ({type(self.alg.optimizer).__name__})"
+                                 " has no betas: use train.algorithm.optimizer = 'adam' or 'adamw'")
+            group["betas"] = self.adam_betas
 
     def _split_critic_learning_rate(self) -> None:
         """Give the critic its own parameter group at ``critic_lr_scale`` x PPO's learning rate (rsl-rl has one
@@ -216,6 +232,7 @@ class JumpRunner(OnPolicyRunner):
             raise ValueError(f"checkpoint {path} does not fit this task's network or is unreadable: {first}") from exc
         finally:
             opt.load_state_dict = plain_load  # type: ignore[method-assign]
+            self._apply_betas()
 
     def _regroup(self, state: dict) -> dict:
         """A saved optimizer state in this optimizer's layout: one group for actor and critic (rsl-rl's) or two
