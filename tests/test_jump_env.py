@@ -461,3 +461,18 @@ def test_tracking_lost_ends_and_pays_once_the_trunk_is_off_the_plan():
     assert dones.tolist()[0] and not dones.tolist()[1]
     assert rew[0] < rew[1] - 10.0 * env.step_dt * 0.5
     assert "tracking_lost_rate" in env.extras["episode"]
+
+
+def test_advantage_mask_drops_the_samples_before_the_planned_takeoff():
+    """advantage_mask("before_takeoff"): 0 for the standing wait and the stance (reference phase below the
+    take-off's), 1 from the take-off on, over any leading shape of stored observations; an unknown name is refused."""
+    env = _env(n=3)
+    i = env.privileged_obs_layout["phase"].start
+    takeoff = env.takeoff_step / (env.ref_len - 1)
+    priv = torch.zeros(2, 3, env.num_privileged_obs)
+    priv[..., i] = torch.tensor([0.0, takeoff - 0.01, takeoff + 0.01])
+    mask = env.advantage_mask({"privileged": priv}, "before_takeoff")
+    assert mask.shape == (2, 3)
+    assert mask[0].tolist() == [0.0, 0.0, 1.0] and mask[1].tolist() == [0.0, 0.0, 1.0]
+    with pytest.raises(ValueError, match="unknown mask"):
+        env.advantage_mask({"privileged": priv}, "stance")

@@ -102,6 +102,30 @@ def test_adam_betas_reach_the_optimizer_and_survive_a_resume(trained):
     assert [tuple(g["betas"]) for g in ckpt["optimizer_state_dict"]["param_groups"]] == [(0.99, 0.999)]
 
 
+def test_masked_advantages_leave_the_stance_without_a_gradient(trained, monkeypatch):
+    """train.runner.advantage_mask=before_takeoff: every update sees zero advantages on the samples before the
+    planned take-off and the stored ones elsewhere."""
+    import train
+    from legged_jump.rl.runner import JumpRunner
+
+    seen = []
+    plain = JumpRunner._mask_advantages
+
+    def spy(self):
+        before = self.alg.storage.advantages.clone()
+        plain(self)
+        keep = self.env.advantage_mask(self.alg.storage.observations, "before_takeoff").reshape(before.shape)
+        seen.append((before, self.alg.storage.advantages.clone(), keep))
+
+    monkeypatch.setattr(JumpRunner, "_mask_advantages", spy)
+    train.train(_args(resume=True, max_iterations=13, run_name="mask", overrides=[
+        "train.runner.advantage_mask=before_takeoff"]))
+    assert len(seen) >= 2
+    for before, after, keep in seen:
+        assert 0 < keep.mean() < 1  # the rollout holds both kinds
+        assert torch.equal(after, before * keep)
+
+
 def test_play_exports_policies_that_match_the_actor(trained):
     import play
 

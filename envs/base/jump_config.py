@@ -407,6 +407,11 @@ class JumpTrainCfg(BaseConfig):
         # gradient that is mostly sampling noise still walks the policy; a longer first-moment average (beta1 0.99)
         # keeps less of that noise (session 14, docs/training.md).
         adam_betas = []
+        # Samples whose PPO advantage is zeroed before each update (not in rsl-rl), named by the env's
+        # advantage_mask: "before_takeoff" = the standing wait and the stance, so that a fine-tune on rough ground
+        # leaves the take-off learnt on flat ground alone (its own gradient walked every rough chain off it: session
+        # 14, docs/training.md). "" = none.
+        advantage_mask = ""
 
         class std_cap:
             """A ceiling on PPO's exploration std (not in the paper): none before ``start_iteration``, then lowered

@@ -608,6 +608,17 @@ class JumpEnv(JumpTask):
         upright = ~self.tilted(t.settled_tilt)
         return after & still & upright & self.state.foot_contact.bool().all(dim=-1)
 
+    def advantage_mask(self, observations: Any, name: str) -> torch.Tensor:
+        """1 where PPO's advantage of a stored sample counts, 0 where it is dropped (``train.runner.advantage_mask``),
+        read from the critic's observations (``observations["privileged"]``, any leading shape). ``before_takeoff``
+        drops the samples taken before the planned take-off: the standing wait and the stance (the reference
+        clock's phase below the take-off's), so a fine-tune on rough ground leaves the flat take-off it was given."""
+        if name != "before_takeoff":
+            raise ValueError(f"train.runner.advantage_mask: unknown mask '{name}' (known: before_takeoff)")
+        phase = observations["privileged"][..., self.privileged_obs_layout["phase"].start]
+        takeoff = self.takeoff_step / max(self.ref_len - 1, 1)
+        return (phase >= takeoff - 1e-6).float()
+
     def tilted(self, limit: float | None = None) -> torch.Tensor:
         """Worlds whose |roll| or |pitch| exceeds ``limit`` (default: ``termination.max_tilt``)."""
         limit = self.cfg.termination.max_tilt if limit is None else limit

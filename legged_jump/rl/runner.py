@@ -108,6 +108,10 @@ class JumpRunner(OnPolicyRunner):
         self.critic_lr_scale = float(train_cfg.pop("critic_lr_scale", 1.0) or 1.0)  # ours too
         if not (math.isfinite(self.critic_lr_scale) and self.critic_lr_scale > 0):
             raise ValueError(f"train.runner.critic_lr_scale must be a positive number, got {self.critic_lr_scale}")
+        self.advantage_mask = str(train_cfg.pop("advantage_mask", "") or "")  # ours too
+        if self.advantage_mask and not hasattr(env, "advantage_mask"):
+            raise ValueError(f"train.runner.advantage_mask = '{self.advantage_mask}', but the env "
+                             f"({type(env).__name__}) has no advantage_mask(observations, name) to say which samples")
         betas = train_cfg.pop("adam_betas", None)  # ours too
         self.adam_betas = None if not betas else tuple(float(b) for b in betas)
         if self.adam_betas is not None and (len(self.adam_betas) != 2 or not all(0 <= b < 1 for b in self.adam_betas)):
@@ -260,6 +264,8 @@ class JumpRunner(OnPolicyRunner):
         def guarded_update(*args: Any, **kwargs: Any) -> Any:
             state["in_update"] = True
             try:
+                if self.advantage_mask:
+                    self._mask_advantages()
                 if start + state["done"] < self.critic_warmup:
                     out = self._update_critic_only(update, *args, **kwargs)
                 else:
@@ -295,6 +301,15 @@ class JumpRunner(OnPolicyRunner):
             log_dir = getattr(self.logger, "log_dir", None)
             if log_dir is not None and (Path(log_dir) / "git").is_dir() and not any((Path(log_dir) / "git").iterdir()):
                 (Path(log_dir) / "git").rmdir()  # no repository to record: no empty folder either
+
+    def _mask_advantages(self) -> None:
+        """Zero PPO's (already normalised) advantages on the rollout's samples that the env's
+        ``advantage_mask(observations, name)`` marks 0: the actor gets no gradient of its own there, the critic still
+        learns their returns. Why: fine-tuned on rough ground, the take-off's own gradient drove every chain off the
+        jump it had learnt on flat ground, and the take-off pads are flat (session 14, docs/training.md)."""
+        storage = self.alg.storage
+        mask = self.env.advantage_mask(storage.observations, self.advantage_mask)
+        storage.advantages = storage.advantages * mask.to(storage.advantages.dtype).reshape(storage.advantages.shape)
 
     def _update_critic_only(self, update: Any, *args: Any, **kwargs: Any) -> Any:
         """One PPO update that moves the critic alone: the actor's parameters (its std included) get no gradient, and
