@@ -342,6 +342,7 @@ class JumpEnv(JumpTask):
         self.fall_buf = torch.zeros(n, dtype=torch.bool, device=dev)  # ended by tilt without a trunk contact
         self.early_takeoff_buf = torch.zeros(n, dtype=torch.bool, device=dev)  # ended by a hop before the jump
         self.tracking_lost_buf = torch.zeros(n, dtype=torch.bool, device=dev)  # ended max_base_pos_error off the plan
+        self.collision_buf = torch.zeros(n, dtype=torch.bool, device=dev)  # ended by a trunk contact
         self.stance_air_steps = torch.zeros(n, dtype=torch.long, device=dev)  # steps in the air during the stance
         self.settled_buf = torch.zeros(n, dtype=torch.bool, device=dev)  # ended early after a settled landing
         self.landed_buf = torch.zeros(n, dtype=torch.bool, device=dev)  # a foot touched after mid-flight (latched)
@@ -569,6 +570,7 @@ class JumpEnv(JumpTask):
         if self.cfg.termination.end_after_landing > 0:
             self.settled_buf[:] = self.settled_after_landing()
             self.time_out_buf |= self.settled_buf
+        self.collision_buf[:] = collided
         self.reset_buf[:] = collided | self.time_out_buf | self.nan_buf
         max_err = self.cfg.termination.max_base_pos_error
         if max_err > 0:

@@ -66,8 +66,7 @@ def first_episode_returns(env, policy, std: float, gamma: float, seed: int = 0) 
         disc += torch.where(live, discount * rew, 0.0)
         discount *= gamma
         new = dones.bool() & live
-        flags = (env.state.trunk_contact.bool(), env.tracking_lost_buf, env.fall_buf, env.early_takeoff_buf,
-                 env.time_out_buf)
+        flags = (env.collision_buf, env.tracking_lost_buf, env.fall_buf, env.early_takeoff_buf, env.time_out_buf)
         for name, flag in zip(END_KINDS, flags, strict=True):
             hit = (new & flag).cpu().numpy() & (kind == "")
             kind[hit] = name
