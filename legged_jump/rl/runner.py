@@ -197,8 +197,8 @@ class JumpRunner(OnPolicyRunner):
     def set_learning_rate(self, lr: float) -> None:
         """PPO's learning rate now, in every parameter group. Why: rsl-rl's ``load`` takes the rate from the
         checkpoint's optimizer, so a resume ran at the rate the run had stopped at whatever the config said; a
-        fixed schedule, or a rate given on the command line, is meant (session 14: every "fixed" resume of sessions
-        12-14 had run at its checkpoint's rate)."""
+        fixed schedule, or a rate given on the command line, is meant (session 14: the resumes that asked for
+        another rate, session 13's critic warm-up and session 12's ``s12_Pfix``, had run at their checkpoint's)."""
         self.alg.learning_rate = lr
         for i, group in enumerate(self.alg.optimizer.param_groups):
             group["lr"] = lr * (self.critic_lr_scale if i == 1 else 1.0)
