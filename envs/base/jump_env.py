@@ -961,8 +961,9 @@ class JumpEnv(JumpTask):
 
     def _reward_tracking_lost(self) -> torch.Tensor:
         """1 on the step an episode ends by ``termination.max_base_pos_error`` (the trunk that far off the plan).
-        Why: without a price that end is free while a fall costs ``fall``, so a jump cut short, ended before it can
-        fall on a plank it cannot see, beats a full jump that might (session 14, docs/training.md)."""
+        Why: it was the one failure end without a term of its own, unpriced while a fall costs ``fall``. Session 14
+        suspected it of paying for jumps cut short; the measured cause of that decline was the stance's own gradient
+        (docs/training.md), so the term stays off in every task."""
         return self.tracking_lost_buf.float()
 
     def _reward_stance_contact(self) -> torch.Tensor:
