@@ -360,6 +360,26 @@ def test_landing_reflex_extends_the_lowered_legs_after_touchdown_only():
 
 
 
+
+def test_landing_reflex_retract_flexes_the_raised_legs():
+    """control.landing_reflex.retract, hand-computed: the same right-side-down roll of 0.1 rad at gain 2 extends FR
+    and RR by 0.2 and flexes the raised FL and RL by retract x 0.2 (calf -, thigh + half of it); a negative share
+    is refused."""
+    env = _env(A1JumpRoughCfg, n=1, terrain__kind="flat", control__landing_reflex__gain=2.0,
+               control__landing_reflex__lead=0.0, control__landing_reflex__pitch_weight=0.0,
+               control__landing_reflex__retract=0.5)
+    env.episode_length_buf[:] = env.trigger_step + env.touchdown_step + 2
+    env._update_ref_step()
+    env.state.base_quat[:] = torch.tensor([_quat_rpy(0.1, 0.0)])
+    env.state.base_ang_vel[:] = 0.0
+    off = env.landing_reflex().reshape(4, 3)
+    expected = torch.zeros(4, 3)
+    expected[[0, 2], 1], expected[[0, 2], 2] = -0.1, 0.2  # FR, RR lowered: extend
+    expected[[1, 3], 1], expected[[1, 3], 2] = 0.05, -0.1  # FL, RL raised: flex by half the extension
+    torch.testing.assert_close(off, expected, atol=1e-5, rtol=0)
+    with pytest.raises(ValueError, match="retract"):
+        _env(A1JumpRoughCfg, n=1, terrain__kind="flat", control__landing_reflex__retract=-0.1)
+
 def test_landing_reflex_refuses_a_negative_lead():
     with pytest.raises(ValueError, match="landing_reflex.lead"):
         _env(A1JumpRoughCfg, n=1, terrain__kind="flat", control__landing_reflex__lead=-0.1)

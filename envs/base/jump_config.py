@@ -88,6 +88,11 @@ class JumpTaskCfg(BaseConfig):
             gain = 0.0  # rad of leg extension per rad of tilt
             pitch_weight = 0.0  # 0: roll only
             lead = 0.1  # s
+            # The raised legs flex by this fraction of what the lowered ones extend (calf more bent, thigh forward by
+            # half). Why: on a one-sided 16 cm step extending the low side alone runs the low calves to -0.9 rad while
+            # the high legs stay bent and lift off as the trunk rolls over them (docs/training.md, session 15). 0: the
+            # low side only, as the policies trained before session 15.
+            retract = 0.0
 
     class init_state:
         # The start (homing) posture: None = the robot's MJCF keyframe 'home' (its trunk height qpos[2] and joint

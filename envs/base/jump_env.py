@@ -177,6 +177,9 @@ class JumpEnv(JumpTask):
             raise ValueError(f"init_state.landing_init_window must be [lo, hi] seconds before touch-down with 0 <= lo <= "
                              f"hi (got {list(cfg.init_state.landing_init_window)}) and landing_init_prob in [0, 1] "
                              f"(got {cfg.init_state.landing_init_prob})")
+        if getattr(cfg.control.landing_reflex, "retract", 0.0) < 0:
+            raise ValueError(f"control.landing_reflex.retract is the raised legs' share of the reflex and must be >= 0, "
+                             f"got {cfg.control.landing_reflex.retract}")
         if cfg.control.landing_reflex.lead < 0:
             raise ValueError(f"control.landing_reflex.lead is the rate's lead in seconds and must be >= 0, got "
                              f"{cfg.control.landing_reflex.lead}")
@@ -497,7 +500,7 @@ class JumpEnv(JumpTask):
 
     def landing_reflex(self) -> torch.Tensor:
         """The tilt reflex's joint offsets (N, 12; ``control.landing_reflex``): zero before the planned touch-down
-        and for legs the tilt raises. Computed from the state at the start of the step, as the policy's action."""
+        and, unless ``retract`` is set, for legs the tilt raises. Computed from the state at the start of the step, as the policy's action."""
         c = self.cfg.control.landing_reflex
         rpy = quat_to_euler_xyz(self.state.base_quat)
         plan_pitch = quat_to_euler_xyz(self.ref_base_quat[self.ref_step])[:, 1]
@@ -506,7 +509,8 @@ class JumpEnv(JumpTask):
         pitch = (rpy[:, 1] - plan_pitch) + c.lead * rate[:, 1]
         # how far each hip corner drops (unit lever arms): +y roll lifts the left side, +pitch lowers the nose
         drop = -(self._corner_sign[:, 1] * roll[:, None] - c.pitch_weight * self._corner_sign[:, 0] * pitch[:, None])
-        ext = c.gain * torch.clamp(drop, min=0.0) * self._after_planned_touchdown().unsqueeze(1)
+        ext = c.gain * (torch.clamp(drop, min=0.0) - c.retract * torch.clamp(-drop, min=0.0))
+        ext = ext * self._after_planned_touchdown().unsqueeze(1)
         out = torch.zeros(self.num_envs, 4, 3, device=self.device)
         out[:, :, 1] = -0.5 * ext  # thigh back
         out[:, :, 2] = ext  # calf straighter

@@ -146,7 +146,9 @@ class JumpController:
         roll, pitch = roll_pitch(np.asarray(state.base_quat, dtype=float)[None])[0]
         w = np.asarray(state.base_ang_vel, dtype=float)
         r, p = roll + lead * w[0], (pitch - self.ref_pitch[k]) + lead * w[1]
-        ext = self.reflex_gain * np.clip(-(self.corner[:, 1] * r - pw * self.corner[:, 0] * p), 0.0, None)
+        drop = -(self.corner[:, 1] * r - pw * self.corner[:, 0] * p)
+        retract = float(self.cfg.landing_reflex.get("retract", 0.0))  # files before session 15 have none: 0
+        ext = self.reflex_gain * (np.clip(drop, 0.0, None) - retract * np.clip(-drop, 0.0, None))
         out[1::3], out[2::3] = -0.5 * ext, ext  # thigh back by half, calf straighter
         return out
 

@@ -51,7 +51,7 @@ def deploy_config_from_env(env: JumpTask, task: str) -> DeployConfig:
     c = cfg.control
     reflex = getattr(c, "landing_reflex", None)  # tasks without the field run no reflex
     reflex_fields = ({} if reflex is None or float(reflex.gain) == 0.0 else
-                     {k: float(getattr(reflex, k)) for k in ("gain", "pitch_weight", "lead")})
+                     {k: float(getattr(reflex, k, 0.0)) for k in ("gain", "pitch_weight", "lead", "retract")})
     return DeployConfig(
         task=task,
         joint_names=names,
