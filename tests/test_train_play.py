@@ -126,6 +126,59 @@ def test_masked_advantages_leave_the_stance_without_a_gradient(trained, monkeypa
         assert torch.equal(after, before * keep)
 
 
+def _stance_drift(trained, name: str, start: dict) -> float:
+    """Mean |change| of the actor's mean action on standing observations (all before the take-off: masked) between
+    ``start`` (an actor state dict) and the last checkpoint of run ``name``."""
+    run = [r for r in (trained / TASK).iterdir() if r.name.endswith(f"_{name}")][0]
+    env, _ = task_registry.make_env(TASK, env_cfg=load_run(TASK, str(run)).env_cfg)
+    _, train_cfg = task_registry.get_cfgs(TASK)
+    ckpt = sorted(run.glob("model_*.pt"), key=lambda p: int(p.stem.split("_")[1]))[-1]
+    policy, runner = policy_from_checkpoint(env, train_cfg, ckpt)
+    obs = env.get_observations()
+    with torch.no_grad():
+        after = policy(obs)
+        runner.alg.actor.load_state_dict(start)
+        before = runner.alg.actor(obs)
+    return float((after - before).abs().mean())
+
+
+def test_the_stance_anchor_holds_the_masked_samples_to_the_starting_actor(trained):
+    """train.runner.stance_anchor: with the take-off's advantages masked, the actor's mean action on those samples
+    stays by the actor the run resumed from (at a rate that moves it without the anchor), and the update reports the
+    anchor's loss; without the mask, or without the mirror loss it rides on, the option is refused."""
+    import train
+    from legged_jump.rl.runner import JumpRunner
+
+    start = torch.load(sorted((trained / TASK).glob("*_test/model_1.pt"))[0], weights_only=False)["actor_state_dict"]
+    common = ["train.runner.advantage_mask=before_takeoff", "train.algorithm.learning_rate=1e-3",
+              "train.algorithm.schedule=fixed", "train.algorithm.symmetry_cfg.use_mirror_loss=true",
+              "train.algorithm.symmetry_cfg.mirror_loss_coeff=1.0"]
+    losses = []
+    plain = JumpRunner._install_stance_anchor
+
+    def spy(self):
+        plain(self)
+        inner = self.alg.symmetry.compute_loss
+        self.alg.symmetry.compute_loss = lambda *a: (losses.append(1), inner(*a))[1]
+
+    JumpRunner._install_stance_anchor = spy
+    try:
+        train.train(_args(resume=True, load_run=str(sorted((trained / TASK).glob("*_test"))[0]), max_iterations=5,
+                          run_name="anchored", overrides=[*common, "train.runner.stance_anchor=100"]))
+    finally:
+        JumpRunner._install_stance_anchor = plain
+    train.train(_args(resume=True, load_run=str(sorted((trained / TASK).glob("*_test"))[0]), max_iterations=5,
+                      run_name="unanchored", overrides=common))
+    assert losses  # the anchor's loss was computed on the mini-batches
+    held, free = _stance_drift(trained, "anchored", start), _stance_drift(trained, "unanchored", start)
+    assert held < 0.5 * free, (held, free)
+    with pytest.raises(ValueError, match="advantage_mask"):
+        train.train(_args(resume=True, max_iterations=6, run_name="nomask", overrides=["train.runner.stance_anchor=1"]))
+    with pytest.raises(ValueError, match="mirror loss"):
+        train.train(_args(resume=True, max_iterations=6, run_name="nomirror", overrides=[
+            "train.runner.advantage_mask=before_takeoff", "train.runner.stance_anchor=1"]))
+
+
 def test_play_exports_policies_that_match_the_actor(trained):
     import play
 

@@ -417,6 +417,11 @@ class JumpTrainCfg(BaseConfig):
         # leaves the take-off learnt on flat ground alone (its own gradient walked every rough chain off it: session
         # 14, docs/training.md). "" = none.
         advantage_mask = ""
+        # Weight of a loss (not in rsl-rl) that holds the actor's mean action on the samples advantage_mask drops to
+        # the actor the run started from. Why: with the take-off's advantages dropped, the take-off still moved
+        # through the weights it shares with the landing: from a 10 cm start platform the hind feet stepped back
+        # off it (session 15, docs/training.md). Needs advantage_mask and the mirror loss. 0 = off.
+        stance_anchor = 0.0
 
         class std_cap:
             """A ceiling on PPO's exploration std (not in the paper): none before ``start_iteration``, then lowered

@@ -22,6 +22,7 @@ before the planned touch-down, flags that would be ignored.
 from __future__ import annotations
 
 import argparse
+import copy
 import math
 import os
 import re
@@ -112,6 +113,14 @@ class JumpRunner(OnPolicyRunner):
         if self.advantage_mask and not hasattr(env, "advantage_mask"):
             raise ValueError(f"train.runner.advantage_mask = '{self.advantage_mask}', but the env "
                              f"({type(env).__name__}) has no advantage_mask(observations, name) to say which samples")
+        self.stance_anchor = float(train_cfg.pop("stance_anchor", 0.0) or 0.0)  # ours too
+        if not (math.isfinite(self.stance_anchor) and self.stance_anchor >= 0):
+            raise ValueError(f"train.runner.stance_anchor must be a number >= 0, got {self.stance_anchor}")
+        if self.stance_anchor and not self.advantage_mask:
+            raise ValueError("train.runner.stance_anchor holds the samples train.runner.advantage_mask drops; set "
+                             "train.runner.advantage_mask (e.g. before_takeoff) too")
+        self._anchor_actor: Any = None
+        self._anchor_losses: list[torch.Tensor] = []
         betas = train_cfg.pop("adam_betas", None)  # ours too
         self.adam_betas = None if not betas else tuple(float(b) for b in betas)
         if self.adam_betas is not None and (len(self.adam_betas) != 2 or not all(0 <= b < 1 for b in self.adam_betas)):
@@ -132,6 +141,8 @@ class JumpRunner(OnPolicyRunner):
         if self.critic_lr_scale != 1.0:
             self._split_critic_learning_rate()
         self._apply_betas()
+        if self.stance_anchor:
+            self._install_stance_anchor()
 
     def _apply_betas(self) -> None:
         """``adam_betas`` into every parameter group (Adam reads them there at each step; a loaded optimizer state
@@ -266,10 +277,13 @@ class JumpRunner(OnPolicyRunner):
             try:
                 if self.advantage_mask:
                     self._mask_advantages()
+                self._anchor_losses.clear()
                 if start + state["done"] < self.critic_warmup:
                     out = self._update_critic_only(update, *args, **kwargs)
                 else:
                     out = update(*args, **kwargs)
+                if self._anchor_losses and isinstance(out, dict):
+                    out["stance_anchor"] = float(torch.stack(self._anchor_losses).mean())
             finally:
                 state["in_update"] = False
             state["done"] += 1
@@ -288,6 +302,8 @@ class JumpRunner(OnPolicyRunner):
             raise KeyboardInterrupt
 
         self.apply_std_cap(start)
+        if self.stance_anchor and self._anchor_actor is None:
+            self._freeze_anchor()
         previous = {sig: signal.signal(sig, on_signal) for sig in _STOP_SIGNALS}
         self.alg.update = guarded_update  # type: ignore[method-assign]
         try:
@@ -310,6 +326,42 @@ class JumpRunner(OnPolicyRunner):
         storage = self.alg.storage
         mask = self.env.advantage_mask(storage.observations, self.advantage_mask)
         storage.advantages = storage.advantages * mask.to(storage.advantages.dtype).reshape(storage.advantages.shape)
+
+    def _install_stance_anchor(self) -> None:
+        """Add ``stance_anchor`` x the mean squared distance between the actor's mean action and the anchor's (the
+        actor as this run starts: see :meth:`learn`) on each mini-batch's masked samples to PPO's loss. Why: the mask
+        takes away the take-off's own gradient, but the take-off still moved with the weights it shares with the
+        landing (session 15: from a 10 cm start platform the hind feet stepped back off it and the robot hopped
+        before the trigger's push). rsl-rl's PPO adds two extra losses to its own, RND's and the mirror loss; the
+        anchor rides on the mirror loss's call (scaled so that its coefficient does not weigh it), so it needs the
+        mirror loss on."""
+        sym = getattr(self.alg, "symmetry", None)
+        if sym is None or not sym.use_mirror_loss:
+            raise ValueError("train.runner.stance_anchor needs the mirror loss (train.algorithm.symmetry_cfg."
+                             "use_mirror_loss with a positive mirror_loss_coeff): the anchor's loss rides on its call")
+        compute, coef = sym.compute_loss, float(sym.mirror_loss_coeff)
+        if coef <= 0:
+            raise ValueError(f"train.runner.stance_anchor needs a positive mirror_loss_coeff, got {coef}")
+
+        def with_anchor(actor: Any, batch: Any, original_batch_size: int) -> torch.Tensor:
+            obs = batch.observations[:original_batch_size]  # before the mirror loss augments the batch
+            held = self.env.advantage_mask(obs, self.advantage_mask).reshape(-1) == 0
+            anchor = torch.zeros((), device=self.device)
+            if self._anchor_actor is not None and bool(held.any()):
+                with torch.no_grad():
+                    target = self._anchor_actor(obs[held])
+                anchor = torch.nn.functional.mse_loss(actor(obs[held]), target)
+            self._anchor_losses.append(anchor.detach())
+            return compute(actor, batch, original_batch_size) + (self.stance_anchor / coef) * anchor
+
+        sym.compute_loss = with_anchor
+
+    def _freeze_anchor(self) -> None:
+        """The anchor is the actor this run starts from (after ``--resume`` / ``--init_from`` loaded it): a frozen
+        copy, evaluated without gradients."""
+        self._anchor_actor = copy.deepcopy(self.alg.actor).eval()
+        for p in self._anchor_actor.parameters():
+            p.requires_grad_(False)
 
     def _update_critic_only(self, update: Any, *args: Any, **kwargs: Any) -> Any:
         """One PPO update that moves the critic alone: the actor's parameters (its std included) get no gradient, and
