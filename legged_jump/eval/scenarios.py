@@ -162,12 +162,16 @@ class PlankCfg:
     half_y: float = 0.07
     clearance: float = 0.05
     start_platform_height: float = 0.10
-    start_platform_margin: float = 0.08  # around the four start feet
+    # around the four start feet. 0.15 since session 15: at 0.08 the planned stance (the trunk 12-14 cm back, the
+    # hind feet 2-5 cm back) put the hind feet 1 cm from the platform's back edge and its calves on the edge, and
+    # the hind-plank cells measured that: s14_proposed_mask it. 100, `hind` @ 10 cm 0.70 -> 1.00 at 0.15 (10 trials)
+    start_platform_margin: float = 0.15
     # The slippery suite's soaped board (the paper's Fig. 9 set-up): a thin board under the landing area only, so the
     # push is made on ordinary ground and the landing on the board; its top this far above the floor.
     board_thickness: float = 0.002
     board_behind: float = 0.25  # m behind the planned hind footholds (kept clear of the start feet)
     board_ahead: float = 0.6  # m ahead of the planned front footholds
+    board_start_clearance: float = 0.08  # m the board keeps ahead of the start feet
     board_half_width: float = 0.45  # m to either side of the footholds' centre
 
 
@@ -287,7 +291,7 @@ def landing_board(landing_feet: np.ndarray, start_feet: np.ndarray, cfg: PlankCf
     the front ones."""
     land = np.asarray(landing_feet, dtype=float)[:, :2]
     start = np.asarray(start_feet, dtype=float)[:, :2]
-    x_lo = max(land[:, 0].min() - cfg.board_behind, start[:, 0].max() + cfg.start_platform_margin)
+    x_lo = max(land[:, 0].min() - cfg.board_behind, start[:, 0].max() + cfg.board_start_clearance)
     x_hi = land[:, 0].max() + cfg.board_ahead
     if x_hi <= x_lo:
         raise ValueError("the landing board would reach under the start feet: the jump is too short for a board")
