@@ -419,8 +419,9 @@ class JumpTrainCfg(BaseConfig):
         advantage_mask = ""
         # Weight of a loss (not in rsl-rl) that holds the actor's mean action on the samples advantage_mask drops to
         # the actor the run started from. Why: with the take-off's advantages dropped, the take-off still moved
-        # through the weights it shares with the landing: from a 10 cm start platform the hind feet stepped back
-        # off it (session 15, docs/training.md). Needs advantage_mask and the mirror loss. 0 = off.
+        # through the weights it shares with the landing: 50 iterations on, the proposed chain's hind feet landed
+        # 9-10 cm off their footholds on flat ground; with it they held 4.9 cm (session 15, docs/training.md).
+        # Needs advantage_mask and the mirror loss. 0 = off.
         stance_anchor = 0.0
 
         class std_cap:

@@ -500,7 +500,8 @@ class JumpEnv(JumpTask):
 
     def landing_reflex(self) -> torch.Tensor:
         """The tilt reflex's joint offsets (N, 12; ``control.landing_reflex``): zero before the planned touch-down
-        and, unless ``retract`` is set, for legs the tilt raises. Computed from the state at the start of the step, as the policy's action."""
+        and, unless ``retract`` is set, for legs the tilt raises. Computed from the state at the start of the step, as
+        the policy's action."""
         c = self.cfg.control.landing_reflex
         rpy = quat_to_euler_xyz(self.state.base_quat)
         plan_pitch = quat_to_euler_xyz(self.ref_base_quat[self.ref_step])[:, 1]

@@ -165,8 +165,7 @@ class DeployConfig:
         if not isinstance(self.landing_reflex, dict) or set(self.landing_reflex) - {"gain", "pitch_weight", "lead",
                                                                                          "retract"}:
             raise DeployConfigError(f"{source}: landing_reflex must be {{}} or {{gain, pitch_weight, lead[, retract]}}, "
-                                    f"got "
-                                    f"{self.landing_reflex!r}")
+                                    f"got {self.landing_reflex!r}")
         for key, value in self.landing_reflex.items():
             _finite(value, source, f"landing_reflex.{key}")
         for i, t in enumerate(self.obs_terms):

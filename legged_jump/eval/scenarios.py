@@ -163,7 +163,7 @@ class PlankCfg:
     clearance: float = 0.05
     start_platform_height: float = 0.10
     # around the four start feet. 0.15 since session 15: at 0.08 the planned stance (the trunk 12-14 cm back, the
-    # hind feet 2-5 cm back) put the hind feet 1 cm from the platform's back edge and its calves on the edge, and
+    # hind feet 2-5 cm back) put the hind feet 1 cm from the platform's back edge and the calves came down on it, and
     # the hind-plank cells measured that: s14_proposed_mask it. 100, `hind` @ 10 cm 0.70 -> 1.00 at 0.15 (10 trials)
     start_platform_margin: float = 0.15
     # The slippery suite's soaped board (the paper's Fig. 9 set-up): a thin board under the landing area only, so the

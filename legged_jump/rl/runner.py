@@ -331,8 +331,8 @@ class JumpRunner(OnPolicyRunner):
         """Add ``stance_anchor`` x the mean squared distance between the actor's mean action and the anchor's (the
         actor as this run starts: see :meth:`learn`) on each mini-batch's masked samples to PPO's loss. Why: the mask
         takes away the take-off's own gradient, but the take-off still moved with the weights it shares with the
-        landing (session 15: from a 10 cm start platform the hind feet stepped back off it and the robot hopped
-        before the trigger's push). rsl-rl's PPO adds two extra losses to its own, RND's and the mirror loss; the
+        landing (session 15: 50 iterations on, the proposed chain's hind feet landed 9-10 cm off their footholds on
+        flat ground). rsl-rl's PPO adds two extra losses to its own, RND's and the mirror loss; the
         anchor rides on the mirror loss's call (scaled so that its coefficient does not weigh it), so it needs the
         mirror loss on."""
         sym = getattr(self.alg, "symmetry", None)
