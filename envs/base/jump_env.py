@@ -177,7 +177,7 @@ class JumpEnv(JumpTask):
             raise ValueError(f"init_state.landing_init_window must be [lo, hi] seconds before touch-down with 0 <= lo <= "
                              f"hi (got {list(cfg.init_state.landing_init_window)}) and landing_init_prob in [0, 1] "
                              f"(got {cfg.init_state.landing_init_prob})")
-        if getattr(cfg.control.landing_reflex, "retract", 0.0) < 0:
+        if cfg.control.landing_reflex.retract < 0:
             raise ValueError(f"control.landing_reflex.retract is the raised legs' share of the reflex and must be >= 0, "
                              f"got {cfg.control.landing_reflex.retract}")
         if cfg.control.landing_reflex.lead < 0:
