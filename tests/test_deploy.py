@@ -203,7 +203,7 @@ def test_shipped_baseline_export_jumps_at_the_env_dt():
 
 
 def test_deploy_loop_runs_the_landing_reflex_as_the_env(tmp_path):
-    """control.landing_reflex (gain 4, pitch weight 1, retract 0.5) reaches deploy.json, and the loop at the env's dt runs the
+    """control.landing_reflex (gain 4, pitch weight 1, retract 0.5 at pitch weight 0.25) reaches deploy.json, and the loop at the env's dt runs the
     same PD targets: the trunk path within 1 cm of the env's over the episode, with the reflex active (the targets
     move by it after the planned touch-down)."""
     run = load_run("a1_jump_flat", str(POLICY_DIR))
@@ -217,6 +217,7 @@ def test_deploy_loop_runs_the_landing_reflex_as_the_env(tmp_path):
     cfg.control.landing_reflex.gain = 4.0
     cfg.control.landing_reflex.pitch_weight = 1.0
     cfg.control.landing_reflex.retract = 0.5
+    cfg.control.landing_reflex.retract_pitch_weight = 0.25
     env, _ = task_registry.make_env("a1_jump_flat", env_cfg=cfg, reference=run.reference)
     policy, runner = policy_from_checkpoint(env, run.train_cfg, run.checkpoint)
     out = tmp_path / "exported"
@@ -226,7 +227,8 @@ def test_deploy_loop_runs_the_landing_reflex_as_the_env(tmp_path):
                                                  reflex.append(e.reflex_offset[0].numpy().copy())))
     assert np.abs(np.array(reflex)).max() > 0.05  # the reflex acted in the env
     ctrl, dcfg = load_controller(out, dt=0.005, trigger_step=int(env.trigger_step[0]))
-    assert dcfg.landing_reflex == {"gain": 4.0, "pitch_weight": 1.0, "lead": 0.1, "retract": 0.5}
+    assert dcfg.landing_reflex == {"gain": 4.0, "pitch_weight": 1.0, "lead": 0.1, "retract": 0.5,
+                                   "retract_pitch_weight": 0.25}
     trace = run_jump(ctrl, MujocoRobot(dcfg, 0.005, friction=FRICTION), len(path) * dcfg.policy_dt,
                      origin=env.env_origins[0].numpy().copy())
     gap = np.linalg.norm(trace["base_pos"] - np.array(path), axis=-1)

@@ -380,6 +380,37 @@ def test_landing_reflex_retract_flexes_the_raised_legs():
     with pytest.raises(ValueError, match="retract"):
         _env(A1JumpRoughCfg, n=1, terrain__kind="flat", control__landing_reflex__retract=-0.1)
 
+def test_landing_reflex_retract_pitch_weight_weighs_the_raised_legs_pitch():
+    """control.landing_reflex.retract_pitch_weight, hand-computed: a nose-down pitch of 0.1 rad beyond the plan at
+    gain 2, pitch weight 1, retract 0.5 extends the front legs by 0.2 and flexes the hind ones by 0.1 (None: the
+    pitch weight); with retract_pitch_weight 0 the hind legs do not flex, and a roll still flexes the high side."""
+    def offsets(rpw, roll):
+        env = _env(A1JumpRoughCfg, n=1, terrain__kind="flat", control__landing_reflex__gain=2.0,
+                   control__landing_reflex__lead=0.0, control__landing_reflex__pitch_weight=1.0,
+                   control__landing_reflex__retract=0.5, control__landing_reflex__retract_pitch_weight=rpw)
+        env.episode_length_buf[:] = env.trigger_step + env.touchdown_step + 2
+        env._update_ref_step()
+        q = env.ref_base_quat[env.ref_step][0].tolist()
+        plan_pitch = math.asin(max(-1.0, min(1.0, 2 * (q[0] * q[2] - q[3] * q[1]))))
+        env.state.base_quat[:] = torch.tensor([_quat_rpy(roll, plan_pitch + 0.1)])
+        env.state.base_ang_vel[:] = 0.0
+        return env.landing_reflex().reshape(4, 3)
+
+    expected = torch.zeros(4, 3)
+    expected[[0, 1], 1], expected[[0, 1], 2] = -0.1, 0.2  # FR, FL lowered by the pitch: extend
+    expected[[2, 3], 1], expected[[2, 3], 2] = 0.05, -0.1  # RR, RL raised: flex by half
+    torch.testing.assert_close(offsets(None, 0.0), expected, atol=1e-5, rtol=0)
+    expected[[2, 3]] = 0.0  # the pitch raises the hind legs, but their flexion ignores the pitch
+    torch.testing.assert_close(offsets(0.0, 0.0), expected, atol=1e-5, rtol=0)
+    # roll +0.1 (right side down) with the same pitch: FL's drop is 0.1 - 0.1 = 0 (no extension), and its raise by
+    # the roll alone is 0.1: flexes by 0.5 x 2 x 0.1; RL is raised by roll and pitch (drop -0.2) but flexes by roll only
+    off = offsets(0.0, 0.1)
+    torch.testing.assert_close(off[1], torch.tensor([0.0, 0.05, -0.1]), atol=1e-5, rtol=0)
+    torch.testing.assert_close(off[3], torch.tensor([0.0, 0.05, -0.1]), atol=1e-5, rtol=0)
+    with pytest.raises(ValueError, match="retract_pitch_weight"):
+        _env(A1JumpRoughCfg, n=1, terrain__kind="flat", control__landing_reflex__retract_pitch_weight=-1.0)
+
+
 def test_landing_reflex_refuses_a_negative_lead():
     with pytest.raises(ValueError, match="landing_reflex.lead"):
         _env(A1JumpRoughCfg, n=1, terrain__kind="flat", control__landing_reflex__lead=-0.1)

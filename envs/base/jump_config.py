@@ -93,6 +93,11 @@ class JumpTaskCfg(BaseConfig):
             # the high legs stay bent and lift off as the trunk rolls over them (docs/training.md, session 15). 0: the
             # low side only, as the policies trained before session 15.
             retract = 0.0
+            # The pitch's weight in the raised legs' flexion (None: pitch_weight, the session 15 law). Why: flexing
+            # the legs the pitch raises folds the front pair on a 16 cm front plank (s15_proposed it. 200, `front`
+            # @ 16 cm, 10 trials: retract 0.5 0.30, 0.25 1.00, 0 1.00) while the roll's flexion is what lands the
+            # one-sided planks (`right` / `left` @ 16 cm: 1.00 / 1.00 at 0.5, 0.00 / 0.00 at 0); 0 flexes for roll only.
+            retract_pitch_weight = None
 
     class init_state:
         # The start (homing) posture: None = the robot's MJCF keyframe 'home' (its trunk height qpos[2] and joint

@@ -180,6 +180,10 @@ class JumpEnv(JumpTask):
         if cfg.control.landing_reflex.retract < 0:
             raise ValueError(f"control.landing_reflex.retract is the raised legs' share of the reflex and must be >= 0, "
                              f"got {cfg.control.landing_reflex.retract}")
+        rpw = getattr(cfg.control.landing_reflex, "retract_pitch_weight", None)
+        if rpw is not None and not (isinstance(rpw, (int, float)) and rpw >= 0):
+            raise ValueError(f"control.landing_reflex.retract_pitch_weight is the pitch's weight in the raised legs' "
+                             f"flexion and must be None (pitch_weight) or >= 0, got {rpw!r}")
         if cfg.control.landing_reflex.lead < 0:
             raise ValueError(f"control.landing_reflex.lead is the rate's lead in seconds and must be >= 0, got "
                              f"{cfg.control.landing_reflex.lead}")
@@ -500,7 +504,8 @@ class JumpEnv(JumpTask):
 
     def landing_reflex(self) -> torch.Tensor:
         """The tilt reflex's joint offsets (N, 12; ``control.landing_reflex``): zero before the planned touch-down
-        and, unless ``retract`` is set, for legs the tilt raises. Computed from the state at the start of the step, as
+        and, unless ``retract`` is set, for legs the tilt raises (their tilt weighs the pitch by
+        ``retract_pitch_weight``). Computed from the state at the start of the step, as
         the policy's action."""
         c = self.cfg.control.landing_reflex
         rpy = quat_to_euler_xyz(self.state.base_quat)
@@ -510,7 +515,10 @@ class JumpEnv(JumpTask):
         pitch = (rpy[:, 1] - plan_pitch) + c.lead * rate[:, 1]
         # how far each hip corner drops (unit lever arms): +y roll lifts the left side, +pitch lowers the nose
         drop = -(self._corner_sign[:, 1] * roll[:, None] - c.pitch_weight * self._corner_sign[:, 0] * pitch[:, None])
-        ext = c.gain * (torch.clamp(drop, min=0.0) - c.retract * torch.clamp(-drop, min=0.0))
+        rpw = c.pitch_weight if c.retract_pitch_weight is None else c.retract_pitch_weight
+        raised = drop if rpw == c.pitch_weight else -(
+            self._corner_sign[:, 1] * roll[:, None] - rpw * self._corner_sign[:, 0] * pitch[:, None])
+        ext = c.gain * (torch.clamp(drop, min=0.0) - c.retract * torch.clamp(-raised, min=0.0))
         ext = ext * self._after_planned_touchdown().unsqueeze(1)
         out = torch.zeros(self.num_envs, 4, 3, device=self.device)
         out[:, :, 1] = -0.5 * ext  # thigh back

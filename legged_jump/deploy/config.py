@@ -77,7 +77,8 @@ class DeployConfig:
     base_height: float  # m: trunk origin above the ground in the start posture
     robot_mjcf: str  # the task's asset.file (relative to the repository root, or absolute)
     contact: dict[str, Any] = field(default_factory=dict)  # simulation only: cone, impratio of the task
-    # the task's control.landing_reflex ({gain, pitch_weight, lead[, retract]}); {} (and files written before it): off
+    # the task's control.landing_reflex ({gain, pitch_weight, lead[, retract, retract_pitch_weight]}); {} (and files
+    # written before it): off
     landing_reflex: dict[str, float] = field(default_factory=dict)
     files: dict[str, str] = field(default_factory=dict)  # role -> file name in the same folder
     sha256: dict[str, str] = field(default_factory=dict)  # file name -> digest at export
@@ -162,10 +163,10 @@ class DeployConfig:
         if len(window) != 2 or not 0 <= _finite(window[0], source, "trigger_window") <= _finite(
                 window[1], source, "trigger_window"):
             raise DeployConfigError(f"{source}: trigger_window must be [earliest, latest] seconds, got {window}")
-        if not isinstance(self.landing_reflex, dict) or set(self.landing_reflex) - {"gain", "pitch_weight", "lead",
-                                                                                         "retract"}:
-            raise DeployConfigError(f"{source}: landing_reflex must be {{}} or {{gain, pitch_weight, lead[, retract]}}, "
-                                    f"got {self.landing_reflex!r}")
+        if not isinstance(self.landing_reflex, dict) or set(self.landing_reflex) - {
+                "gain", "pitch_weight", "lead", "retract", "retract_pitch_weight"}:
+            raise DeployConfigError(f"{source}: landing_reflex must be {{}} or {{gain, pitch_weight, lead[, retract, "
+                                    f"retract_pitch_weight]}}, got {self.landing_reflex!r}")
         for key, value in self.landing_reflex.items():
             _finite(value, source, f"landing_reflex.{key}")
         for i, t in enumerate(self.obs_terms):

@@ -148,7 +148,9 @@ class JumpController:
         r, p = roll + lead * w[0], (pitch - self.ref_pitch[k]) + lead * w[1]
         drop = -(self.corner[:, 1] * r - pw * self.corner[:, 0] * p)
         retract = float(self.cfg.landing_reflex.get("retract", 0.0))  # files before session 15 have none: 0
-        ext = self.reflex_gain * (np.clip(drop, 0.0, None) - retract * np.clip(-drop, 0.0, None))
+        rpw = float(self.cfg.landing_reflex.get("retract_pitch_weight", pw))  # files before session 16: pitch_weight
+        raised = -(self.corner[:, 1] * r - rpw * self.corner[:, 0] * p)
+        ext = self.reflex_gain * (np.clip(drop, 0.0, None) - retract * np.clip(-raised, 0.0, None))
         out[1::3], out[2::3] = -0.5 * ext, ext  # thigh back by half, calf straighter
         return out
 

@@ -52,6 +52,9 @@ def deploy_config_from_env(env: JumpTask, task: str) -> DeployConfig:
     reflex = getattr(c, "landing_reflex", None)  # tasks without the field run no reflex
     reflex_fields = ({} if reflex is None or float(reflex.gain) == 0.0 else
                      {k: float(getattr(reflex, k, 0.0)) for k in ("gain", "pitch_weight", "lead", "retract")})
+    if reflex_fields:  # written resolved (None: the pitch_weight), so the controller needs no default
+        rpw = getattr(reflex, "retract_pitch_weight", None)
+        reflex_fields["retract_pitch_weight"] = reflex_fields["pitch_weight"] if rpw is None else float(rpw)
     return DeployConfig(
         task=task,
         joint_names=names,
