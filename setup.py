@@ -31,6 +31,7 @@ setup(
         "casadi>=3.6,<4",
         "numpy>=1.24,<3",
         "pyyaml>=6.0,<7",
+        "scipy>=1.10",  # Fisher's exact test in the evaluation's comparisons (legged_jump.eval.stats)
         "tensorboard>=2.14",
         "tensordict>=0.5",
     ],

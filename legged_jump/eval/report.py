@@ -22,6 +22,7 @@ from legged_jump.eval.records import rescore
 from legged_jump.eval.scenarios import FEET, Cell, Trial
 from legged_jump.eval.scene import trial_boxes
 from legged_jump.eval.scoring import OUTCOMES
+from legged_jump.eval.stats import ALPHA, cell_differences
 from legged_jump.eval.suites import grid_suites
 from legged_jump.eval.traces import load_traces, save_traces
 from legged_jump.utils.io import atomic_write, jsonable, safe_name
@@ -351,15 +352,18 @@ def comparison_table(results: dict[str, dict]) -> str:
     labels = list(results)
     keys = list(dict.fromkeys(c["key"] for r in results.values() for c in r["cells"]))
     by = {lab: {c["key"]: c for c in r["cells"]} for lab, r in results.items()}
-    head = "| cell | " + " | ".join(labels) + (" | Δ score (2nd − 1st) |" if len(labels) == 2 else " |")
+    pair = len(labels) == 2
+    head = "| cell | " + " | ".join(labels) + (" | Δ score (2nd − 1st) | p: S / falls |" if pair else " |")
     lines = ["# Comparison", "", ", ".join(f"{lab}: sim dt {r['meta']['sim_dt']} s" for lab, r in results.items()),
-             "", ENTRY_LEGEND, "", head, "|---" * (len(labels) + 1 + (len(labels) == 2)) + "|"]
+             "", ENTRY_LEGEND, "", head, "|---" * (len(labels) + 1 + 2 * pair) + "|"]
+    beyond = {"success": [], "falls": []}
     for k in keys:
         cols = [_fmt_rate(by[lab][k]) if k in by[lab] else "" for lab in labels]
         row = f"| {k} | " + " | ".join(cols)
-        if len(labels) == 2:
-            a, b = (by[lab].get(k, {}).get("success_rate") for lab in labels)
-            row += " | " + ("" if a is None or b is None else f"{b - a:+.2f}")
+        if pair:
+            a, b = (by[lab].get(k) for lab in labels)
+            row += " | " + ("" if a is None or b is None else f"{b['success_rate'] - a['success_rate']:+.2f}")
+            row += " | " + ("" if a is None or b is None else _p_column(k, cell_differences(a, b), beyond, labels))
         lines.append(row + " |")
     for name in grid_suites(c for r in results.values() for c in r["cells"]):
         heights = sorted({c["height"] for r in results.values() for c in r["cells"]
@@ -368,12 +372,33 @@ def comparison_table(results: dict[str, dict]) -> str:
             cols = [_mean_pair([c for c in results[lab]["cells"] if c["suite"] == name and c["groups"]
                                 and c["height"] == h]) for lab in labels]
             lines.append(f"| {name} mean @ {h * 100:.0f} cm | " + " | ".join(cols)
-                         + (" | |" if len(labels) == 2 else " |"))
+                         + (" | | |" if pair else " |"))
+    if pair:
+        lines += ["", f"p: Fisher's exact test, two-sided, on the strict successes (S) and on the falls of the two "
+                  f"policies in each cell (`legged_jump.eval.stats`); * = p < {ALPHA} (beyond the trial noise). "
+                  f"Beyond it on S: {', '.join(beyond['success']) or 'none'}; on falls: "
+                  f"{', '.join(beyond['falls']) or 'none'} (the policy named is the better one)."]
     lines += ["", "Means per cell: jump distance / landing error (m), max |roll| (rad), landing-recovery energy of all "
               "legs (J)", "", "| cell | " + " | ".join(labels) + " |", "|---" * (len(labels) + 1) + "|"]
     for k in keys:
         lines.append(f"| {k} | " + " | ".join(_metrics(by[lab].get(k)) for lab in labels) + " |")
     return "\n".join(lines) + "\n"
+
+
+def _p_column(key: str, diff: dict, beyond: dict[str, list[str]], labels: Sequence[str]) -> str:
+    """``p_S / p_falls`` of one cell, starred below ALPHA; the starred keys go into ``beyond`` with the better
+    policy's label (more successes, fewer falls)."""
+    parts = []
+    for what in ("success", "falls"):
+        d = diff.get(what)
+        if d is None:
+            parts.append("–")
+            continue
+        parts.append(f"{d.p:.3f}{'*' if d.beyond_noise else ''}")
+        if d.beyond_noise:
+            second_better = (d.second / d.trials_second > d.first / d.trials_first) == (what == "success")
+            beyond[what].append(f"{key} ({labels[int(second_better)]})")
+    return " / ".join(parts)
 
 
 def _metrics(cell: dict | None) -> str:
