@@ -180,7 +180,7 @@ class JumpEnv(JumpTask):
         if cfg.control.landing_reflex.retract < 0:
             raise ValueError(f"control.landing_reflex.retract is the raised legs' share of the reflex and must be >= 0, "
                              f"got {cfg.control.landing_reflex.retract}")
-        rpw = getattr(cfg.control.landing_reflex, "retract_pitch_weight", None)
+        rpw = cfg.control.landing_reflex.retract_pitch_weight
         if rpw is not None and not (isinstance(rpw, (int, float)) and rpw >= 0):
             raise ValueError(f"control.landing_reflex.retract_pitch_weight is the pitch's weight in the raised legs' "
                              f"flexion and must be None (pitch_weight) or >= 0, got {rpw!r}")
@@ -514,11 +514,12 @@ class JumpEnv(JumpTask):
         roll = rpy[:, 0] + c.lead * rate[:, 0]
         pitch = (rpy[:, 1] - plan_pitch) + c.lead * rate[:, 1]
         # how far each hip corner drops (unit lever arms): +y roll lifts the left side, +pitch lowers the nose
-        drop = -(self._corner_sign[:, 1] * roll[:, None] - c.pitch_weight * self._corner_sign[:, 0] * pitch[:, None])
+        def corner_drop(pitch_weight: float) -> torch.Tensor:
+            return -(self._corner_sign[:, 1] * roll[:, None] - pitch_weight * self._corner_sign[:, 0] * pitch[:, None])
+
         rpw = c.pitch_weight if c.retract_pitch_weight is None else c.retract_pitch_weight
-        raised = drop if rpw == c.pitch_weight else -(
-            self._corner_sign[:, 1] * roll[:, None] - rpw * self._corner_sign[:, 0] * pitch[:, None])
-        ext = c.gain * (torch.clamp(drop, min=0.0) - c.retract * torch.clamp(-raised, min=0.0))
+        ext = c.gain * (torch.clamp(corner_drop(c.pitch_weight), min=0.0)
+                        - c.retract * torch.clamp(-corner_drop(rpw), min=0.0))
         ext = ext * self._after_planned_touchdown().unsqueeze(1)
         out = torch.zeros(self.num_envs, 4, 3, device=self.device)
         out[:, :, 1] = -0.5 * ext  # thigh back
