@@ -1,15 +1,13 @@
 task: a1_jump_rough_norelax
-created: '2026-12-24T08:41:51'
+created: '2026-12-24T10:02:32'
 argv:
 - train.py
 - --task=a1_jump_rough_norelax
 - --resume
 - --load_run
-- logs/a1_jump_rough_norelax/Dec24_08-04-33_s16_Ar
-- --checkpoint
-- '691'
+- resources/training/s16_ablation
 - --run_name
-- s16_Aa
+- s16_Ab
 - --max_iterations=1500
 - --num_envs=512
 - --seed=4

@@ -1,15 +1,13 @@
 task: a1_jump_rough
-created: '2026-12-24T08:40:29'
+created: '2026-12-24T10:02:32'
 argv:
 - train.py
 - --task=a1_jump_rough
 - --resume
 - --load_run
-- logs/a1_jump_rough/Dec24_08-01-38_s16_Pr
-- --checkpoint
-- '550'
+- resources/training/s16_proposed
 - --run_name
-- s16_Pa
+- s16_Pb
 - --max_iterations=1500
 - --num_envs=512
 - --seed=4
