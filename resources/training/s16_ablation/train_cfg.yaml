@@ -54,7 +54,7 @@ runner:
     critic:
     - policy
     - privileged
-  run_name: s16_Aa
+  run_name: s16_Ab
   save_interval: 25
   stance_anchor: 10
   std_cap:

@@ -54,7 +54,7 @@ runner:
     critic:
     - policy
     - privileged
-  run_name: s16_Pa
+  run_name: s16_Pb
   save_interval: 25
   stance_anchor: 10
   std_cap:
