@@ -93,6 +93,7 @@ def test_task_config_asks_for_the_shipped_carried_plan():
     env_cfg, _ = task_registry.get_cfgs("a1_jump_rough")
     env_cfg.reference.stance_support = CARRIED_STANCE["support"]
     env_cfg.reference.force_rate = CARRIED_STANCE["force_rate"]
+    env_cfg.reference.stance_min_normal_force = PlannerCfg().min_normal_force  # the rough tasks' default is 0.15
     request = env_cfg.planner_request()
     assert request.planner.weights.support == CARRIED_STANCE["support"]
     assert request.planner.weights.force_rate == CARRIED_STANCE["force_rate"]
@@ -116,10 +117,8 @@ def test_carried_plan_with_the_front_pair_loaded():
     assert fz.min() >= 0.15 - 1e-6 and fz[:, :2].sum(axis=1).min() >= 0.3 - 1e-6
     carried = JumpReference.load(REFERENCES_DIR / CARRIED_FILE)
     assert np.asarray(ref.knots["stance_com_pos"])[:, 0].min() > np.asarray(carried.knots["stance_com_pos"])[:, 0].min()
-    env_cfg, _ = task_registry.get_cfgs("a1_jump_rough")
-    env_cfg.reference.stance_support = CARRIED_STANCE["support"]
-    env_cfg.reference.force_rate = CARRIED_STANCE["force_rate"]
-    env_cfg.reference.stance_min_normal_force = 0.15
-    request = env_cfg.planner_request()
-    found = find_plan(plan_hash(request.target, request.planner, robot_from_file(request.robot_file).fingerprint()))
-    assert found is not None and found.name == "jump_forward_0.8_clear0.24_carried_floor0.15.npz"
+    for task in ("a1_jump_rough", "a1_jump_rough_norelax"):  # the rough tasks' default plan since session 17
+        env_cfg, _ = task_registry.get_cfgs(task)
+        request = env_cfg.planner_request()
+        found = find_plan(plan_hash(request.target, request.planner, robot_from_file(request.robot_file).fingerprint()))
+        assert found is not None and found.name == "jump_forward_0.8_clear0.24_carried_floor0.15.npz", task

@@ -8,6 +8,7 @@ import pytest
 import torch
 
 from envs import task_registry
+from envs.base.jump_config import JumpTaskCfg
 from envs.base.jump_env import make_terrain
 from legged_jump.eval.scenarios import FEET, parse_scenario, planned_touchdown_feet
 from legged_jump.sim import Box, Terrain
@@ -25,12 +26,14 @@ def task():
 @pytest.fixture(scope="module")
 def planked(task) -> tuple[Terrain, Terrain, np.ndarray]:
     cfg, ref = task
-    base = make_terrain(cfg, ref)
-    cfg.terrain.landing_planks.fraction = 1.0
+    default = cfg.terrain.landing_planks.fraction
     try:
+        cfg.terrain.landing_planks.fraction = 0.0
+        base = make_terrain(cfg, ref)
+        cfg.terrain.landing_planks.fraction = 1.0
         terrain = make_terrain(cfg, ref)
     finally:
-        cfg.terrain.landing_planks.fraction = 0.0
+        cfg.terrain.landing_planks.fraction = default
     return base, terrain, planned_touchdown_feet(ref)[:, :2]
 
 
@@ -77,11 +80,18 @@ def test_spawns_on_a_laid_out_pad_keep_to_its_jitter() -> None:
     assert on.sum() > 10 and np.abs(dev[on] - rough.spawn_xy[pad]).max() <= 0.025 + 1e-9
 
 
-def test_off_by_default_the_terrain_is_table_iiis(task, planked) -> None:
+def test_without_planks_the_terrain_is_table_iiis(task, planked) -> None:
+    """Fraction 0 (the base config's default) is Table III's terrain alone; the rough tasks train with planks on
+    half the pads (the session-16 chains' recipe)."""
     cfg, ref = task
     base, _, _ = planked
-    assert cfg.terrain.landing_planks.fraction == 0.0 and base.layouts == () and base.pad_jitter_scale is None
-    np.testing.assert_array_equal(base.heights, make_terrain(cfg).heights)  # no plan needed, same blocks
+    assert cfg.terrain.landing_planks.fraction == 0.5 and JumpTaskCfg.terrain.landing_planks.fraction == 0.0
+    assert base.layouts == () and base.pad_jitter_scale is None
+    cfg.terrain.landing_planks.fraction = 0.0
+    try:
+        np.testing.assert_array_equal(base.heights, make_terrain(cfg).heights)  # no plan needed, same blocks
+    finally:
+        cfg.terrain.landing_planks.fraction = 0.5
 
 
 def test_planks_stand_under_the_planned_feet_of_their_scenario(task, planked) -> None:
@@ -101,7 +111,8 @@ def test_planks_stand_under_the_planned_feet_of_their_scenario(task, planked) ->
         assert raised | low == set(FEET) and not raised & low
         names.add(tuple(sorted(raised)))
         height = top - lay.ground
-        assert 0.03 - 1e-6 <= height <= 0.16 + 1e-6
+        lo, hi = cfg.terrain.landing_planks.heights
+        assert lo - 1e-6 <= height <= hi + 1e-6
         assert lay.ground in (0.0, pytest.approx(-height))
         assert terrain.pad_is_flat(centre)
     expected = {tuple(sorted(parse_scenario(s).feet)) for s in cfg.terrain.landing_planks.scenarios}

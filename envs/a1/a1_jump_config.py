@@ -12,7 +12,7 @@ tracking kernel. ``A1JumpPaperFlatCfg`` is the baseline with none of them, for c
 from __future__ import annotations
 
 from envs.base.jump_config import JumpTaskCfg, JumpTrainCfg
-from legged_jump.planning.config import PLANK_GRID_CLEARANCE
+from legged_jump.planning.config import CARRIED_STANCE, PLANK_GRID_CLEARANCE
 
 
 class A1JumpCfg(JumpTaskCfg):
@@ -82,6 +82,35 @@ class A1JumpRoughBaseCfg(A1JumpCfg):
     class terrain(A1JumpCfg.terrain):
         kind = "discrete_obstacles"
 
+        class landing_planks(A1JumpCfg.terrain.landing_planks):
+            # planks under the planned footholds of half the pads, the one-sided scenarios twice, up to 18 cm (above
+            # the grid's 16): Table III's blocks alone put a one-sided step >= 10 cm under 2-3 % of the landings,
+            # and the policies trained on them fell on every one-sided plank from 10 cm (sessions 10-16,
+            # docs/training.md; the s16 chains' recipe, from 6 cm since session 16)
+            fraction = 0.5
+            scenarios = ["right", "left", "right", "left", "front", "hind", "front_left", "front_right", "hind_left",
+                         "hind_right"]
+            heights = [0.06, 0.18]
+
+    class control(A1JumpCfg.control):
+        class landing_reflex(A1JumpCfg.control.landing_reflex):
+            # the tilt reflex under the policy (docs/training.md, sessions 11-16): with it the rough chains land
+            # every one of the eight scenarios at 10 cm (s15_proposed it. 200, 20 trials a cell: 1.00 / 0.87 / 0.62
+            # at 10 / 13 / 16 cm), without it `right` @ 10 cm stayed at 0/20 whatever the training
+            gain = 2.0
+            pitch_weight = 0.3
+            retract = 0.5
+            retract_pitch_weight = 0.0
+
+    class reference(A1JumpCfg.reference):
+        # the stance that carries the trunk (CARRIED_STANCE) with each foot's floor at 0.15 body weights: on the
+        # planner's default stance every PPO chain learnt a hop before the jump, on this one none did and the hind
+        # feet stop stepping back (docs/training.md, sessions 12-13; the shipped
+        # jump_forward_0.8_clear0.24_carried_floor0.15.npz)
+        stance_support = CARRIED_STANCE["support"]
+        force_rate = CARRIED_STANCE["force_rate"]
+        stance_min_normal_force = 0.15
+
     class init_state(A1JumpCfg.init_state):
         # session 7's A/B (same seed, same wall time, 20 trials a cell at 10 cm): with these starts and the early end
         # below at 0.5 s the 5-scenario mean was 0.70 / 0.65 / 0.72 / 0.62 at it. 50-200 against 0.31 / 0.44 / 0.52 /
@@ -94,6 +123,7 @@ class A1JumpRoughBaseCfg(A1JumpCfg):
         # 250 and drifted later (4.5 / 6.8 / 8.6 cm at it. 300 / 350 / 400), so the early end is one cause, not the only
         # one (docs/training.md, session 7). The critic sees no foot position unless observations.critic_footholds
         end_after_landing = 0.0
+        early_takeoff = 0.04  # s: all four feet off this long before the planned lift-off ends the episode (session 12)
 
     class observations(A1JumpCfg.observations):
         # the critic sees the feet against their footholds and the ground under them (session 8, docs/training.md):
@@ -106,6 +136,11 @@ class A1JumpRoughBaseCfg(A1JumpCfg):
     class rewards(A1JumpCfg.rewards):
         class scales(A1JumpCfg.rewards.scales):
             fall = -10.0  # = base_collision
+            base_rot_landing = 2.0  # the trunk's orientation after the touch-down (sessions 10-11, docs/training.md)
+            # with the adaptive lr PPO learnt a 1-3 cm hop before the jump within 25-75 iterations (20/20 flat
+            # trials); this term alone did not stop it, with the early take-off's end below it 1-5/20 (session 12)
+            stance_contact = -5.0
+            early_takeoff = -10.0
 
 
 class A1JumpRoughNoRelaxCfg(A1JumpRoughBaseCfg):
