@@ -8,6 +8,12 @@ control:
   feedforward_model: inverse_dynamics
   kd: 1.0
   kp: 20.0
+  landing_reflex:
+    gain: 2
+    lead: 0.1
+    pitch_weight: 0.3
+    retract: 0.5
+    retract_pitch_weight: 0
   reference_sampling: physics_rate
 domain_rand:
   friction_range:
@@ -60,13 +66,17 @@ reference:
   distance: 0.8
   file: ''
   flight_foot_clearance: 0.24
+  force_rate: 10.0
   height: 0.0
   landing: default
   lateral: 0.0
   min_flight_time: 0.35
+  stance_min_normal_force: 0.15
+  stance_support: 3.0
   yaw: 0.0
 rewards:
   relaxation: false
+  relaxation_from: plan
   scales:
     action_rate: -0.01
     action_smoothness: -0.02
@@ -74,14 +84,20 @@ rewards:
     base_collision: -10.0
     base_pos: 5.0
     base_rot: 2.0
+    base_rot_landing: 2.0
+    early_takeoff: -10
     fall: -10.0
     feet_landing: 10.0
     joint_pos: 2.0
     joint_power: -2.0e-05
     joint_torque: -1.0e-05
+    stance_contact: -5
+    stance_slip: 0.0
+    tracking_lost: 0.0
   sigmas:
     base_pos: 0.02
     base_rot: 0.01
+    base_rot_landing: 0.25
     feet_landing: 0.1
     joint_pos: 0.2
     joint_pos_landing: 2.0
@@ -95,6 +111,8 @@ sim:
   nthread: 1
 termination:
   base_collision: true
+  early_takeoff: 0.04
+  early_takeoff_feet: 4
   end_after_landing: 0.0
   max_base_pos_error: 0.25
   max_tilt: 1.0
@@ -106,6 +124,31 @@ terrain:
   grid: 0.4
   heights: levels
   kind: discrete_obstacles
+  landing_planks:
+    fraction: 0.5
+    heights:
+    - 0.08
+    - 0.18
+    jitter: 0.02
+    lower_prob: 0.5
+    margin: 0.3
+    scenarios:
+    - right
+    - left
+    - front
+    - hind
+    - hind
+    - hind
+    - hind_left
+    - hind_right
+    - hind_right
+    - front_left
+    - front_left
+    - front_left
+    - front_right
+    - front_right
+    - front_right
+    spawn_jitter_scale: 0.3
   max_height: 0.1
   max_init_level: 4
   max_size: 2.0
