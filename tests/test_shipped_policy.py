@@ -12,6 +12,7 @@ import torch
 import envs  # noqa: F401
 from legged_jump import ROOT_DIR
 from legged_jump.eval.scenarios import RandomisationCfg
+from legged_jump.eval.scoring import Thresholds
 from legged_jump.rl.export import load_exported_policy
 from legged_jump.rl.playback import deployment_cfg, load_run, policy_from_checkpoint, rollout_jump
 from legged_jump.utils.task_registry import task_registry
@@ -53,15 +54,21 @@ def shipped():
 
 def _touchdown_errors(env, policy):
     """Roll the jump out; each foot's xy distance (N, 4) from its planned foothold where it first touches down
-    after the flight (NaN for a foot that never does), and the rollout's metrics."""
+    after the flight (NaN for a foot that never does), and the rollout's metrics. The flight is what the
+    evaluation calls one (Thresholds.min_flight_time with no foot down): the carried-stance policies lift all four
+    feet for a single step in the push, which is not the jump."""
     ref = env.reference
     planned = torch.as_tensor(ref.at(ref.t_touchdown)["foot_pos"][:, :2], dtype=torch.float)
     touched = torch.full((env.num_envs, 4, 2), float("nan"))
     flown = torch.zeros(env.num_envs, dtype=torch.bool)
+    airborne = torch.zeros(env.num_envs, dtype=torch.long)
+    min_steps = max(1, round(Thresholds().min_flight_time / env.step_dt))
 
     def record(e) -> None:
         contact = e.state.foot_contact
-        flown.logical_or_(~contact.any(dim=-1) & (e.episode_length_buf > e.trigger_step))
+        up = ~contact.any(dim=-1) & (e.episode_length_buf > e.trigger_step)
+        airborne.copy_(torch.where(up, airborne + 1, torch.zeros_like(airborne)))
+        flown.logical_or_(airborne >= min_steps)
         new = contact & flown.unsqueeze(-1) & torch.isnan(touched[..., 0])
         xy = e.state.foot_pos[..., :2] - e.env_origins[:, None, :2]
         touched[new] = xy[new]
@@ -112,8 +119,9 @@ def test_shipped_fine_tunes_still_land_on_flat_ground(task):
 #: docs/results.md "Low friction"), 8 robots each: the flat one slips in the push and jumps 0.59 m (feet 18 cm off),
 #: narrow and wide land 22 / 45 cm off (narrow: slips, 0.59 m). The proposed one shipped before session 8 landed
 #: and then sank until its trunk touched the ground (0/8 trunk clear); the session-8 proposed and ablation land.
-#: Strict: a fix shows.
-LOW_FRICTION_FAILS = {"a1_jump_flat", "a1_jump_narrow", "a1_jump_wide"}
+#: The session-17 ablation lands 10-17 cm off (mean 13.7 cm; its flat suite at mu 0.7-1.0: 3.1 cm), the
+#: session-17 proposed lands. Strict: a fix shows.
+LOW_FRICTION_FAILS = {"a1_jump_flat", "a1_jump_narrow", "a1_jump_wide", "a1_jump_rough_norelax"}
 
 
 @pytest.mark.parametrize("task", [
