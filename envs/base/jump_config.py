@@ -303,6 +303,16 @@ class JumpTaskCfg(BaseConfig):
         friction_range = [0.5, 1.25]  # terrain friction, drawn per episode from a bank of model variants
         num_friction_variants = 8
         trigger_jitter = True  # random trigger time inside trigger.time_range
+        # A band on one foot (legged_gym's push_robots, as the paper's disturbance experiment pulls): in this
+        # fraction of the episodes one foot, drawn per episode, is pulled by a spring that only pulls, from the
+        # whole episode's start, toward an anchor on a random side. 0 = off (the paper trains without); the
+        # evaluation's band suite keeps its own fixed band (legged_jump.eval.BandCfg).
+        foot_pull_prob = 0.0
+        foot_pull_stiffness = [10.0, 50.0]  # N/m, drawn per episode (the evaluation's band: 40)
+        foot_pull_rest_length = 0.8  # m
+        foot_pull_anchor_x = [-0.2, 1.0]  # m along the jump from the start trunk, drawn per episode
+        foot_pull_anchor_side = [0.8, 1.2]  # m to the left or right (side drawn per episode)
+        foot_pull_anchor_height = 0.1  # m above the spawn
 
     # ------------------------------------------------------------------ the transforms the library asks for
     # (legged_jump.task.JumpTaskConfig): which fields each one touches is decided here, next to the fields, so the
@@ -321,7 +331,8 @@ class JumpTaskCfg(BaseConfig):
         * no episode end for leaving the plan (``termination.max_base_pos_error``), for tilting
           (``termination.max_tilt``) or for a hop before the jump (``termination.early_takeoff``): they cut hopeless
           training episodes short, but a deployed robot that tilts or drifts keeps going, and it must be *measured* doing so (the evaluation scores a tilted robot; a reset would
-          hide it). One transform makes play and the evaluation read the same policy the same way.
+          hide it). One transform makes play and the evaluation read the same policy the same way;
+        * no foot pull (``domain_rand.foot_pull_prob``): a training disturbance (the evaluation has its own band).
 
         Fields an older run's config lacks are left alone (a run read from disk is this class with its values).
         """
@@ -333,6 +344,8 @@ class JumpTaskCfg(BaseConfig):
         for name in ("max_base_pos_error", "max_tilt", "end_after_landing", "early_takeoff"):
             if hasattr(cfg.termination, name):
                 setattr(cfg.termination, name, 0.0)
+        if hasattr(cfg.domain_rand, "foot_pull_prob"):
+            cfg.domain_rand.foot_pull_prob = 0.0  # a training disturbance; the evaluation applies its own band
         return cfg
 
     def evaluation(self, num_envs: int, episode_length_s: float, physics_dt: float | None = None,

@@ -357,6 +357,11 @@ class JumpEnv(JumpTask):
         self.trigger_step = torch.zeros(n, dtype=torch.long, device=dev)
         self.ref_step = torch.zeros(n, dtype=torch.long, device=dev)
         self.reflex_offset = f(n, self.num_actions)  # the landing reflex's share of the last PD targets
+        # domain_rand.foot_pull: per world, the spring's stiffness (0 = no pull this episode), foot and anchor
+        self.pull_stiffness = f(n)
+        self.pull_foot = torch.zeros(n, dtype=torch.long, device=dev)
+        self.pull_anchor = f(n, 3)
+        self._foot_bodies = [f"{leg}_foot" for leg in LEGS]
         # (x, y) sign of each leg's hip corner, legs in the project's order: front/hind, left/right
         self._corner_sign = torch.tensor([[1.0 if leg[0] == "F" else -1.0, 1.0 if leg[1] == "L" else -1.0]
                                           for leg in LEGS], device=dev)
@@ -472,6 +477,8 @@ class JumpEnv(JumpTask):
     def step(self, actions: torch.Tensor) -> tuple[Observations, torch.Tensor, torch.Tensor, dict]:
         clip = self.cfg.control.clip_actions
         self.actions[:] = torch.clamp(actions.to(self.device), -clip, clip)
+        if self.cfg.domain_rand.foot_pull_prob > 0:
+            self._apply_foot_pull()
         self.sim.step(self._joint_targets())
         self.episode_length_buf += 1
         self._update_ref_step()
@@ -490,6 +497,35 @@ class JumpEnv(JumpTask):
         self.last_last_actions[:] = self.last_actions
         self.last_actions[:] = self.actions
         return self._obs, self.rew_buf, self.reset_buf, self.extras
+
+    def _draw_foot_pull(self, k: int) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        """One episode's foot pull for ``k`` worlds: stiffness (k,) (0 where this episode has none), foot (k,) and
+        the anchor's offset from the spawn (k, 3): x along the jump, a random side, a fixed height."""
+        dr, gen, dev = self.cfg.domain_rand, self._torch_gen, self.device
+
+        def uniform(lo_hi: list[float]) -> torch.Tensor:
+            return lo_hi[0] + (lo_hi[1] - lo_hi[0]) * torch.rand(k, generator=gen, device=dev)
+
+        on = torch.rand(k, generator=gen, device=dev) < dr.foot_pull_prob
+        stiffness = torch.where(on, uniform(dr.foot_pull_stiffness), torch.zeros(k, device=dev))
+        foot = torch.randint(0, len(LEGS), (k,), generator=gen, device=dev)
+        side = torch.where(torch.rand(k, generator=gen, device=dev) < 0.5, -1.0, 1.0)
+        anchor = torch.stack([uniform(dr.foot_pull_anchor_x), side * uniform(dr.foot_pull_anchor_side),
+                              torch.full((k,), float(dr.foot_pull_anchor_height), device=dev)], dim=-1)
+        return stiffness, foot, anchor
+
+    def _apply_foot_pull(self) -> None:
+        """The foot pull's spring force from the feet where this step starts, held over its physics substeps (the
+        evaluation's band is applied the same way): k * max(0, L - L0) toward the anchor, on the drawn foot only."""
+        rows = torch.arange(self.num_envs, device=self.device)
+        vec = self.pull_anchor - self.state.foot_pos[rows, self.pull_foot]
+        length = torch.linalg.vector_norm(vec, dim=-1, keepdim=True)
+        stretch = torch.clamp(length - self.cfg.domain_rand.foot_pull_rest_length, min=0.0)
+        force = self.pull_stiffness[:, None] * stretch * vec / torch.clamp(length, min=1e-9)
+        no_torque = torch.zeros_like(force)
+        for i, body in enumerate(self._foot_bodies):
+            on_foot = (self.pull_foot == i).unsqueeze(-1)
+            self.sim.set_external_wrench(body, torch.cat([torch.where(on_foot, force, no_torque), no_torque], -1))
 
     def _joint_targets(self) -> torch.Tensor:
         """PD targets: the scaled actions around ``action_offset()`` (N, 12), or around ``substep_offsets()``
@@ -686,6 +722,10 @@ class JumpEnv(JumpTask):
         else:
             trig = torch.full((k,), lo, dtype=torch.long, device=self.device)
         self.trigger_step[env_ids] = trig
+        if self.cfg.domain_rand.foot_pull_prob > 0:
+            stiffness, foot, anchor = self._draw_foot_pull(k)
+            self.pull_stiffness[env_ids], self.pull_foot[env_ids] = stiffness, foot
+            self.pull_anchor[env_ids] = self.env_origins[env_ids] + anchor
         self.episode_length_buf[env_ids] = 0
         self.landed_buf[env_ids] = False
         self.ref_step[env_ids] = 0
@@ -735,6 +775,11 @@ class JumpEnv(JumpTask):
         else:
             trig = torch.full((n,), lo, dtype=torch.long, device=dev)
         self.trigger_step[:] = torch.where(mask, trig, self.trigger_step)
+        if self.cfg.domain_rand.foot_pull_prob > 0:
+            stiffness, foot, anchor = self._draw_foot_pull(n)
+            self.pull_stiffness[:] = torch.where(mask, stiffness, self.pull_stiffness)
+            self.pull_foot[:] = torch.where(mask, foot, self.pull_foot)
+            self.pull_anchor[:] = torch.where(rows, self.env_origins + anchor, self.pull_anchor)
         self.episode_length_buf.masked_fill_(mask, 0)
         self.landed_buf.masked_fill_(mask, False)
         self.ref_step.masked_fill_(mask, 0)
