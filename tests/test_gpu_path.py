@@ -307,10 +307,13 @@ def test_rough_task_on_warp_cpu_matches_rollout() -> None:
                 assert not done.any()
                 trace.append(torch.cat([env.state.base_pos, env.state.joint_pos, env.state.foot_pos.flatten(1)], -1))
                 rewards.append(rew.clone())
+            mu = env.friction.clone()  # the first draw; the reset below draws world 0's anew, each path its own way
             env.episode_length_buf[0] = env.max_episode_length - 1
             env.step(torch.zeros(env.num_envs, 12))
             start = torch.cat([env.state.base_pos[0] - env.env_origins[0], env.state.joint_pos[0]])
-        run[backend] = (torch.stack(trace), torch.stack(rewards), env.friction.clone(), start)
+            assert float(env.friction[1]) == float(mu[1])  # the world that did not end keeps its ground
+            assert min(abs(float(env.friction[0]) - float(v)) for v in env.frictions) < 1e-6  # one of the bank's
+        run[backend] = (torch.stack(trace), torch.stack(rewards), mu, start)
         if backend == "warp":
             env.sim.check_overflow(raise_error=True)  # the heightfield's contacts fit the default buffers
     (ct, cr, cmu, cs), (wt, wr, wmu, ws) = run["mujoco"], run["warp"]

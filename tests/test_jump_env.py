@@ -333,7 +333,8 @@ def test_landing_reflex_extends_the_lowered_legs_after_touchdown_only():
     (calf +, thigh - half of it) and nothing else; the same roll before the planned touch-down does nothing; a
     nose-down pitch beyond the plan's lowers the front corners; the PD targets carry the offset."""
     env = _env(A1JumpRoughCfg, n=3, terrain__kind="flat", control__landing_reflex__gain=2.0,
-               control__landing_reflex__lead=0.0, control__landing_reflex__pitch_weight=1.0)
+               control__landing_reflex__lead=0.0, control__landing_reflex__pitch_weight=1.0,
+               control__landing_reflex__retract=0.0)  # the raised legs' flexion: the next test
     td = env.touchdown_step
     env.episode_length_buf[:] = env.trigger_step + torch.tensor([td + 2, td - 3, td + 2])
     env._update_ref_step()
