@@ -401,6 +401,23 @@ def test_elastic_band_pulls_toward_the_anchor(task):
     assert band_tr.band_force.min() > 0
     rl = FEET.index("RL")
     assert band_tr.foot_pos[-1, rl, 1] < flat_tr.foot_pos[-1, rl, 1] - 0.005  # dragged toward the robot's right
+    k = torch.tensor([[100.0], [0.0]])  # per-world stiffness (the band_sweep suite's cells in one batch)
+    torch.testing.assert_close(elastic_band_force(foot, anchor, band, k), f * torch.tensor([[1.0], [0.0]]))
+
+
+def test_band_sweep_cells_pull_with_their_own_stiffness(task):
+    """Two cells of one batch, 10 and 40 N/m: the band force at the first step (same start, same stretch) is in
+    the ratio of the stiffnesses, and each cell's record says its stiffness."""
+    env_cfg, _, ref = task
+    cfg = _small_cfg(num_trials=1)
+    flat = parse_scenario("flat")
+    cells = [Cell("band_sweep", flat, band=True, band_stiffness=k) for k in (10.0, 40.0)]
+    run = evaluate(zero_policy, JumpEnv, env_cfg, ref, cells, cfg)
+    soft, _ = run.traces["band_sweep/flat@k10#0"]
+    stiff, _ = run.traces["band_sweep/flat@k40#0"]
+    assert float(soft.band_force[0]) > 0
+    assert float(stiff.band_force[0]) == pytest.approx(4 * float(soft.band_force[0]), rel=1e-4)
+    assert [c["band_stiffness"] for c in run.cells] == [10.0, 40.0]
 
 
 def test_sim_to_sim_runs_pd_at_1khz(task):

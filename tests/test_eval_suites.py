@@ -58,7 +58,11 @@ def test_builtin_suites_build_the_cells_the_name_chain_built():
         Cell("flat", flat),
     ]
     assert build_cells("all", "front,hind,flat", "0.05,0.10", cfg) == expected
-    assert suite_names() == ("landing", "slippery", "band", "flat") == suite_names(in_all=True)
+    assert suite_names(in_all=True) == ("landing", "slippery", "band", "flat")
+    assert suite_names() == ("landing", "slippery", "band", "flat", "band_sweep")  # the sweep is not in 'all'
+    sweep = build_cells("band_sweep", cfg=cfg)
+    assert [c.band_stiffness for c in sweep] == [10.0, 15.0, 20.0, 30.0, 40.0] and all(c.band for c in sweep)
+    assert len({c.key for c in sweep}) == 5 and sweep[1].key == "band_sweep/flat@k15"
     assert parse_suites("flat,all") == ["flat", "landing", "slippery", "band"]  # as named, each once
     # the slippery cell's settings are the evaluation's, and a hind-foot plank brings the start platform
     slip = build_cells("slippery", cfg=EvalCfg(num_trials=1, slippery_scenario="hind_left", slippery_height=0.05))
@@ -81,7 +85,7 @@ def test_registry_refuses_names_that_would_go_wrong():
         Flat2.name = bad
         with pytest.raises(ValueError, match="name must be"):
             register_suite(Flat2)
-    with pytest.raises(ValueError, match="unknown suite 'windy': use one of landing, slippery, band, flat or 'all'"):
+    with pytest.raises(ValueError, match="unknown suite 'windy': use one of landing, slippery, band, flat, band_sweep or 'all'"):
         build_cells("windy")
 
     class Stray(Suite):  # builds a cell another suite's name: its scoring and report would be that suite's

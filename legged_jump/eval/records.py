@@ -90,6 +90,7 @@ def cell_record(cell: Cell, trials: list[dict]) -> dict:
         "key": cell.key, "suite": cell.suite, "scenario": cell.scenario.name,
         "groups": [list(g) for g in cell.scenario.groups], "feet": list(cell.scenario.feet), "height": cell.height,
         "friction_range": list(cell.friction_range) if cell.friction_range else None, "band": cell.band,
+        "band_stiffness": cell.band_stiffness,
         "start_height": cell.start_height, **cell_score(results),
         "mean": _means(trials),
         "trials": trials,

@@ -69,12 +69,15 @@ class BandCfg:
             raise ValueError(f"band body must be a foot ({', '.join(f + '_foot' for f in FEET)}), got {self.body!r}")
 
 
-def elastic_band_force(foot_pos: torch.Tensor, anchor: torch.Tensor, band: BandCfg) -> torch.Tensor:
-    """Spring force (N, 3) on the foot, pulling it toward ``anchor`` (N, 3) when the band is longer than rest."""
+def elastic_band_force(foot_pos: torch.Tensor, anchor: torch.Tensor, band: BandCfg,
+                       stiffness: torch.Tensor | None = None) -> torch.Tensor:
+    """Spring force (N, 3) on the foot, pulling it toward ``anchor`` (N, 3) when the band is longer than rest;
+    ``stiffness`` (N, 1) per world instead of the band's (a sweep of stiffnesses in one batch)."""
     vec = anchor - foot_pos
     length = torch.linalg.norm(vec, dim=-1, keepdim=True)
     stretch = torch.clamp(length - band.rest_length, min=0.0)
-    return band.stiffness * stretch * vec / torch.clamp(length, min=1e-9)
+    k = band.stiffness if stiffness is None else stiffness
+    return k * stretch * vec / torch.clamp(length, min=1e-9)
 
 
 def episode_steps(reference, step_dt: float, latest_trigger: float, th: Thresholds) -> int:
@@ -171,7 +174,8 @@ _STEP_FIELDS = ("base_pos", "base_quat", "base_lin_vel", "base_ang_vel", "joint_
 
 
 def rollout_batch(env: JumpTask, policy: Policy, trials: Sequence[Trial], num_steps: int, band: BandCfg | None = None,
-                  band_mask: np.ndarray | None = None, action_noise: float = 0.0, noise_seed: int = 0) -> BatchTrace:
+                  band_mask: np.ndarray | None = None, band_stiffness: np.ndarray | None = None,
+                  action_noise: float = 0.0, noise_seed: int = 0) -> BatchTrace:
     """Reset, run ``num_steps`` policy steps on every world and record what scoring, energy and plots need.
 
     The record is kept on the env's device while the batch runs and copied to the host once at the end, as the
@@ -181,6 +185,7 @@ def rollout_batch(env: JumpTask, policy: Policy, trials: Sequence[Trial], num_st
 
     Args:
         band: the elastic band; applied to the worlds where ``band_mask`` (N,) is True (all when None).
+        band_stiffness: (N,) N/m per world in place of ``band.stiffness`` (None: the band's everywhere).
         action_noise: std of Gaussian noise added to every action (action units, as PPO's exploration std), drawn
             on the CPU from a generator seeded with ``noise_seed`` (the same draws on every device): the jump a
             policy makes while it is being trained.
@@ -210,11 +215,14 @@ def rollout_batch(env: JumpTask, policy: Policy, trials: Sequence[Trial], num_st
         anchor[:, 2] = float(band.anchor[2])  # above the ground, not the platform
         mask = (torch.ones(n, 1, device=dev) if band_mask is None
                 else torch.as_tensor(band_mask, dtype=torch.float).reshape(n, 1).to(dev))
+        stiffness = (None if band_stiffness is None
+                     else torch.as_tensor(band_stiffness, dtype=torch.float).reshape(n, 1).to(dev))
         no_torque = torch.zeros(n, 3, device=dev)
     noise_gen = torch.Generator().manual_seed(int(noise_seed)) if action_noise > 0 else None
     for k in range(num_steps):
         if band is not None:
-            force = elastic_band_force(st.foot_pos[:, FEET.index(band.body.split("_")[0])].float(), anchor, band) * mask
+            foot = st.foot_pos[:, FEET.index(band.body.split("_")[0])].float()
+            force = elastic_band_force(foot, anchor, band, stiffness) * mask
             env.sim.set_external_wrench(band.body, torch.cat([force, no_torque], dim=-1))
             rec["band_force"][k] = torch.linalg.norm(force, dim=-1)
         with torch.inference_mode():

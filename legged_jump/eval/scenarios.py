@@ -317,7 +317,7 @@ class Cell:
     ``suite`` groups cells in the report (landing, slippery, band, flat); ``friction_range`` overrides the
     randomisation's range (slippery ground): of the whole floor, or with ``board`` of a thin board under the landing
     area only (the paper's soaped board; the floor and the planks keep the ordinary range); ``band`` switches the
-    elastic band on.
+    elastic band on, ``band_stiffness`` (N/m) sets its stiffness for this cell (None: the evaluation's band).
     """
 
     suite: str
@@ -327,12 +327,14 @@ class Cell:
     band: bool = False
     start_height: float = 0.0
     board: bool = False
+    band_stiffness: float | None = None
 
     @property
     def key(self) -> str:
         """A stable name used in the JSON, the tables and the traces file."""
         h = f"@{self.height:.2f}" if self.scenario.groups else ""
-        return f"{self.suite}/{self.scenario.name}{h}"
+        k = f"@k{self.band_stiffness:g}" if self.band_stiffness is not None else ""
+        return f"{self.suite}/{self.scenario.name}{h}{k}"
 
 
 @dataclass

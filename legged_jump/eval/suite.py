@@ -231,8 +231,11 @@ def _run_batch(env, policy: Policy, cells: Sequence[Cell], trials: Sequence[Tria
     """Roll one batch out and score its trials into ``per_trial`` (by trial index) and ``traces`` (kept ones)."""
     batch = [trials[i] for i in idx]
     band_mask = np.array([cells[t.cell_index].band for t in batch])
+    stiffness = np.array([cfg.band.stiffness if (k := cells[t.cell_index].band_stiffness) is None else k
+                          for t in batch], dtype=float)
     trace = rollout_batch(env, policy, batch, num_steps, band=cfg.band if band_mask.any() else None,
-                          band_mask=band_mask, action_noise=cfg.action_noise, noise_seed=cfg.seed * 100003 + idx[0])
+                          band_mask=band_mask, band_stiffness=stiffness, action_noise=cfg.action_noise,
+                          noise_seed=cfg.seed * 100003 + idx[0])
     for j, (i, trial) in enumerate(zip(idx, batch, strict=True)):
         cell = cells[trial.cell_index]
         tr = trace.trial(j)

@@ -29,6 +29,7 @@ from legged_jump.eval.suites import landing  # noqa: F401
 from legged_jump.eval.suites import slippery  # noqa: F401
 from legged_jump.eval.suites import band  # noqa: F401
 from legged_jump.eval.suites import flat  # noqa: F401
+from legged_jump.eval.suites import band_sweep  # noqa: F401
 # isort: on
 
 __all__ = [
