@@ -50,13 +50,18 @@ def test_shipped_plans_carry_their_solution_for_warm_starts(planner):
 
 def test_a_nearby_target_warm_starts_in_fewer_iterations_to_the_same_plan(planner, shipped):
     """5 cm further than the shipped jump: from its solution and multipliers IPOPT needs fewer iterations than from
-    the analytic guess, and ends on the same plan (to IPOPT's tolerance), which passes the ground check."""
+    the analytic guess, and ends on a plan as good (the objective within 0.1 %, the same timing) near the cold one,
+    which passes the ground check. Which of the nearby optima each start ends in depends on the CPU's rounding:
+    on the Xeon of sessions 1-17 the two plans were within 2e-3 rad, on an AMD EPYC (session 18) 0.053 rad apart
+    (the front-right hip abduction at one knot) with the warm objective 0.02 % lower."""
     target = JumpTarget(distance=0.85)
     warm = planner.solve(target, warm=shipped)
     cold = planner.solve(target)
     assert warm.meta["solver"]["initial_guess"].startswith("warm from forward_0.8 (0.050 m away)")
     assert warm.meta["solver"]["iterations"] < cold.meta["solver"]["iterations"]
-    assert _max_dq(warm, cold) < 2e-3  # rad
+    ow, oc = warm.meta["solver"]["objective"], cold.meta["solver"]["objective"]
+    assert ow <= oc * 1.001, (ow, oc)
+    assert _max_dq(warm, cold) < 0.1  # rad: a nearby optimum at most
     assert abs(warm.t_touchdown - cold.t_touchdown) < 1e-3
     assert ground_violation(warm, planner.robot) is None
     # "auto": the nearest plan this planner solved (both above are 0.85; 0.86 is 1 cm away from them)
