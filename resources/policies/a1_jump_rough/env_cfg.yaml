@@ -9,13 +9,25 @@ control:
   kd: 0.95
   kp: 20.0
   landing_reflex:
-    gain: 2
+    gain: 2.0
     lead: 0.1
     pitch_weight: 0.3
     retract: 0.5
-    retract_pitch_weight: 0
+    retract_pitch_weight: 0.0
   reference_sampling: physics_rate
 domain_rand:
+  foot_pull_anchor_height: 0.1
+  foot_pull_anchor_side:
+  - 0.8
+  - 1.2
+  foot_pull_anchor_x:
+  - -0.2
+  - 1.0
+  foot_pull_prob: 0.2
+  foot_pull_rest_length: 0.8
+  foot_pull_stiffness:
+  - 10.0
+  - 50.0
   friction_range:
   - 0.5
   - 1.25
@@ -85,13 +97,13 @@ rewards:
     base_pos: 5.0
     base_rot: 2.0
     base_rot_landing: 2.0
-    early_takeoff: -10
+    early_takeoff: -10.0
     fall: -10.0
     feet_landing: 10.0
     joint_pos: 2.0
     joint_power: -2.0e-05
     joint_torque: -1.0e-05
-    stance_contact: -5
+    stance_contact: -5.0
     stance_slip: 0.0
     tracking_lost: 0.0
   sigmas:

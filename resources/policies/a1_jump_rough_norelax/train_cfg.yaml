@@ -46,7 +46,7 @@ runner:
   critic_warmup: 0
   experiment_name: a1_jump_rough_norelax
   logger: tensorboard
-  max_iterations: 1500
+  max_iterations: 2000
   num_steps_per_env: 24
   obs_groups:
     actor:
@@ -54,7 +54,7 @@ runner:
     critic:
     - policy
     - privileged
-  run_name: s17_A
+  run_name: s18_Apull
   save_interval: 25
   stance_anchor: 10
   std_cap:
@@ -62,4 +62,4 @@ runner:
     end_iteration: 200
     start: 0.25
     start_iteration: 0
-seed: 4
+seed: 5
