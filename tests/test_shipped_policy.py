@@ -119,8 +119,8 @@ def test_shipped_fine_tunes_still_land_on_flat_ground(task):
 #: docs/results.md "Low friction"), 8 robots each: the flat one slips in the push and jumps 0.59 m (feet 18 cm off),
 #: narrow and wide land 22 / 45 cm off (narrow: slips, 0.59 m). The proposed one shipped before session 8 landed
 #: and then sank until its trunk touched the ground (0/8 trunk clear); the session-8 proposed and ablation land.
-#: The session-17 ablation lands 10-17 cm off (mean 13.7 cm; its flat suite at mu 0.7-1.0: 3.1 cm), the
-#: session-17 proposed lands. Strict: a fix shows.
+#: The session-17 and -18 ablations land 10-17 cm off (mean 13.7 / 13.9 cm; their flat suite at mu 0.7-1.0: 3.1 /
+#: 3.0 cm), the proposed ones land (8.3 / 8.0 cm). Strict: a fix shows.
 LOW_FRICTION_FAILS = {"a1_jump_flat", "a1_jump_narrow", "a1_jump_wide", "a1_jump_rough_norelax"}
 
 
