@@ -4,10 +4,13 @@
                                                           # height -0.2..0.25 (0.05): 13 x 13 x 10 = 1690 targets
     python benchmarks/planner_envelope.py --coarse        # steps 0.2 / 0.2 / 0.1: 7 x 7 x 5 = 245 targets
     python benchmarks/planner_envelope.py --coarse --plot-only   # redraw the figure from the CSV
+    python benchmarks/planner_envelope.py --shard 1/2 & python benchmarks/planner_envelope.py --shard 2/2   # 2 cores
 
 Every target is solved from the analytic guess (no warm start: the map says what the planner solves on its own) by
 one planner, so the NLP is built once. Each row is appended to the CSV (flushed and synced) as soon as its target is
 done, and a rerun skips the targets already in the file: a killed sweep loses at most the target it was solving.
+``--shard K/N`` takes every N-th of the targets still to do, from the K-th on: N processes, one a core, share the
+sweep and its CSV (each row is one appended write; the header is written by whichever creates the file).
 
 Outcomes:
 * ``solved``: IPOPT converged, the landing is within tolerance and no body is below the terrain (the after-check);
@@ -79,18 +82,32 @@ def solve_one(planner: JumpPlanner, target: JumpTarget) -> dict:
     return row
 
 
-def sweep(path: Path, coarse: bool, max_cpu: float) -> None:
+def parse_shard(text: str) -> tuple[int, int]:
+    """``K/N`` (1 <= K <= N) -> (K - 1, N)."""
+    try:
+        k, n = (int(v) for v in text.split("/"))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"--shard needs K/N with integers, got {text!r}") from None
+    if not 1 <= k <= n:
+        raise argparse.ArgumentTypeError(f"--shard K/N needs 1 <= K <= N, got {text!r}")
+    return k - 1, n
+
+
+def sweep(path: Path, coarse: bool, max_cpu: float, shard: tuple[int, int] = (0, 1)) -> None:
     base = PlannerCfg()
     cfg = replace(base, ipopt=replace(base.ipopt, max_cpu_time=max_cpu))
     planner = JumpPlanner(cfg)
-    todo = [t for t in grid(coarse) if _key(t.distance, t.lateral, t.height) not in done_targets(path)]
-    print(f"{len(todo)} targets to go ({path}); load average {os.getloadavg()[0]:.1f}", flush=True)
-    new = not path.exists()
+    k, n = shard
+    todo = [t for t in grid(coarse) if _key(t.distance, t.lateral, t.height) not in done_targets(path)][k::n]
+    print(f"{len(todo)} targets to go ({path}, shard {k + 1}/{n}); load average {os.getloadavg()[0]:.1f}", flush=True)
     path.parent.mkdir(parents=True, exist_ok=True)
+    try:  # exclusive create: of several shards started together, one writes the header
+        with path.open("x", newline="") as fh:
+            csv.DictWriter(fh, fieldnames=FIELDS).writeheader()
+    except FileExistsError:
+        pass
     with path.open("a", newline="") as fh:
         writer = csv.DictWriter(fh, fieldnames=FIELDS)
-        if new:
-            writer.writeheader()
         for i, target in enumerate(todo):
             row = solve_one(planner, target)
             writer.writerow(row)
@@ -187,11 +204,13 @@ def main() -> None:
     ap.add_argument("--out", type=Path, default=None, help="CSV (default docs/figures/planner_envelope[_coarse].csv)")
     ap.add_argument("--max-cpu", type=float, default=20.0, help="IPOPT CPU seconds per target (both attempts)")
     ap.add_argument("--plot-only", action="store_true", help="only redraw the figure from the CSV")
+    ap.add_argument("--shard", type=parse_shard, default=(0, 1), metavar="K/N",
+                    help="solve every N-th target still to do, from the K-th (N processes share one CSV)")
     args = ap.parse_args()
     name = "planner_envelope_coarse" if args.coarse else "planner_envelope"
     path = args.out or FIGURES / f"{name}.csv"
     if not args.plot_only:
-        sweep(path, args.coarse, args.max_cpu)
+        sweep(path, args.coarse, args.max_cpu, args.shard)
     print(f"wrote {plot(path, path.with_suffix('.png'))}")
     print(summary(path))
 
