@@ -38,7 +38,7 @@ from legged_jump.sim import (
 )
 from legged_jump.task import JumpTask
 from legged_jump.utils.config import class_to_dict, validate_config
-from legged_jump.utils.math import quat_error, quat_rotate_inverse, quat_to_euler_xyz
+from legged_jump.utils.math import quat_error, quat_rotate_inverse, quat_to_euler_xyz, spring_pull
 
 if TYPE_CHECKING:
     from tensordict import TensorDict
@@ -518,10 +518,8 @@ class JumpEnv(JumpTask):
         """The foot pull's spring force from the feet where this step starts, held over its physics substeps (the
         evaluation's band is applied the same way): k * max(0, L - L0) toward the anchor, on the drawn foot only."""
         rows = torch.arange(self.num_envs, device=self.device)
-        vec = self.pull_anchor - self.state.foot_pos[rows, self.pull_foot]
-        length = torch.linalg.vector_norm(vec, dim=-1, keepdim=True)
-        stretch = torch.clamp(length - self.cfg.domain_rand.foot_pull_rest_length, min=0.0)
-        force = self.pull_stiffness[:, None] * stretch * vec / torch.clamp(length, min=1e-9)
+        force = spring_pull(self.state.foot_pos[rows, self.pull_foot], self.pull_anchor, self.pull_stiffness[:, None],
+                            self.cfg.domain_rand.foot_pull_rest_length)
         no_torque = torch.zeros_like(force)
         for i, body in enumerate(self._foot_bodies):
             on_foot = (self.pull_foot == i).unsqueeze(-1)

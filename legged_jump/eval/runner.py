@@ -32,6 +32,7 @@ from legged_jump.eval.scene import trial_boxes, trial_model
 from legged_jump.eval.scoring import Thresholds, TrialTrace
 from legged_jump.sim import Terrain, make_backend
 from legged_jump.task import JumpTask, JumpTaskConfig
+from legged_jump.utils.math import spring_pull
 
 __all__ = [
     "BandCfg",
@@ -73,11 +74,7 @@ def elastic_band_force(foot_pos: torch.Tensor, anchor: torch.Tensor, band: BandC
                        stiffness: torch.Tensor | None = None) -> torch.Tensor:
     """Spring force (N, 3) on the foot, pulling it toward ``anchor`` (N, 3) when the band is longer than rest;
     ``stiffness`` (N, 1) per world instead of the band's (a sweep of stiffnesses in one batch)."""
-    vec = anchor - foot_pos
-    length = torch.linalg.norm(vec, dim=-1, keepdim=True)
-    stretch = torch.clamp(length - band.rest_length, min=0.0)
-    k = band.stiffness if stiffness is None else stiffness
-    return k * stretch * vec / torch.clamp(length, min=1e-9)
+    return spring_pull(foot_pos, anchor, band.stiffness if stiffness is None else stiffness, band.rest_length)
 
 
 def episode_steps(reference, step_dt: float, latest_trigger: float, th: Thresholds) -> int:

@@ -56,3 +56,14 @@ def quat_to_euler_xyz(q: torch.Tensor) -> torch.Tensor:
     pitch = torch.asin(torch.clamp(2 * (w * y - z * x), -1.0, 1.0))
     yaw = torch.atan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
     return torch.stack([roll, pitch, yaw], dim=-1)
+
+
+def spring_pull(point: torch.Tensor, anchor: torch.Tensor, stiffness: float | torch.Tensor,
+                rest_length: float) -> torch.Tensor:
+    """Force (N, 3) of a spring that only pulls (a band), on ``point`` (N, 3) toward ``anchor`` (N, 3):
+    k * max(0, L - L0) along the band; ``stiffness`` a number or (N, 1). The evaluation's elastic band and the
+    training's foot pull both use it."""
+    vec = anchor - point
+    length = torch.linalg.vector_norm(vec, dim=-1, keepdim=True)
+    stretch = torch.clamp(length - rest_length, min=0.0)
+    return stiffness * stretch * vec / torch.clamp(length, min=1e-9)
