@@ -5,6 +5,8 @@
     python benchmarks/planner_envelope.py --coarse        # steps 0.2 / 0.2 / 0.1: 7 x 7 x 5 = 245 targets
     python benchmarks/planner_envelope.py --coarse --plot-only   # redraw the figure from the CSV
     python benchmarks/planner_envelope.py --shard 1/2 & python benchmarks/planner_envelope.py --shard 2/2   # 2 cores
+    python benchmarks/planner_envelope.py --retry-infeasible [--shard K/N]   # the sweep's IPOPT failures again, at
+                                                          # the planner's own CPU limit (60 s), into *_retry.csv
 
 Every target is solved from the analytic guess (no warm start: the map says what the planner solves on its own) by
 one planner, so the NLP is built once. Each row is appended to the CSV (flushed and synced) as soon as its target is
@@ -21,6 +23,10 @@ Outcomes:
 
 ``--max-cpu`` bounds IPOPT's CPU time per target (both attempts together, default 20 s) so that a failing target
 does not cost the default minute; a target that needs more is reported as infeasible with IPOPT's CPU-limit status.
+Such a row says what the sweep's budget allowed, not what the planner does: ``--retry-infeasible`` solves the
+infeasible targets again with the planner's own limit (``IpoptCfg.max_cpu_time``, unless ``--max-cpu`` is given) and
+appends them to ``<csv>_retry.csv`` (resumable and shardable the same way). The table and the figure read a retried
+target's row from there (marked ``*`` in the figure, counted in the table's last column).
 """
 
 from __future__ import annotations
@@ -39,6 +45,7 @@ from legged_jump.planning import InfeasibleJumpError, JumpPlanner, JumpTarget, P
 
 FIGURES = ROOT_DIR / "docs" / "figures"
 FIELDS = ("distance", "lateral", "height", "outcome", "status", "iterations", "cpu_s", "wall_s", "reason")
+RETRY_FIELDS = (*FIELDS, "max_cpu_s")
 REFUSALS = {"Target_Out_Of_Reach", "Footholds_Overlap", "Below_Ground", "unreachable_landing", "unreachable_clearance"}
 
 
@@ -93,28 +100,76 @@ def parse_shard(text: str) -> tuple[int, int]:
     return k - 1, n
 
 
-def sweep(path: Path, coarse: bool, max_cpu: float, shard: tuple[int, int] = (0, 1)) -> None:
-    base = PlannerCfg()
-    cfg = replace(base, ipopt=replace(base.ipopt, max_cpu_time=max_cpu))
-    planner = JumpPlanner(cfg)
-    k, n = shard
-    todo = [t for t in grid(coarse) if _key(t.distance, t.lateral, t.height) not in done_targets(path)][k::n]
-    print(f"{len(todo)} targets to go ({path}, shard {k + 1}/{n}); load average {os.getloadavg()[0]:.1f}", flush=True)
+def retry_path(path: Path) -> Path:
+    """Where ``--retry-infeasible`` writes: next to the sweep's CSV."""
+    return path.with_name(f"{path.stem}_retry{path.suffix}")
+
+
+def read_rows(path: Path) -> list[dict]:
+    if not path.exists():
+        return []
+    with path.open(newline="") as fh:
+        return list(csv.DictReader(fh))
+
+
+def merged_rows(path: Path) -> list[dict]:
+    """The sweep's rows, each infeasible one replaced by its retry where one was run (``retried`` = its CPU limit)."""
+    retried = {_key(r["distance"], r["lateral"], r["height"]): r for r in read_rows(retry_path(path))}
+    out = []
+    for r in read_rows(path):
+        again = retried.get(_key(r["distance"], r["lateral"], r["height"]))
+        out.append(dict(again, retried=again["max_cpu_s"]) if again is not None else dict(r, retried=""))
+    return out
+
+
+def _append_rows(path: Path, fields: tuple[str, ...], planner: JumpPlanner, todo: list[JumpTarget],
+                 extra: dict | None = None) -> None:
+    """Solve ``todo`` one by one, appending each row (flushed and synced) as soon as it is done."""
     path.parent.mkdir(parents=True, exist_ok=True)
     try:  # exclusive create: of several shards started together, one writes the header
         with path.open("x", newline="") as fh:
-            csv.DictWriter(fh, fieldnames=FIELDS).writeheader()
+            csv.DictWriter(fh, fieldnames=fields).writeheader()
     except FileExistsError:
         pass
     with path.open("a", newline="") as fh:
-        writer = csv.DictWriter(fh, fieldnames=FIELDS)
+        writer = csv.DictWriter(fh, fieldnames=fields)
         for i, target in enumerate(todo):
-            row = solve_one(planner, target)
+            row = solve_one(planner, target) | (extra or {})
             writer.writerow(row)
             fh.flush()
             os.fsync(fh.fileno())
             print(f"[{i + 1}/{len(todo)}] {target.name()}: {row['outcome']} {row['status']} "
                   f"{row['iterations']} it {row['cpu_s']:.1f} s CPU", flush=True)
+
+
+def _planner(max_cpu: float) -> JumpPlanner:
+    base = PlannerCfg()
+    return JumpPlanner(replace(base, ipopt=replace(base.ipopt, max_cpu_time=max_cpu)))
+
+
+def sweep(path: Path, coarse: bool, max_cpu: float, shard: tuple[int, int] = (0, 1)) -> None:
+    k, n = shard
+    todo = [t for t in grid(coarse) if _key(t.distance, t.lateral, t.height) not in done_targets(path)][k::n]
+    print(f"{len(todo)} targets to go ({path}, shard {k + 1}/{n}); load average {os.getloadavg()[0]:.1f}", flush=True)
+    _append_rows(path, FIELDS, _planner(max_cpu), todo)
+
+
+def retry_targets(path: Path) -> list[JumpTarget]:
+    """The sweep's infeasible targets not yet in the retry file, in the sweep's order."""
+    done = done_targets(retry_path(path))
+    return [
+        JumpTarget(distance=float(r["distance"]), lateral=float(r["lateral"]), height=float(r["height"]))
+        for r in read_rows(path)
+        if r["outcome"] == "infeasible" and _key(r["distance"], r["lateral"], r["height"]) not in done
+    ]
+
+
+def retry(path: Path, max_cpu: float, shard: tuple[int, int] = (0, 1)) -> None:
+    k, n = shard
+    todo = retry_targets(path)[k::n]
+    out = retry_path(path)
+    print(f"{len(todo)} infeasible targets to retry at {max_cpu:g} s CPU ({out}, shard {k + 1}/{n})", flush=True)
+    _append_rows(out, RETRY_FIELDS, _planner(max_cpu), todo, {"max_cpu_s": max_cpu})
 
 
 def plot(path: Path, out: Path) -> Path:
@@ -126,8 +181,7 @@ def plot(path: Path, out: Path) -> Path:
     from matplotlib.colors import ListedColormap
     from matplotlib.patches import Patch
 
-    with path.open(newline="") as fh:
-        rows = list(csv.DictReader(fh))
+    rows = merged_rows(path)
     heights = sorted({float(r["height"]) for r in rows})
     dists = sorted({float(r["distance"]) for r in rows})
     lats = sorted({float(r["lateral"]) for r in rows})
@@ -145,6 +199,7 @@ def plot(path: Path, out: Path) -> Path:
             img[i, j] = codes[r["outcome"]]
             label = r["iterations"] if r["outcome"] == "solved" else {"Footholds_Overlap": "ov", "Target_Out_Of_Reach": "far",
                                                                       "Below_Ground": "bg"}.get(r["status"], "x")
+            label += "*" if r["retried"] else ""
             ax.text(dists[j], lats[i], label, ha="center", va="center", fontsize=6)
         step_d = dists[1] - dists[0] if len(dists) > 1 else 0.1
         step_y = lats[1] - lats[0] if len(lats) > 1 else 0.1
@@ -158,7 +213,8 @@ def plot(path: Path, out: Path) -> Path:
         loc="lower center",
         ncol=3,
         fontsize=8,
-        title="numbers: IPOPT iterations; ov: footholds overlap, far: out of reach, bg: below ground, x: IPOPT failed",
+        title="numbers: IPOPT iterations; ov: footholds overlap, far: out of reach, bg: below ground, x: IPOPT failed; "
+        "*: retried at the planner's own CPU limit",
         title_fontsize=7,
     )
     fig.suptitle(f"planner envelope: {len(rows)} targets, analytic guess", fontsize=10)
@@ -171,12 +227,12 @@ def plot(path: Path, out: Path) -> Path:
 
 def summary(path: Path) -> str:
     """A markdown table per landing height: targets done, solved (median iterations, CPU), refused by reason,
-    infeasible (IPOPT status)."""
-    with path.open(newline="") as fh:
-        rows = list(csv.DictReader(fh))
+    infeasible (IPOPT status), and how many of the sweep's infeasible ones were retried (with what outcome)."""
+    rows = merged_rows(path)
     lines = [
-        "| height [m] | targets | solved | median it. / CPU [s] of the solved | refused (reason: count) | infeasible |",
-        "|---|---|---|---|---|---|",
+        "| height [m] | targets | solved | median it. / CPU [s] of the solved | refused (reason: count) | infeasible "
+        "| retried: solved / refused / infeasible |",
+        "|---|---|---|---|---|---|---|",
     ]
     for z in sorted({float(r["height"]) for r in rows}, key=abs):
         sub = [r for r in rows if float(r["height"]) == z]
@@ -194,7 +250,10 @@ def summary(path: Path) -> str:
             else "-"
         )
         fmt = lambda d: ", ".join(f"{k}: {v}" for k, v in d.items()) or "0"  # noqa: E731
-        lines.append(f"| {z:+.2f} | {len(sub)} | {len(ok)} | {med} | {fmt(ref)} | {fmt(bad)} |")
+        again = [r for r in sub if r["retried"]]
+        tally = " / ".join(str(sum(r["outcome"] == o for r in again)) for o in ("solved", "refused", "infeasible"))
+        lines.append(f"| {z:+.2f} | {len(sub)} | {len(ok)} | {med} | {fmt(ref)} | {fmt(bad)} | "
+                     f"{tally if again else '-'} |")
     return "\n".join(lines)
 
 
@@ -202,15 +261,21 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--coarse", action="store_true", help="steps 0.2 / 0.2 / 0.1 m instead of 0.1 / 0.1 / 0.05")
     ap.add_argument("--out", type=Path, default=None, help="CSV (default docs/figures/planner_envelope[_coarse].csv)")
-    ap.add_argument("--max-cpu", type=float, default=20.0, help="IPOPT CPU seconds per target (both attempts)")
+    ap.add_argument("--max-cpu", type=float, default=None,
+                    help="IPOPT CPU seconds per target, both attempts (default 20; with --retry-infeasible the "
+                    "planner's own limit)")
+    ap.add_argument("--retry-infeasible", action="store_true",
+                    help="solve the sweep's infeasible targets again into <csv>_retry.csv")
     ap.add_argument("--plot-only", action="store_true", help="only redraw the figure from the CSV")
     ap.add_argument("--shard", type=parse_shard, default=(0, 1), metavar="K/N",
                     help="solve every N-th target still to do, from the K-th (N processes share one CSV)")
     args = ap.parse_args()
     name = "planner_envelope_coarse" if args.coarse else "planner_envelope"
     path = args.out or FIGURES / f"{name}.csv"
-    if not args.plot_only:
-        sweep(path, args.coarse, args.max_cpu, args.shard)
+    if args.retry_infeasible and not args.plot_only:
+        retry(path, args.max_cpu or PlannerCfg().ipopt.max_cpu_time, args.shard)
+    elif not args.plot_only:
+        sweep(path, args.coarse, args.max_cpu or 20.0, args.shard)
     print(f"wrote {plot(path, path.with_suffix('.png'))}")
     print(summary(path))
 
