@@ -182,7 +182,7 @@ def plot(path: Path, out: Path) -> Path:
     from matplotlib.patches import Patch
 
     rows = merged_rows(path)
-    heights = sorted({float(r["height"]) for r in rows})
+    heights = sorted({float(r["height"]) + 0.0 for r in rows})  # + 0.0: -0.0 is 0.0
     dists = sorted({float(r["distance"]) for r in rows})
     lats = sorted({float(r["lateral"]) for r in rows})
     codes = {"solved": 0, "refused": 1, "infeasible": 2}
@@ -205,7 +205,7 @@ def plot(path: Path, out: Path) -> Path:
         step_y = lats[1] - lats[0] if len(lats) > 1 else 0.1
         ax.imshow(img, origin="lower", cmap=ListedColormap(colors), vmin=0, vmax=2, aspect="auto",
                   extent=(dists[0] - step_d / 2, dists[-1] + step_d / 2, lats[0] - step_y / 2, lats[-1] + step_y / 2))
-        ax.set(title=f"landing height {z:+.2f} m", xlabel="distance [m]", ylabel="lateral [m]")
+        ax.set(title=f"landing height {z + 0.0:+.2f} m", xlabel="distance [m]", ylabel="lateral [m]")
     for ax in axes.ravel()[len(heights):]:
         ax.axis("off")
     fig.legend(
@@ -252,7 +252,7 @@ def summary(path: Path) -> str:
         fmt = lambda d: ", ".join(f"{k}: {v}" for k, v in d.items()) or "0"  # noqa: E731
         again = [r for r in sub if r["retried"]]
         tally = " / ".join(str(sum(r["outcome"] == o for r in again)) for o in ("solved", "refused", "infeasible"))
-        lines.append(f"| {z:+.2f} | {len(sub)} | {len(ok)} | {med} | {fmt(ref)} | {fmt(bad)} | "
+        lines.append(f"| {z + 0.0:+.2f} | {len(sub)} | {len(ok)} | {med} | {fmt(ref)} | {fmt(bad)} | "
                      f"{tally if again else '-'} |")
     return "\n".join(lines)
 
