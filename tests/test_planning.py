@@ -41,6 +41,10 @@ TARGETS = {
     "platform_up_0.15": JumpTarget(distance=0.6, height=0.15),  # a front foot 8 mm into the platform at 0.12 m
     "in_place": JumpTarget(distance=0.0),  # the map's corner: straight up and down
     "far_diagonal": JumpTarget(distance=1.0, lateral=-0.2),  # the last solved column before 1.2 m (out of reach)
+    # the full map's other edges (session 19): its far corner down a drop, its sideways edge, its highest platform
+    "drop_far": JumpTarget(distance=1.2, height=-0.2),  # 1.2 m solves only down a drop (flat: out of reach)
+    "drop_wide": JumpTarget(distance=0.4, lateral=-0.6, height=-0.2),  # 0.6 m sideways solves only down a drop
+    "platform_up_0.25": JumpTarget(distance=0.7, height=0.25),  # the map's top: 0.5-0.8 m straight ahead solve
 }
 
 
@@ -158,10 +162,13 @@ def test_friction_cone_and_unilateral(plan):
     _, ref = plan
     grf = ref.knots["stance_grf"]
     mu = ref.meta["cfg"]["mu"]
-    assert np.all(grf[..., 2] >= -1e-6)
-    assert np.all(np.linalg.norm(grf[..., :2], axis=-1) <= mu * grf[..., 2] + 1e-6)
-    # the feet stay loaded until take-off (no free-fall phase in stance), and lift off with zero force
     weight = ref.meta["robot"]["mass"] * 9.81
+    # the NLP's forces are in body weights and IPOPT holds its rows to constr_viol_tol = 1e-7 of them (~1e-5 N):
+    # the 0.6 m sideways drop's octagon row sits 1.1e-6 N outside at one knot
+    tol = 1e-7 * weight
+    assert np.all(grf[..., 2] >= -tol)
+    assert np.all(np.linalg.norm(grf[..., :2], axis=-1) <= mu * grf[..., 2] + tol)
+    # the feet stay loaded until take-off (no free-fall phase in stance), and lift off with zero force
     assert np.all(
         grf[1:-1, :, 2] >= ref.meta["cfg"]["min_normal_force"] * weight - 1e-5
     )  # IPOPT relaxes bounds by 1e-8
