@@ -68,10 +68,7 @@ def _key(distance: float, lateral: float, height: float) -> tuple[float, float, 
 
 
 def done_targets(path: Path) -> set[tuple[float, float, float]]:
-    if not path.exists():
-        return set()
-    with path.open(newline="") as fh:
-        return {_key(r["distance"], r["lateral"], r["height"]) for r in csv.DictReader(fh)}
+    return {_key(r["distance"], r["lateral"], r["height"]) for r in read_rows(path)}
 
 
 def solve_one(planner: JumpPlanner, target: JumpTarget) -> dict:
