@@ -202,7 +202,7 @@ def plot(path: Path, out: Path) -> Path:
         step_y = lats[1] - lats[0] if len(lats) > 1 else 0.1
         ax.imshow(img, origin="lower", cmap=ListedColormap(colors), vmin=0, vmax=2, aspect="auto",
                   extent=(dists[0] - step_d / 2, dists[-1] + step_d / 2, lats[0] - step_y / 2, lats[-1] + step_y / 2))
-        ax.set(title=f"landing height {z + 0.0:+.2f} m", xlabel="distance [m]", ylabel="lateral [m]")
+        ax.set(title=f"landing height {z:+.2f} m", xlabel="distance [m]", ylabel="lateral [m]")
     for ax in axes.ravel()[len(heights):]:
         ax.axis("off")
     fig.legend(
@@ -270,9 +270,9 @@ def main() -> None:
     name = "planner_envelope_coarse" if args.coarse else "planner_envelope"
     path = args.out or FIGURES / f"{name}.csv"
     if args.retry_infeasible and not args.plot_only:
-        retry(path, args.max_cpu or PlannerCfg().ipopt.max_cpu_time, args.shard)
+        retry(path, PlannerCfg().ipopt.max_cpu_time if args.max_cpu is None else args.max_cpu, args.shard)
     elif not args.plot_only:
-        sweep(path, args.coarse, args.max_cpu or 20.0, args.shard)
+        sweep(path, args.coarse, 20.0 if args.max_cpu is None else args.max_cpu, args.shard)
     print(f"wrote {plot(path, path.with_suffix('.png'))}")
     print(summary(path))
 
